@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# Create or reuse .venv at the repository root and install selgrasp with the extras named in $1
+# (default "warp,dev,bench"). Installs the system libraries Open3D needs when they are missing.
+# Debian, Python >= 3.11, run as root (or with sudo rights for apt-get). Sourced by run.sh and test.sh.
+set -euo pipefail
+extras=${1:-warp,dev,bench}
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$root"
+
+missing=()
+for pair in libusb-1.0.so.0:libusb-1.0-0 libGL.so.1:libgl1 libgomp.so.1:libgomp1; do
+  ldconfig -p | grep -q "${pair%%:*}" || missing+=("${pair##*:}")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "setup: installing system packages: ${missing[*]}"
+  sudo_=""; [ "$(id -u)" -eq 0 ] || sudo_="sudo"
+  $sudo_ apt-get update -qq && DEBIAN_FRONTEND=noninteractive $sudo_ apt-get install -y -qq "${missing[@]}" >/dev/null
+fi
+
+python=${PYTHON:-python3}
+"$python" -c 'import sys; sys.exit(sys.version_info < (3, 11))' || { echo "setup: needs Python >= 3.11"; exit 1; }
+[ -x .venv/bin/python ] || "$python" -m venv .venv
+stamp=".venv/.selgrasp-$(cat pyproject.toml | sha256sum | cut -c1-16)-${extras//,/-}"
+if [ ! -f "$stamp" ]; then
+  echo "setup: installing selgrasp[$extras] into .venv (first run: a few minutes)"
+  .venv/bin/python -m pip install -q --upgrade pip
+  .venv/bin/python -m pip install -q -e ".[$extras]"
+  touch "$stamp"
+fi
+export MUJOCO_GL=${MUJOCO_GL:-osmesa}

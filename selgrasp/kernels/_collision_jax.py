@@ -1,0 +1,73 @@
+"""JAX collision kernels: the source of truth. Pure, jit/vmap/grad compatible, static shapes.
+
+Grasps are processed in blocks (``lax.map`` over blocks, broadcasting inside) so memory stays at about
+``block x N`` per step; blocks are checkpointed so ``jax.grad`` does not keep G x N intermediates either.
+Padded grasps and points are excluded through ``grasp_valid`` / ``point_valid``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from ..types import GripperSDF
+from .sdf_grid import gripper_distance
+
+_BLOCK_ELEMENTS = 1 << 20  # grasp x point pairs per block
+
+
+def _per_grasp_blocks(per_block, poses, widths, n_points: int):
+    """``per_block(poses (B,4,4), widths (B,)) -> (B,)`` over all G grasps in blocks; returns ``(G,)``."""
+    G = poses.shape[0]
+    block = max(1, min(G, _BLOCK_ELEMENTS // max(n_points, 1)))
+    pad = (-G) % block
+    poses = jnp.concatenate([poses, jnp.broadcast_to(jnp.eye(4, dtype=poses.dtype), (pad, 4, 4))])
+    widths = jnp.concatenate([widths, jnp.zeros(pad, widths.dtype)])
+    out = jax.lax.map(jax.checkpoint(lambda a: per_block(*a)),
+                      (poses.reshape(-1, block, 4, 4), widths.reshape(-1, block)))
+    return out.reshape(-1)[:G]
+
+
+def _distances(sdf: GripperSDF, poses, widths, points):
+    """Signed distances ``(B, N)`` of world ``points (N, 3)`` to grippers at ``poses (B, 4, 4)``."""
+    p_grasp = jnp.einsum("bnj,bji->bni", points[None] - poses[:, None, :3, 3], poses[:, :3, :3])
+    return gripper_distance(jnp, sdf, p_grasp, widths, jnp.float32)
+
+
+def _defaults(poses, points, grasp_valid, point_valid):
+    G, N = poses.shape[0], points.shape[0]
+    grasp_valid = jnp.ones(G, bool) if grasp_valid is None else jnp.asarray(grasp_valid, bool)
+    point_valid = jnp.ones(N, bool) if point_valid is None else jnp.asarray(point_valid, bool)
+    return grasp_valid, point_valid
+
+
+@jax.jit
+def collision_mask(sdf: GripperSDF, poses, widths, points, margin=0.0, grasp_valid=None, point_valid=None):
+    """``(G,)`` bool: True where a valid point lies inside the gripper or closer than ``margin`` (metres).
+
+    sdf: the gripper's grids (``GripperModel.sdf()``); poses: ``(G, 4, 4)`` ``T_world_grasp``; widths:
+    ``(G,)`` openings in metres; points: ``(N, 3)`` world frame, metres; grasp_valid ``(G,)`` /
+    point_valid ``(N,)``: optional masks (invalid grasps are reported free, invalid points ignored).
+    """
+    grasp_valid, point_valid = _defaults(poses, points, grasp_valid, point_valid)
+
+    def block(P, W):
+        return jnp.any((_distances(sdf, P, W, points) < margin) & point_valid, axis=-1)
+
+    return _per_grasp_blocks(block, poses, widths, points.shape[0]) & grasp_valid
+
+
+@jax.jit
+def penetration_cost(sdf: GripperSDF, poses, widths, points, margin=0.0, grasp_valid=None, point_valid=None):
+    """``(G,)`` smooth cost, sum over valid points of ``max(margin - distance, 0)^2`` (m^2).
+
+    Zero when every point is at least ``margin`` outside the gripper, growing with penetration depth;
+    differentiable with respect to ``poses``, ``widths`` and ``points``. Arguments as ``collision_mask``.
+    """
+    grasp_valid, point_valid = _defaults(poses, points, grasp_valid, point_valid)
+
+    def block(P, W):
+        depth = jnp.maximum(margin - _distances(sdf, P, W, points), 0.0)
+        return jnp.sum(jnp.where(point_valid, depth * depth, 0.0), axis=-1)
+
+    return jnp.where(grasp_valid, _per_grasp_blocks(block, poses, widths, points.shape[0]), 0.0)

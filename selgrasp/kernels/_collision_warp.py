@@ -1,0 +1,272 @@
+"""NVIDIA Warp collision kernels (CUDA and CPU): culled, early-exit versions of the JAX kernels.
+
+Thread layout: one thread per (grasp g, covering sphere s), ``tid = g * S + s`` with
+``S = S_fixed + 2 * S_finger`` (the fixed spheres, nearest the grasp centre first, then the +x
+finger's and the mirrored -x finger's).
+A thread visits only the scene points inside its sphere (inflated by the margin), found through a
+``wp.HashGrid`` built once per cloud, so the cost follows the points near each gripper, not all points.
+``collide`` stops as soon as its grasp is known to collide (its own hit, or another thread's).
+``penetration`` counts each point once per grasp: in the first sphere that contains it.
+No G x N array is ever made: extra memory is O(G + N + grid size).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import warp as wp
+
+from ..types import GripperSDF
+
+_HASH_DIM = 128
+_MIN_CPU_CHUNK = 256  # grasps per CPU thread, at least
+
+
+@functools.cache
+def _cpu_threads() -> int:
+    return max(1, len(os.sched_getaffinity(0)))
+
+
+@functools.cache
+def _cpu_pool() -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(_cpu_threads(), thread_name_prefix="selgrasp-warp")
+
+
+@wp.func
+def grid_value(values: wp.array3d(dtype=wp.float16), origin: wp.vec3, h: float, p: wp.vec3) -> float:
+    """Trilinear lookup, defined outside the box as (value at the nearest box point) + distance to it."""
+    u = (p - origin) / h
+    ux = wp.clamp(u[0], 0.0, float(values.shape[0] - 1))
+    uy = wp.clamp(u[1], 0.0, float(values.shape[1] - 1))
+    uz = wp.clamp(u[2], 0.0, float(values.shape[2] - 1))
+    outside = wp.length(wp.vec3(u[0] - ux, u[1] - uy, u[2] - uz)) * h
+    ix = wp.min(int(ux), values.shape[0] - 2)
+    iy = wp.min(int(uy), values.shape[1] - 2)
+    iz = wp.min(int(uz), values.shape[2] - 2)
+    fx = ux - float(ix)
+    fy = uy - float(iy)
+    fz = uz - float(iz)
+    c00 = float(values[ix, iy, iz]) * (1.0 - fz) + float(values[ix, iy, iz + 1]) * fz
+    c01 = float(values[ix, iy + 1, iz]) * (1.0 - fz) + float(values[ix, iy + 1, iz + 1]) * fz
+    c10 = float(values[ix + 1, iy, iz]) * (1.0 - fz) + float(values[ix + 1, iy, iz + 1]) * fz
+    c11 = float(values[ix + 1, iy + 1, iz]) * (1.0 - fz) + float(values[ix + 1, iy + 1, iz + 1]) * fz
+    c0 = c00 * (1.0 - fy) + c01 * fy
+    c1 = c10 * (1.0 - fy) + c11 * fy
+    return c0 * (1.0 - fx) + c1 * fx + outside
+
+
+@wp.func
+def finger_origin(table: wp.array(dtype=wp.vec3), max_width: float, width: float) -> wp.vec3:
+    last = table.shape[0] - 1
+    t = wp.clamp(width / max_width, 0.0, 1.0) * float(last)
+    i = wp.min(int(t), last - 1)
+    f = t - float(i)
+    return table[i] * (1.0 - f) + table[i + 1] * f
+
+
+@wp.func
+def sphere_in_grasp(spheres: wp.array(dtype=wp.vec4), n_fixed: int, n_finger: int, s: int,
+                    offset: wp.vec3) -> wp.vec4:
+    """Sphere ``s`` (centre in the grasp frame, radius) at the current finger offset: the fixed ones
+    first, then the +x finger's, then the -x finger's (mirrored)."""
+    if s < n_fixed:
+        return spheres[s]
+    j = s - n_fixed
+    side = j / n_finger
+    sp = spheres[n_fixed + j - side * n_finger]
+    c = wp.vec3(sp[0], sp[1], sp[2]) + offset
+    if side == 1:
+        c = wp.vec3(-c[0], c[1], c[2])
+    return wp.vec4(c[0], c[1], c[2], sp[3])
+
+
+@wp.func
+def to_grasp(T: wp.mat44, p: wp.vec3) -> wp.vec3:
+    """World point -> grasp frame: R^T (p - t) for ``T = T_world_grasp``."""
+    q = p - wp.vec3(T[0, 3], T[1, 3], T[2, 3])
+    return wp.vec3(T[0, 0] * q[0] + T[1, 0] * q[1] + T[2, 0] * q[2],
+                   T[0, 1] * q[0] + T[1, 1] * q[1] + T[2, 1] * q[2],
+                   T[0, 2] * q[0] + T[1, 2] * q[1] + T[2, 2] * q[2])
+
+
+@wp.func
+def box_value(values: wp.array3d(dtype=wp.float16), origin: wp.vec3, h: float, p: wp.vec3) -> float:
+    """``grid_value`` inside the grid box; outside it a stand-in of 1 m. Exact for any test against a
+    margin <= band: outside the box the true lookup is at least band + one voxel."""
+    u = (p - origin) / h
+    if u[0] < 0.0 or u[1] < 0.0 or u[2] < 0.0:
+        return 1.0
+    if u[0] > float(values.shape[0] - 1) or u[1] > float(values.shape[1] - 1) or u[2] > float(values.shape[2] - 1):
+        return 1.0
+    return grid_value(values, origin, h, p)
+
+
+@wp.func
+def gripper_distance(fixed: wp.array3d(dtype=wp.float16), fixed_origin: wp.vec3, fixed_h: float,
+                     finger: wp.array3d(dtype=wp.float16), finger_grid_origin: wp.vec3, finger_h: float,
+                     offset: wp.vec3, p: wp.vec3) -> float:
+    """Gripper signed distance at grasp-frame point ``p``, clipped to 1 m outside the grid boxes."""
+    d = box_value(fixed, fixed_origin, fixed_h, p)
+    d = wp.min(d, box_value(finger, finger_grid_origin, finger_h, p - offset))
+    return wp.min(d, box_value(finger, finger_grid_origin, finger_h, wp.vec3(-p[0], p[1], p[2]) - offset))
+
+
+@wp.kernel
+def collide(
+    # inputs
+    poses: wp.array(dtype=wp.mat44),            # (G,) T_world_grasp
+    widths: wp.array(dtype=float),              # (G,) metres
+    points: wp.array(dtype=wp.vec3),            # (N,) world, metres
+    hash_grid: wp.uint64,                       # wp.HashGrid over points
+    spheres: wp.array(dtype=wp.vec4),           # (S_fixed + S_finger,) grasp / finger frame
+    n_fixed: int,
+    n_finger: int,
+    fixed: wp.array3d(dtype=wp.float16),
+    fixed_origin: wp.vec3,
+    fixed_h: float,
+    finger: wp.array3d(dtype=wp.float16),
+    finger_grid_origin: wp.vec3,
+    finger_h: float,
+    table: wp.array(dtype=wp.vec3),             # (K,) finger offsets over [0, max_width]
+    max_width: float,
+    margin: float,
+    # outputs (pre-zeroed)
+    hit: wp.array(dtype=wp.int32),              # (G,) 1 = collides
+):
+    tid = wp.tid()
+    n_spheres = n_fixed + 2 * n_finger
+    g = tid / n_spheres
+    if hit[g] != 0:
+        return
+    T = poses[g]
+    offset = finger_origin(table, max_width, widths[g])
+    sp = sphere_in_grasp(spheres, n_fixed, n_finger, tid - g * n_spheres, offset)
+    centre = wp.transform_point(T, wp.vec3(sp[0], sp[1], sp[2]))
+    r = sp[3] + margin
+    query = wp.hash_grid_query(hash_grid, centre, r)
+    index = int(0)  # noqa: UP018 (Warp: a dynamic variable, not a constant)
+    while wp.hash_grid_query_next(query, index):
+        p = points[index]
+        if wp.length_sq(p - centre) <= r * r:
+            d = gripper_distance(fixed, fixed_origin, fixed_h, finger, finger_grid_origin, finger_h, offset,
+                                 to_grasp(T, p))
+            if d < margin:
+                hit[g] = 1
+                return
+
+
+@wp.kernel
+def penetration(
+    # inputs: as collide
+    poses: wp.array(dtype=wp.mat44),
+    widths: wp.array(dtype=float),
+    points: wp.array(dtype=wp.vec3),
+    hash_grid: wp.uint64,
+    spheres: wp.array(dtype=wp.vec4),
+    n_fixed: int,
+    n_finger: int,
+    fixed: wp.array3d(dtype=wp.float16),
+    fixed_origin: wp.vec3,
+    fixed_h: float,
+    finger: wp.array3d(dtype=wp.float16),
+    finger_grid_origin: wp.vec3,
+    finger_h: float,
+    table: wp.array(dtype=wp.vec3),
+    max_width: float,
+    margin: float,
+    # outputs (pre-zeroed)
+    cost: wp.array(dtype=float),                # (G,) sum of max(margin - d, 0)^2, m^2
+):
+    tid = wp.tid()
+    n_spheres = n_fixed + 2 * n_finger
+    g = tid / n_spheres
+    s = tid - g * n_spheres
+    T = poses[g]
+    offset = finger_origin(table, max_width, widths[g])
+    sp = sphere_in_grasp(spheres, n_fixed, n_finger, s, offset)
+    centre = wp.transform_point(T, wp.vec3(sp[0], sp[1], sp[2]))
+    r = sp[3] + margin
+    query = wp.hash_grid_query(hash_grid, centre, r)
+    index = int(0)  # noqa: UP018 (Warp: a dynamic variable, not a constant)
+    total = float(0.0)  # noqa: UP018
+    while wp.hash_grid_query_next(query, index):
+        p = points[index]
+        if wp.length_sq(p - centre) <= r * r:
+            q = to_grasp(T, p)
+            first = int(1)  # noqa: UP018
+            for e in range(s):  # counted by an earlier sphere already?
+                se = sphere_in_grasp(spheres, n_fixed, n_finger, e, offset)
+                re = se[3] + margin
+                if wp.length_sq(q - wp.vec3(se[0], se[1], se[2])) <= re * re:
+                    first = 0
+                    break
+            if first == 1:
+                depth = wp.max(margin - gripper_distance(fixed, fixed_origin, fixed_h, finger, finger_grid_origin,
+                                                         finger_h, offset, q), 0.0)
+                total += depth * depth
+    if total > 0.0:
+        wp.atomic_add(cost, g, total)
+
+
+class WarpGripper:
+    """A gripper's grids and spheres resident on one Warp device, plus a reusable hash grid."""
+
+    def __init__(self, sdf: GripperSDF, device: str):
+        self.device = device
+        arr = functools.partial(wp.array, device=device)
+        self.spheres = arr(np.concatenate([sdf.fixed_spheres, sdf.finger_spheres]).astype(np.float32),
+                           dtype=wp.vec4)
+        self.n_fixed, self.n_finger = len(sdf.fixed_spheres), len(sdf.finger_spheres)
+        self.max_radius = float(self.spheres.numpy()[:, 3].max())
+        self.grid_args = []
+        for grid in (sdf.fixed, sdf.finger):
+            self.grid_args += [arr(np.ascontiguousarray(grid.values, dtype=np.float16), dtype=wp.float16),
+                               wp.vec3(*np.asarray(grid.origin, np.float32)), float(grid.voxel_size)]
+        self.table = arr(np.asarray(sdf.finger_offsets, np.float32), dtype=wp.vec3)
+        self.max_width = float(sdf.max_width)
+        self.hash_grid = wp.HashGrid(_HASH_DIM, _HASH_DIM, _HASH_DIM, device=device)
+        wp.load_module(device=device)  # compile/load before any threaded launch
+
+    def build(self, points: wp.array, margin: float) -> None:
+        """Bucket the scene ``points (N,) vec3`` for queries up to the largest sphere + ``margin``."""
+        self.hash_grid.build(points, self.max_radius + margin)
+
+    def launch(self, kernel, poses: wp.array, widths: wp.array, points: wp.array, margin: float,
+               out: wp.array) -> wp.array:
+        """Launch ``kernel`` (``collide`` or ``penetration``) on device-resident arrays after ``build``:
+        poses ``(G,) mat44`` T_world_grasp, widths ``(G,) float``, points ``(N,) vec3``, ``out (G,)``
+        pre-zeroed. Returns ``out``; nothing is synchronised."""
+        wp.launch(kernel, dim=len(poses) * (self.n_fixed + 2 * self.n_finger), device=self.device, inputs=[
+            poses, widths, points, self.hash_grid.id, self.spheres, self.n_fixed, self.n_finger,
+            *self.grid_args, self.table, self.max_width, float(margin)], outputs=[out])
+        return out
+
+    def _run(self, kernel, poses, widths, points, margin, out_dtype) -> np.ndarray:
+        """NumPy in, NumPy out. On the CPU the grasps are split into one chunk per core (Warp runs a CPU
+        launch on one thread and releases the GIL meanwhile)."""
+        arr = functools.partial(wp.array, device=self.device)
+        points_wp = arr(np.ascontiguousarray(points, dtype=np.float32), dtype=wp.vec3)
+        poses = np.ascontiguousarray(poses, dtype=np.float32)
+        widths = np.ascontiguousarray(widths, dtype=np.float32)
+        self.build(points_wp, margin)
+
+        def run(chunk: slice) -> np.ndarray:
+            out = wp.zeros(len(poses[chunk]), dtype=out_dtype, device=self.device)
+            return self.launch(kernel, arr(poses[chunk], dtype=wp.mat44), arr(widths[chunk], dtype=float),
+                               points_wp, margin, out).numpy()
+
+        if self.device != "cpu" or len(poses) < 2 * _MIN_CPU_CHUNK:
+            return run(slice(None))
+        step = -(-len(poses) // min(len(poses) // _MIN_CPU_CHUNK, _cpu_threads()))
+        return np.concatenate(list(_cpu_pool().map(run, [slice(i, i + step) for i in range(0, len(poses), step)])))
+
+    def collision_mask(self, poses, widths, points, margin) -> np.ndarray:
+        """NumPy ``(G,)`` bool; arguments as ``check_collisions`` (validated there)."""
+        return self._run(collide, poses, widths, points, margin, wp.int32).astype(bool)
+
+    def penetration_cost(self, poses, widths, points, margin) -> np.ndarray:
+        """NumPy ``(G,)`` float64 cost, as ``_collision_jax.penetration_cost`` (forward only)."""
+        return self._run(penetration, poses, widths, points, margin, float).astype(np.float64)

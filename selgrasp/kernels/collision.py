@@ -1,0 +1,99 @@
+"""Public collision checks: validate once, then dispatch by table.
+
+    backend  | check_collisions                     | penetration_cost
+    ---------+--------------------------------------+------------------------------------------
+    "jax"    | _collision_jax.collision_mask (dense,  | _collision_jax.penetration_cost
+             | blocked over grasps, jit)            | (differentiable: poses, widths, points)
+    "warp"   | _collision_warp collide (hash-grid   | _collision_warp penetration (forward only)
+             | culled, early exit; CUDA or CPU)     |
+    "numpy"  | _collision_numpy (float64 oracle)    | _collision_numpy
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..backend import resolve_backend, warp_device
+from ..robot.gripper import GripperModel
+from ..transforms import as_float_array, check_rigid_poses
+from . import _collision_jax, _collision_numpy
+
+
+def _check_inputs(poses, points, gripper, widths, margin):
+    """Validate the public arguments; return float64 ``poses (G,4,4)``, ``widths (G,)``, ``points (N,3)``."""
+    if not isinstance(gripper, GripperModel):
+        raise TypeError(f"gripper: expected a GripperModel (selgrasp.load_gripper()), got {type(gripper).__name__}")
+    poses = check_rigid_poses(poses, "poses")
+    points = as_float_array(points, "points", (-1, 3), allow_empty=True)
+    if widths is None:
+        widths = np.full(len(poses), gripper.max_width)
+    widths = as_float_array(widths, "widths", (len(poses),), allow_empty=True)
+    if len(widths) and (widths.min() < 0 or widths.max() > gripper.max_width):
+        bad = widths[(widths < 0) | (widths > gripper.max_width)][0]
+        raise ValueError(f"widths: expected values in [0, max_width = {gripper.max_width}] m, got {bad}")
+    margin = float(margin)
+    if not 0.0 <= margin <= gripper.band:
+        raise ValueError(f"margin: expected 0 <= margin <= gripper.band = {gripper.band} m, got {margin}")
+    return poses, widths, points, margin
+
+
+@functools.lru_cache(maxsize=8)
+def _jax_sdf(gripper: GripperModel):
+    return jax.tree_util.tree_map(jnp.asarray, gripper.sdf())
+
+
+@functools.lru_cache(maxsize=8)
+def _warp_gripper(gripper: GripperModel, device: str):
+    from ._collision_warp import WarpGripper
+
+    return WarpGripper(gripper.sdf(), device)
+
+
+def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: float = 0.0,
+                     backend: str = "auto") -> np.ndarray:
+    """Which grasps collide with a point cloud.
+
+    poses:   ``(G, 4, 4)`` ``T_world_grasp`` (grasp frame: origin at the gripper base, +z approach,
+             +x closing), rigid, metres
+    points:  ``(N, 3)`` scene points in the world frame, metres (N = 0: nothing collides)
+    gripper: a ``GripperModel`` (``selgrasp.load_gripper()``)
+    widths:  ``(G,)`` openings in [0, gripper.max_width] m; default: fully open
+    margin:  clearance in [0, gripper.band] m; a point closer than this to the gripper counts as a hit
+    backend: ``"auto" | "jax" | "warp" | "numpy"`` (see ``selgrasp.backend``)
+
+    Returns ``(G,)`` bool, True = some point is inside the gripper (or within ``margin`` of it).
+    """
+    poses, widths, points, margin = _check_inputs(poses, points, gripper, widths, margin)
+    if len(poses) == 0 or len(points) == 0:
+        return np.zeros(len(poses), dtype=bool)
+    backend = resolve_backend(backend)
+    if backend == "numpy":
+        return _collision_numpy.collision_mask(gripper.sdf(), poses, widths, points, margin)
+    if backend == "warp":
+        return _warp_gripper(gripper, warp_device()).collision_mask(poses, widths, points, margin)
+    f32 = functools.partial(jnp.asarray, dtype=jnp.float32)
+    return np.asarray(_collision_jax.collision_mask(_jax_sdf(gripper), f32(poses), f32(widths), f32(points),
+                                                    margin))
+
+
+def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: float = 0.0):
+    """Smooth collision cost per grasp, differentiable with ``jax.grad`` (JAX arrays in and out).
+
+    ``(G,)`` sum over points of ``max(margin - signed distance, 0)^2`` in m^2: zero when every point is
+    at least ``margin`` outside the gripper, growing with depth. Arguments as ``check_collisions``; widths
+    default to fully open. Shapes are always checked; values (finiteness, rigidity, width range) are
+    checked when the arguments are concrete, not when traced inside ``jax.jit``.
+    """
+    if widths is None:
+        widths = jnp.full(jnp.shape(poses)[:1], gripper.max_width, jnp.float32)
+    if not any(isinstance(a, jax.core.Tracer) for a in (poses, points, widths, margin)):
+        _check_inputs(np.asarray(poses), np.asarray(points), gripper, np.asarray(widths), margin)
+    elif jnp.ndim(poses) != 3 or jnp.shape(poses)[1:] != (4, 4) or jnp.shape(points)[-1:] != (3,):
+        raise ValueError(f"poses, points: expected (G, 4, 4) and (N, 3), got {jnp.shape(poses)}, {jnp.shape(points)}")
+    return _collision_jax.penetration_cost(_jax_sdf(gripper), jnp.asarray(poses, jnp.float32),
+                                           jnp.asarray(widths, jnp.float32), jnp.asarray(points, jnp.float32),
+                                           margin)

@@ -1,0 +1,162 @@
+"""Offline: collision meshes -> signed-distance grids (+ covering spheres), cached on disk.
+
+Distances are exact (Open3D's ``RaycastingScene.compute_distance``, closest point on the triangles). The
+inside test is a multi-ray parity vote per connected shell (five fixed directions, majority of odd
+crossing counts), robust to the open seams and stray faces of real meshes. A union of shells is
+``min`` over shells outside (exact) and ``-distance to the nearest surface`` inside (never deeper than
+the truth). Grids are stored in float16 under the user cache directory, keyed by a hash of the geometry
+and the settings, so they are rebuilt whenever either changes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from ..types import GripperSDF, SDFGrid
+
+log = logging.getLogger("selgrasp")
+
+FORMAT_VERSION = 1
+SPHERE_CUBE = 0.05  # side of the cubes whose spheres cover the geometry, metres (see covering_spheres)
+_RAY_DIRECTIONS = np.array([[0.5377, 0.1834, 0.8229], [-0.3588, 0.8630, -0.3556], [0.7254, -0.5861, 0.3608],
+                            [-0.6307, -0.7124, 0.3083], [0.1247, 0.2931, -0.9479]])
+_RAY_DIRECTIONS /= np.linalg.norm(_RAY_DIRECTIONS, axis=1, keepdims=True)
+
+
+def cache_dir() -> Path:
+    """``$SELGRASP_CACHE_DIR``, else ``$XDG_CACHE_HOME/selgrasp``, else ``~/.cache/selgrasp``."""
+    if os.environ.get("SELGRASP_CACHE_DIR"):
+        return Path(os.environ["SELGRASP_CACHE_DIR"])
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "selgrasp"
+
+
+def mesh_signed_distance(meshes: list[trimesh.Trimesh], points: np.ndarray) -> np.ndarray:
+    """Signed distance (metres, negative inside) of ``points (N, 3)`` to the union of ``meshes``."""
+    import open3d as o3d
+
+    pts = o3d.core.Tensor(np.ascontiguousarray(points, dtype=np.float32))
+    dist = np.full(len(points), np.inf)
+    inside = np.zeros(len(points), dtype=bool)
+    for mesh in meshes:
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32)),
+                            o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.uint32)))
+        dist = np.minimum(dist, scene.compute_distance(pts).numpy())
+        lo, hi = mesh.bounds
+        near = np.flatnonzero(np.all((points >= lo - 1e-6) & (points <= hi + 1e-6), axis=1))
+        if len(near) == 0:
+            continue
+        origins = points[near].astype(np.float32)
+        votes = np.zeros(len(near), dtype=np.int32)
+        for d in _RAY_DIRECTIONS:
+            rays = np.concatenate([origins, np.broadcast_to(d.astype(np.float32), origins.shape)], axis=1)
+            votes += scene.count_intersections(o3d.core.Tensor(rays)).numpy() % 2
+        inside[near] |= 2 * votes > len(_RAY_DIRECTIONS)
+    return np.where(inside, -dist, dist)
+
+
+def build_grid(meshes: list[trimesh.Trimesh], voxel_size: float, band: float) -> tuple[SDFGrid, np.ndarray]:
+    """Sample the union's signed distance on a grid spanning the meshes plus ``band`` of free space.
+
+    Returns the grid (float16 values) and the float32 values (for the covering spheres)."""
+    lo = np.min([m.bounds[0] for m in meshes], axis=0) - band - voxel_size
+    hi = np.max([m.bounds[1] for m in meshes], axis=0) + band + voxel_size
+    shape = tuple(int(n) for n in np.ceil((hi - lo) / voxel_size) + 1)
+    axes = [lo[i] + voxel_size * np.arange(shape[i]) for i in range(3)]
+    nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    values = mesh_signed_distance(meshes, nodes).reshape(shape).astype(np.float32)
+    grid = SDFGrid(values.astype(np.float16), lo.astype(np.float32), np.float32(voxel_size))
+    return grid, values
+
+
+def covering_spheres(grid: SDFGrid, values: np.ndarray, cube: float = SPHERE_CUBE) -> np.ndarray:
+    """Spheres ``(S, 4)`` (centre xyz, radius; metres) covering every point where the trilinear grid lookup
+    can be below ``margin``, once ``margin`` is added to each radius.
+
+    Nodes within one voxel of the geometry are grouped by cubes of side ``cube``; each group's sphere
+    encloses its nodes. Larger cubes mean fewer hash-grid queries but more points per query; 0.05 m was
+    fastest on the benchmark scene (0.025-0.1 m measured, benchmarks/RESULTS.md). The radius also
+    carries one cell diagonal: a lookup below ``margin`` has a cell
+    corner below ``margin``, which lies within ``margin`` of the geometry (the values are distances).
+    """
+    h = float(grid.voxel_size)
+    idx = np.argwhere(values < h)
+    if len(idx) == 0:
+        return np.zeros((0, 4), dtype=np.float32)
+    pos = grid.origin.astype(np.float64) + idx * h
+    _, group = np.unique(np.floor(pos / cube).astype(np.int64), axis=0, return_inverse=True)
+    group = group.ravel()
+    n = group.max() + 1
+    lo = np.full((n, 3), np.inf)
+    hi = np.full((n, 3), -np.inf)
+    np.minimum.at(lo, group, pos)
+    np.maximum.at(hi, group, pos)
+    centre = (lo + hi) / 2
+    radius = np.zeros(n)
+    np.maximum.at(radius, group, np.linalg.norm(pos - centre[group], axis=1))
+    radius += 2 * h * np.sqrt(3) + 1e-4  # geometry within h of a node, + one cell diagonal, + float16 slack
+    order = np.argsort(-centre[:, 2], kind="stable")  # nearest the grasp centre (largest z) first: hits come early
+    return np.concatenate([centre, radius[:, None]], axis=1)[order].astype(np.float32)
+
+
+def _cache_key(gripper) -> str:
+    h = hashlib.sha256()
+    h.update(f"v{FORMAT_VERSION} {gripper.voxel_size!r} {gripper.band!r} {SPHERE_CUBE!r}".encode())
+    for group in (gripper.fixed_parts, gripper.finger_parts):
+        h.update(b"|group|")
+        for m in group:
+            h.update(np.asarray(m.vertices, dtype=np.float64).tobytes())
+            h.update(np.asarray(m.faces, dtype=np.int64).tobytes())
+    h.update(gripper.finger_table().tobytes())
+    h.update(repr(float(gripper.max_width)).encode())
+    return h.hexdigest()[:20]
+
+
+def _far_grid() -> SDFGrid:
+    """A grid that is 1 m from everything: the finger of a gripper that has none."""
+    return SDFGrid(np.ones((2, 2, 2), np.float16), np.zeros(3, np.float32), np.float32(1.0))
+
+
+def build_gripper_sdf(gripper) -> GripperSDF:
+    """Build (or load from the cache) a gripper's grids and covering spheres."""
+    path = cache_dir() / f"{gripper.name}-{_cache_key(gripper)}.npz"
+    if path.exists():
+        with np.load(path) as z:
+            return _unpack(z)
+    log.info("building SDF grids for %s (voxel %.4f m)", gripper.name, gripper.voxel_size)
+    fixed, fixed_values = build_grid(list(gripper.fixed_parts), gripper.voxel_size, gripper.band)
+    fixed_spheres = covering_spheres(fixed, fixed_values)
+    if gripper.finger_parts:
+        finger, finger_values = build_grid(list(gripper.finger_parts), gripper.voxel_size, gripper.band)
+        finger_spheres = covering_spheres(finger, finger_values)
+    else:
+        finger, finger_spheres = _far_grid(), np.zeros((0, 4), np.float32)
+    sdf = GripperSDF(fixed, finger, gripper.finger_table().astype(np.float32), np.float32(gripper.max_width),
+                     np.float32(gripper.band), fixed_spheres, finger_spheres)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
+    np.savez(tmp, **_pack(sdf))
+    os.replace(tmp, path)  # atomic, so concurrent test workers never read a half-written file
+    return sdf
+
+
+def _pack(sdf: GripperSDF) -> dict:
+    out = {}
+    for name in ("fixed", "finger"):
+        grid = getattr(sdf, name)
+        out |= {f"{name}_values": grid.values, f"{name}_origin": grid.origin, f"{name}_voxel": grid.voxel_size}
+    for name in ("finger_offsets", "max_width", "band", "fixed_spheres", "finger_spheres"):
+        out[name] = getattr(sdf, name)
+    return out
+
+
+def _unpack(z) -> GripperSDF:
+    grids = {n: SDFGrid(z[f"{n}_values"], z[f"{n}_origin"], z[f"{n}_voxel"][()]) for n in ("fixed", "finger")}
+    return GripperSDF(grids["fixed"], grids["finger"], z["finger_offsets"], z["max_width"][()], z["band"][()],
+                      z["fixed_spheres"], z["finger_spheres"])

@@ -1,0 +1,39 @@
+"""The console script, run as a user would."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+from conftest import poses_placing_point_at
+
+from selgrasp.cli import main
+
+
+def test_check_writes_verdicts(tmp_path, capsys):
+    q = np.array([[0.0, 0.0, 0.045], [0.0, 0.0, 0.16]])  # in the body; between the fingers
+    np.save(tmp_path / "poses.npy", poses_placing_point_at(q))
+    np.save(tmp_path / "points.npy", np.zeros((1, 3)))
+    out = tmp_path / "hit.npy"
+    assert main(["check", "--poses", str(tmp_path / "poses.npy"), "--points", str(tmp_path / "points.npy"),
+                 "--backend", "numpy", "--out", str(out)]) == 0
+    np.testing.assert_array_equal(np.load(out), [True, False])
+    assert "2 grasps, 1 collide, 1 free" in capsys.readouterr().out
+
+
+def test_bad_file_is_a_clear_error(tmp_path):
+    np.save(tmp_path / "poses.npy", np.zeros((2, 3, 3)))
+    np.save(tmp_path / "points.npy", np.zeros((1, 3)))
+    run = subprocess.run([sys.executable, "-m", "selgrasp.cli", "check", "--poses", str(tmp_path / "poses.npy"),
+                          "--points", str(tmp_path / "points.npy"), "--backend", "numpy"],
+                         capture_output=True, text=True)
+    assert run.returncode != 0 and "poses: expected shape (any, 4, 4), got (2, 3, 3)" in run.stderr
+    run = subprocess.run([sys.executable, "-m", "selgrasp.cli", "check", "--poses", "missing.npy",
+                          "--points", "x.npy"], capture_output=True, text=True)
+    assert "--poses file not found: missing.npy" in run.stderr
+
+
+def test_info_lists_backends(capsys):
+    assert main(["info"]) == 0
+    assert "numpy" in capsys.readouterr().out

@@ -1,0 +1,72 @@
+"""Every backend against the float64 NumPy oracle, over a fixed set of small odd shapes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import BACKENDS, random_poses
+
+import selgrasp
+from selgrasp.kernels._collision_numpy import point_distances
+
+
+def _case(g: int, n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    gripper = selgrasp.load_gripper()
+    poses = random_poses(rng, g)
+    points = rng.uniform(-0.25, 0.25, (n, 3))
+    widths = rng.uniform(0.0, gripper.max_width, g)
+    return gripper, poses, points, widths
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("g", [1, 7, 64])
+@pytest.mark.parametrize("n", [1, 100, 1000])
+@pytest.mark.parametrize("margin", [0.0, 0.005])
+def test_collision_mask_matches_oracle(backend, g, n, margin):
+    gripper, poses, points, widths = _case(g, n, seed=g * 1000 + n)
+    got = selgrasp.check_collisions(poses, points, gripper, widths, margin=margin, backend=backend)
+    d = point_distances(gripper.sdf(), poses, widths, points)
+    want = (d < margin).any(axis=1)
+    assert got.shape == (g,) and got.dtype == bool
+    # float32 backends may only differ where the closest point sits within 0.1 mm of the margin
+    undecided = (np.abs(d - margin) < 1e-4).any(axis=1)
+    np.testing.assert_array_equal(got[~undecided], want[~undecided])
+
+
+def test_cases_are_mixed():
+    """The parity cases above exercise both verdicts (guards against a test that cannot fail)."""
+    gripper, poses, points, widths = _case(64, 100, seed=64 * 1000 + 100)
+    verdict = selgrasp.check_collisions(poses, points, gripper, widths, backend="numpy")
+    assert 0.1 < verdict.mean() < 0.9
+
+
+@pytest.mark.parametrize("backend", [b for b in BACKENDS if b != "numpy"])
+@pytest.mark.parametrize("g, n", [(7, 100), (64, 1000)])
+def test_penetration_cost_matches_oracle(backend, g, n):
+    gripper, poses, points, widths = _case(g, n, seed=7 + g + n)
+    margin = 0.01
+    from selgrasp.kernels import _collision_numpy
+    want = _collision_numpy.penetration_cost(gripper.sdf(), poses, widths, points, margin)
+    if backend == "jax":
+        got = np.asarray(selgrasp.penetration_cost(poses, points, gripper, widths, margin))
+    else:
+        from selgrasp.kernels.collision import _warp_gripper
+        got = _warp_gripper(gripper, "cpu").penetration_cost(poses, widths, points, margin)
+    assert np.all(np.isfinite(got))
+    assert want.max() > 0
+    np.testing.assert_allclose(got, want, rtol=2e-3, atol=1e-7)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_other_grippers(backend):
+    rng = np.random.default_rng(3)
+    for name in ("robotiq_2f85", "franka_panda"):
+        gripper = selgrasp.load_gripper(name)
+        poses = random_poses(rng, 50, spread=0.1)
+        points = rng.uniform(-0.2, 0.2, (300, 3))
+        widths = rng.uniform(0, gripper.max_width, 50)
+        got = selgrasp.check_collisions(poses, points, gripper, widths, backend=backend)
+        d = point_distances(gripper.sdf(), poses, widths, points)
+        sure = ~(np.abs(d) < 1e-4).any(axis=1)
+        np.testing.assert_array_equal(got[sure], (d < 0).any(axis=1)[sure])

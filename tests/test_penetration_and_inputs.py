@@ -1,0 +1,169 @@
+"""Gradients, NaN safety, JAX embedding, and the documented answers to bad or degenerate input."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import BACKENDS, poses_placing_point_at, random_poses
+
+import selgrasp
+from selgrasp.kernels import _collision_jax
+
+
+@pytest.fixture(scope="module")
+def case():
+    rng = np.random.default_rng(21)
+    gripper = selgrasp.load_gripper()
+    points = rng.uniform(-0.12, 0.12, (400, 3))
+    poses = random_poses(rng, 6, spread=0.05)
+    widths = rng.uniform(0.03, 0.12, 6)
+    return gripper, poses, points, widths
+
+
+def _directional_fd(f, x, direction, eps):
+    return (f(x + eps * direction) - f(x - eps * direction)) / (2 * eps)
+
+
+def test_gradients_match_central_differences(case):
+    gripper, poses, points, widths = case
+    margin = 0.01
+    rng = np.random.default_rng(0)
+    P, X, W = (jnp.asarray(a, jnp.float32) for a in (poses, points, widths))
+
+    def total(P, X, W):
+        return selgrasp.penetration_cost(P, X, gripper, W, margin).sum()
+
+    assert float(total(P, X, W)) > 0
+    gP, gX, gW = jax.grad(total, argnums=(0, 1, 2))(P, X, W)
+    # translations of the poses, the points and the widths, each along a random direction
+    dT = np.zeros(poses.shape, np.float32)
+    dT[:, :3, 3] = rng.normal(size=(len(poses), 3))
+    dX = rng.normal(size=points.shape).astype(np.float32)
+    dW = rng.normal(size=widths.shape).astype(np.float32)
+    checks = [
+        (lambda t: total(P + t * dT, X, W), np.sum(np.asarray(gP) * dT)),
+        (lambda t: total(P, X + t * dX, W), np.sum(np.asarray(gX) * dX)),
+        (lambda t: total(P, X, W + t * dW), np.sum(np.asarray(gW) * dW)),
+    ]
+    for f, analytic in checks:
+        fd = _directional_fd(lambda t, f=f: float(f(t)), 0.0, 1.0, 1e-5)  # well inside one 1.5 mm cell
+        assert analytic == pytest.approx(fd, rel=0.05, abs=1e-6)
+
+
+def test_no_nan_on_surface_far_away_and_at_width_zero():
+    gripper = selgrasp.load_gripper()
+    pad_face = gripper.finger_transforms(0.0)[0][:3, 3]
+    q = np.array([pad_face, [0.0, 0.0, 0.090], [1e3, -1e3, 1e3], [0.0, 0.0, 0.0425]])  # faces, far, body top
+    poses = poses_placing_point_at(q)
+    W = jnp.zeros(len(q), jnp.float32)
+
+    def total(P, X, W):
+        return selgrasp.penetration_cost(P, X, gripper, W, 0.005).sum()
+
+    value, grads = jax.value_and_grad(total, argnums=(0, 1, 2))(jnp.asarray(poses, jnp.float32),
+                                                                jnp.zeros((1, 3), jnp.float32), W)
+    assert np.isfinite(float(value)) and all(np.all(np.isfinite(np.asarray(g))) for g in grads)
+    for backend in BACKENDS:
+        hit = selgrasp.check_collisions(poses, np.zeros((1, 3)), gripper, np.zeros(len(q)), backend=backend)
+        assert not hit[2]  # 1 km away
+
+
+def test_inside_jit_with_valid_masks(case):
+    gripper, poses, points, widths = case
+    sdf = jax.tree_util.tree_map(jnp.asarray, gripper.sdf())
+    want = selgrasp.check_collisions(poses, points[:300], gripper, widths, backend="numpy")
+
+    @jax.jit
+    def padded(P, X, W, gv, pv):
+        return _collision_jax.collision_mask(sdf, P, W, X, 0.0, gv, pv)
+
+    P = jnp.concatenate([jnp.asarray(poses, jnp.float32), jnp.tile(jnp.eye(4), (2, 1, 1))])
+    W = jnp.concatenate([jnp.asarray(widths, jnp.float32), jnp.zeros(2)])
+    gv = jnp.arange(8) < 6
+    pv = jnp.arange(400) < 300
+    got = np.asarray(padded(P, jnp.asarray(points, jnp.float32), W, gv, pv))
+    np.testing.assert_array_equal(got[:6], want)
+    assert not got[6:].any()
+    # vmap over scenes, as a user embedding the kernel would
+    batched = jax.vmap(lambda X: _collision_jax.collision_mask(sdf, P[:6], W[:6], X))(
+        jnp.stack([jnp.asarray(points, jnp.float32), jnp.asarray(points, jnp.float32) + 5.0]))
+    np.testing.assert_array_equal(np.asarray(batched[1]), np.zeros(6, bool))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_empty_cloud_and_zero_grasps(backend):
+    gripper = selgrasp.load_gripper()
+    poses = np.tile(np.eye(4), (3, 1, 1))
+    assert selgrasp.check_collisions(poses, np.zeros((0, 3)), gripper, backend=backend).tolist() == [False] * 3
+    out = selgrasp.check_collisions(np.zeros((0, 4, 4)), np.zeros((5, 3)), gripper, backend=backend)
+    assert out.shape == (0,) and out.dtype == bool
+
+
+def _bad_rotation():
+    T = np.tile(np.eye(4), (2, 1, 1))
+    T[1, :3, :3] *= 1.01
+    return T
+
+
+def _reflection():
+    T = np.tile(np.eye(4), (2, 1, 1))
+    T[0, 0, 0] = -1
+    return T
+
+
+def _with(value, index, array):
+    array = array.copy()
+    array[index] = value
+    return array
+
+
+EYE2 = np.tile(np.eye(4), (2, 1, 1))
+PTS = np.zeros((4, 3))
+
+
+@pytest.mark.parametrize("kwargs, error, words", [
+    (dict(poses=np.eye(4)), ValueError, "poses: expected shape (any, 4, 4)"),
+    (dict(poses=EYE2.astype(complex)), TypeError, "poses: expected a real float array"),
+    (dict(poses=_with(np.nan, (1, 0, 3), EYE2)), ValueError, "poses: must be finite"),
+    (dict(poses=_bad_rotation()), ValueError, "poses: expected rigid transforms"),
+    (dict(poses=_reflection()), ValueError, "det = -1"),
+    (dict(poses=_with(1.0, (0, 3, 0), EYE2)), ValueError, "last row"),
+    (dict(points=np.zeros((4, 2))), ValueError, "points: expected shape (any, 3)"),
+    (dict(points=_with(np.inf, (2, 1), PTS)), ValueError, "points: must be finite"),
+    (dict(points=np.array([["a", "b", "c"]])), TypeError, "points: expected a real float array"),
+    (dict(widths=[0.1]), ValueError, "widths: expected shape (2)"),
+    (dict(widths=[0.1, 0.2]), ValueError, "widths: expected values in [0, max_width = 0.14]"),
+    (dict(widths=[-0.01, 0.1]), ValueError, "widths: expected values in"),
+    (dict(margin=0.5), ValueError, "margin: expected 0 <= margin <= gripper.band"),
+    (dict(backend="cuda"), ValueError, "backend: expected one of"),
+    (dict(gripper="robotiq_2f140"), TypeError, "gripper: expected a GripperModel"),
+])
+def test_bad_input_is_named(kwargs, error, words):
+    args = dict(poses=EYE2, points=PTS, gripper=selgrasp.load_gripper(), widths=None, margin=0.0, backend="numpy")
+    args.update(kwargs)
+    with pytest.raises(error) as info:
+        selgrasp.check_collisions(**args)
+    assert words in str(info.value)
+
+
+def test_bad_input_to_penetration_cost_and_loaders():
+    gripper = selgrasp.load_gripper()
+    with pytest.raises(ValueError, match="poses: must be finite"):
+        selgrasp.penetration_cost(_with(np.nan, (0, 0, 0), EYE2), PTS, gripper)
+    with pytest.raises(ValueError, match="name: expected one of"):
+        selgrasp.load_gripper("robotiq_3f")
+    with pytest.raises(ValueError, match="width: expected 0 <= width"):
+        gripper.collision_parts(0.2)
+
+
+def test_backend_environment_variable(monkeypatch):
+    from selgrasp.backend import resolve_backend
+
+    monkeypatch.setenv("SELGRASP_BACKEND", "numpy")
+    assert resolve_backend("auto") == "numpy"
+    assert resolve_backend("jax") == "jax"
+    monkeypatch.setenv("SELGRASP_BACKEND", "tpu")
+    with pytest.raises(ValueError, match="backend: expected one of"):
+        resolve_backend()
