@@ -50,24 +50,25 @@ def scene_points(n: int, seed: int = 0, object_share: float = 0.2) -> np.ndarray
     return pts[rng.permutation(len(pts))]
 
 
-WIDTHS = np.array([0.04, 0.07, 0.10, 0.14])
+WIDTHS = np.array([0.07, 0.10, 0.14])  # wider than the 0.06 m cylinder, as a grasp generator would propose
 
 
 def aimed_grasps(g: int, tcp_depth: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """``(g, 4, 4)`` poses ``T_world_grasp`` whose grasp centre lies near the object, approaching from the
-    front or from above (as a wrist camera looking into the printer would propose), and ``(g,)`` widths."""
+    """``(g, 4, 4)`` poses ``T_world_grasp`` whose grasp centre lies within 2 cm of the cylinder's axis,
+    approaching from the front or from above (as a wrist camera looking into the printer would propose),
+    and ``(g,)`` widths."""
     rng = np.random.default_rng(seed)
-    obj = trimesh.util.concatenate(object_meshes())
-    centres, _ = trimesh.sample.sample_surface(obj, g, seed=int(rng.integers(1 << 31)))
-    centres = centres + rng.normal(0, 0.01, centres.shape)
-    # approach directions: a cone of 60 deg around +y (from the open front) or -z (from above)
-    base = np.where(rng.random(g)[:, None] < 0.5, [0.0, 1.0, 0.0], [0.0, 0.0, -1.0])
-    approach = base + rng.normal(0, 0.5, (g, 3))
+    centres = np.array([0.0, -0.05, 0.0]) + rng.uniform([-0.02, -0.02, 0.06], [0.02, 0.02, 0.10], (g, 3))
+    # approach directions: a cone of about 30 deg around +y (from the open front) or -z (from above)
+    front = rng.random(g) < 0.5
+    base = np.where(front[:, None], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0])
+    approach = base + rng.normal(0, 0.3, (g, 3))
     approach /= np.linalg.norm(approach, axis=1, keepdims=True)
     helper = np.where(np.abs(approach[:, 2:3]) < 0.9, [0.0, 0.0, 1.0], [1.0, 0.0, 0.0])
     x = np.cross(helper, approach)
     x /= np.linalg.norm(x, axis=1, keepdims=True)
-    spin = Rotation.from_rotvec(approach * rng.uniform(0, np.pi, (g, 1))).as_matrix()
+    angle = np.where(front, rng.normal(0, 0.35, g), rng.uniform(0, np.pi, g))  # front: fingers kept level
+    spin = Rotation.from_rotvec(approach * angle[:, None]).as_matrix()
     x = np.einsum("gij,gj->gi", spin, x)
     y = np.cross(approach, x)
     poses = np.tile(np.eye(4), (g, 1, 1))

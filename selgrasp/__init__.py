@@ -4,7 +4,7 @@ Grasp frame everywhere: origin at the gripper base (mount face), +z approach, +x
 """
 
 from .backend import available_backends
-from .kernels.collision import check_collisions, penetration_cost
+from .kernels.collision import check_collisions, jax_warp_collision_mask, penetration_cost
 from .robot.gripper import GripperModel
 from .robot.grippers import load_gripper
 from .types import GripperSDF, SDFGrid
@@ -15,6 +15,7 @@ __all__ = [
     "SDFGrid",
     "available_backends",
     "check_collisions",
+    "jax_warp_collision_mask",
     "load_gripper",
     "penetration_cost",
 ]

@@ -167,3 +167,16 @@ def test_backend_environment_variable(monkeypatch):
     monkeypatch.setenv("SELGRASP_BACKEND", "tpu")
     with pytest.raises(ValueError, match="backend: expected one of"):
         resolve_backend()
+
+
+@pytest.mark.skipif("warp" not in BACKENDS, reason="needs warp-lang (pip install 'selgrasp[warp]')")
+def test_warp_kernel_inside_jax_jit(case):
+    gripper, poses, points, widths = case
+    points = points * 4.0  # a sparser cloud, so that some grasps are free
+    want = selgrasp.check_collisions(poses, points[:300], gripper, widths, backend="numpy")
+    assert 0 < want.sum() < len(want)
+    f = selgrasp.jax_warp_collision_mask(gripper)
+    valid = jnp.arange(len(points)) < 300
+    got = jax.jit(f)(jnp.asarray(poses, jnp.float32), jnp.asarray(widths, jnp.float32),
+                     jnp.asarray(points, jnp.float32), valid)
+    np.testing.assert_array_equal(np.asarray(got), want)

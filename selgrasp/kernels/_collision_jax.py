@@ -13,13 +13,16 @@ import jax.numpy as jnp
 from ..types import GripperSDF
 from .sdf_grid import gripper_distance
 
-_BLOCK_ELEMENTS = 1 << 20  # grasp x point pairs per block
+# grasp x point pairs per block: about 100 MB of temporaries on a CPU, 6 GB on a GPU (which needs them to fill)
+_BLOCK_ELEMENTS = {"cpu": 1 << 20}
+_BLOCK_ELEMENTS_ACCELERATOR = 1 << 26
 
 
 def _per_grasp_blocks(per_block, poses, widths, n_points: int):
     """``per_block(poses (B,4,4), widths (B,)) -> (B,)`` over all G grasps in blocks; returns ``(G,)``."""
     G = poses.shape[0]
-    block = max(1, min(G, _BLOCK_ELEMENTS // max(n_points, 1)))
+    pairs = _BLOCK_ELEMENTS.get(jax.default_backend(), _BLOCK_ELEMENTS_ACCELERATOR)
+    block = max(1, min(G, pairs // max(n_points, 1)))
     pad = (-G) % block
     poses = jnp.concatenate([poses, jnp.broadcast_to(jnp.eye(4, dtype=poses.dtype), (pad, 4, 4))])
     widths = jnp.concatenate([widths, jnp.zeros(pad, widths.dtype)])

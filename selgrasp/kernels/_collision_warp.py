@@ -21,7 +21,7 @@ import warp as wp
 
 from ..types import GripperSDF
 
-_HASH_DIM = 128
+_HASH_DIM = 64  # hash-grid table per axis: 32-128 ran alike on the CPU, 64 keeps it at 2 MB
 _MIN_CPU_CHUNK = 256  # grasps per CPU thread, at least
 
 
@@ -211,6 +211,43 @@ def penetration(
         wp.atomic_add(cost, g, total)
 
 
+POINT_BLOCKS = 64  # collide_dense: points are split into this many blocks, one thread each per grasp
+
+
+@wp.kernel
+def collide_dense(
+    # inputs
+    poses: wp.array(dtype=wp.mat44),            # (G,) T_world_grasp
+    widths: wp.array(dtype=float),              # (G,) metres
+    points: wp.array(dtype=wp.vec3),            # (N,) world, metres
+    point_valid: wp.array(dtype=wp.int32),      # (N,) 1 = use the point
+    fixed: wp.array3d(dtype=wp.float16),
+    finger: wp.array3d(dtype=wp.float16),
+    grid_origins: wp.array(dtype=wp.vec3),      # (2,) fixed, finger (vectors travel as arrays through JAX)
+    grid_voxels: wp.array(dtype=float),         # (2,) fixed, finger
+    table: wp.array(dtype=wp.vec3),
+    max_width: float,
+    margin: float,
+    # in-out (zeros on entry)
+    hit: wp.array(dtype=wp.int32),              # (G,) 1 = collides
+):
+    """Thread layout (g, b): grasp g scans point block b (every POINT_BLOCKS-th point from b) and stops at
+    its first hit or once another block of the same grasp has found one. No hash grid, so it runs inside
+    ``jax.jit`` through ``wp.jax_kernel``, where every argument must be an array or a static scalar."""
+    g, b = wp.tid()
+    T = poses[g]
+    offset = finger_origin(table, max_width, widths[g])
+    for n in range(b, points.shape[0], POINT_BLOCKS):
+        if hit[g] != 0:
+            return
+        if point_valid[n] != 0:
+            d = gripper_distance(fixed, grid_origins[0], grid_voxels[0], finger, grid_origins[1], grid_voxels[1],
+                                 offset, to_grasp(T, points[n]))
+            if d < margin:
+                hit[g] = 1
+                return
+
+
 class WarpGripper:
     """A gripper's grids and spheres resident on one Warp device, plus a reusable hash grid."""
 
@@ -220,7 +257,7 @@ class WarpGripper:
         self.spheres = arr(np.concatenate([sdf.fixed_spheres, sdf.finger_spheres]).astype(np.float32),
                            dtype=wp.vec4)
         self.n_fixed, self.n_finger = len(sdf.fixed_spheres), len(sdf.finger_spheres)
-        self.max_radius = float(self.spheres.numpy()[:, 3].max())
+        self.cell_size = float(self.spheres.numpy()[:, 3].max())  # hash-grid cell: the largest sphere
         self.grid_args = []
         for grid in (sdf.fixed, sdf.finger):
             self.grid_args += [arr(np.ascontiguousarray(grid.values, dtype=np.float16), dtype=wp.float16),
@@ -232,7 +269,7 @@ class WarpGripper:
 
     def build(self, points: wp.array, margin: float) -> None:
         """Bucket the scene ``points (N,) vec3`` for queries up to the largest sphere + ``margin``."""
-        self.hash_grid.build(points, self.max_radius + margin)
+        self.hash_grid.build(points, self.cell_size + margin)
 
     def launch(self, kernel, poses: wp.array, widths: wp.array, points: wp.array, margin: float,
                out: wp.array) -> wp.array:
@@ -270,3 +307,29 @@ class WarpGripper:
     def penetration_cost(self, poses, widths, points, margin) -> np.ndarray:
         """NumPy ``(G,)`` float64 cost, as ``_collision_jax.penetration_cost`` (forward only)."""
         return self._run(penetration, poses, widths, points, margin, float).astype(np.float64)
+
+
+@functools.cache
+def _jax_collide_dense():
+    return wp.jax_kernel(collide_dense, num_outputs=1, in_out_argnames=["hit"])
+
+
+def jax_collision_mask(sdf: GripperSDF, margin: float = 0.0):
+    """A function ``(poses (G,4,4), widths (G,), points (N,3), point_valid (N,) bool) -> (G,) bool`` of
+    JAX float32 arrays that runs ``collide_dense`` through Warp's JAX interop, so it can sit inside
+    ``jax.jit``. ``sdf`` and ``margin`` are baked in (Warp takes scalars as static values)."""
+    import jax.numpy as jnp
+
+    grids = [jnp.asarray(g.values, jnp.float16) for g in (sdf.fixed, sdf.finger)]
+    origins = jnp.asarray(np.stack([sdf.fixed.origin, sdf.finger.origin]), jnp.float32)
+    voxels = jnp.asarray([sdf.fixed.voxel_size, sdf.finger.voxel_size], jnp.float32)
+    table = jnp.asarray(sdf.finger_offsets, jnp.float32)
+    max_width, kernel = float(sdf.max_width), _jax_collide_dense()
+
+    def mask(poses, widths, points, point_valid):
+        G = poses.shape[0]
+        (hit,) = kernel(poses, widths, points, point_valid.astype(jnp.int32), *grids, origins, voxels, table,
+                        max_width, float(margin), jnp.zeros(G, jnp.int32), launch_dims=(G, POINT_BLOCKS))
+        return hit != 0
+
+    return mask

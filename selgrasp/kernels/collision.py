@@ -7,6 +7,9 @@
     "warp"   | _collision_warp collide (hash-grid   | _collision_warp penetration (forward only)
              | culled, early exit; CUDA or CPU)     |
     "numpy"  | _collision_numpy (float64 oracle)    | _collision_numpy
+
+``jax_warp_collision_mask`` gives the Warp kernel as a function of JAX arrays for use inside ``jax.jit``
+(dense scan with early exit: the hash grid cannot be built inside a JAX program).
 """
 
 from __future__ import annotations
@@ -97,3 +100,18 @@ def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: 
     return _collision_jax.penetration_cost(_jax_sdf(gripper), jnp.asarray(poses, jnp.float32),
                                            jnp.asarray(widths, jnp.float32), jnp.asarray(points, jnp.float32),
                                            margin)
+
+
+def jax_warp_collision_mask(gripper: GripperModel, margin: float = 0.0):
+    """The Warp collision check as a JAX function, for use inside ``jax.jit`` (CPU or CUDA).
+
+    Returns ``f(poses (G,4,4), widths (G,), points (N,3), point_valid (N,) bool) -> (G,) bool`` on float32
+    JAX arrays, frames and units as ``check_collisions``. The gripper and ``margin`` are fixed when it is
+    made. It scans every valid point per grasp (with early exit) rather than culling, so for large clouds
+    outside JAX prefer ``check_collisions(..., backend="warp")``.
+    """
+    _check_inputs(np.zeros((0, 4, 4)), np.zeros((0, 3)), gripper, None, margin)
+    warp_device()  # initialise Warp quietly
+    from ._collision_warp import jax_collision_mask
+
+    return jax_collision_mask(gripper.sdf(), margin)

@@ -23,7 +23,8 @@ from ..types import GripperSDF, SDFGrid
 log = logging.getLogger("selgrasp")
 
 FORMAT_VERSION = 1
-SPHERE_CUBE = 0.05  # side of the cubes whose spheres cover the geometry, metres (see covering_spheres)
+# sides of the cubes whose spheres cover the fixed parts and a finger, metres (see covering_spheres)
+SPHERE_CUBE_FIXED, SPHERE_CUBE_FINGER = 0.05, 0.025
 _RAY_DIRECTIONS = np.array([[0.5377, 0.1834, 0.8229], [-0.3588, 0.8630, -0.3556], [0.7254, -0.5861, 0.3608],
                             [-0.6307, -0.7124, 0.3083], [0.1247, 0.2931, -0.9479]])
 _RAY_DIRECTIONS /= np.linalg.norm(_RAY_DIRECTIONS, axis=1, keepdims=True)
@@ -75,13 +76,14 @@ def build_grid(meshes: list[trimesh.Trimesh], voxel_size: float, band: float) ->
     return grid, values
 
 
-def covering_spheres(grid: SDFGrid, values: np.ndarray, cube: float = SPHERE_CUBE) -> np.ndarray:
+def covering_spheres(grid: SDFGrid, values: np.ndarray, cube: float) -> np.ndarray:
     """Spheres ``(S, 4)`` (centre xyz, radius; metres) covering every point where the trilinear grid lookup
     can be below ``margin``, once ``margin`` is added to each radius.
 
     Nodes within one voxel of the geometry are grouped by cubes of side ``cube``; each group's sphere
-    encloses its nodes. Larger cubes mean fewer hash-grid queries but more points per query; 0.05 m was
-    fastest on the benchmark scene (0.025-0.1 m measured, benchmarks/RESULTS.md). The radius also
+    encloses its nodes. Larger cubes mean fewer hash-grid queries but more points per query; 0.05 m for
+    the fixed parts and 0.025 m for the fingers were fastest on the benchmark scene (0.015-0.1 m measured,
+    benchmarks/RESULTS.md). The radius also
     carries one cell diagonal: a lookup below ``margin`` has a cell
     corner below ``margin``, which lies within ``margin`` of the geometry (the values are distances).
     """
@@ -107,7 +109,8 @@ def covering_spheres(grid: SDFGrid, values: np.ndarray, cube: float = SPHERE_CUB
 
 def _cache_key(gripper) -> str:
     h = hashlib.sha256()
-    h.update(f"v{FORMAT_VERSION} {gripper.voxel_size!r} {gripper.band!r} {SPHERE_CUBE!r}".encode())
+    settings = (FORMAT_VERSION, gripper.voxel_size, gripper.band, SPHERE_CUBE_FIXED, SPHERE_CUBE_FINGER)
+    h.update(repr(settings).encode())
     for group in (gripper.fixed_parts, gripper.finger_parts):
         h.update(b"|group|")
         for m in group:
@@ -131,10 +134,10 @@ def build_gripper_sdf(gripper) -> GripperSDF:
             return _unpack(z)
     log.info("building SDF grids for %s (voxel %.4f m)", gripper.name, gripper.voxel_size)
     fixed, fixed_values = build_grid(list(gripper.fixed_parts), gripper.voxel_size, gripper.band)
-    fixed_spheres = covering_spheres(fixed, fixed_values)
+    fixed_spheres = covering_spheres(fixed, fixed_values, SPHERE_CUBE_FIXED)
     if gripper.finger_parts:
         finger, finger_values = build_grid(list(gripper.finger_parts), gripper.voxel_size, gripper.band)
-        finger_spheres = covering_spheres(finger, finger_values)
+        finger_spheres = covering_spheres(finger, finger_values, SPHERE_CUBE_FINGER)
     else:
         finger, finger_spheres = _far_grid(), np.zeros((0, 4), np.float32)
     sdf = GripperSDF(fixed, finger, gripper.finger_table().astype(np.float32), np.float32(gripper.max_width),

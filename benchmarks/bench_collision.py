@@ -1,0 +1,317 @@
+"""Collision benchmark: every backend and the three baselines on a printer-like scene.
+
+    python benchmarks/bench_collision.py [--quick] [--large] [--out benchmarks/results]
+
+Rows: G grasps aimed at the object x N scene points. Each method's first call (compile / module load) is
+timed apart from the median of the repeats that follow. Slow methods run on a subset of the grasps (or
+grasp by grasp until a time budget is spent) and are extrapolated linearly in G, marked as such. Verdicts
+are checked on up to 2 000 grasps per row (fewer at large N) against the exact box geometry: the grid kernels must agree
+wherever the nearest point is more than 1.5 mm from the surface, the exact baselines everywhere.
+Writes results/collision-<device>.json (one record per row and method), a markdown table and two PNGs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+import baselines  # noqa: E402
+from printer_scene import aimed_grasps, scene_points  # noqa: E402
+
+import selgrasp  # noqa: E402
+
+TOLERANCE = 0.0015
+CHECK_GRASPS, CHECK_PAIRS = 2000, 2e7  # verdicts checked per row: at most this many grasps / grasp x point pairs
+
+
+def warp_cuda() -> bool:
+    if "warp" not in selgrasp.available_backends():
+        return False
+    from selgrasp.backend import warp_device
+
+    return warp_device().startswith("cuda")
+
+
+def device_label() -> tuple[str, str]:
+    if warp_cuda():
+        import warp as wp
+
+        name = wp.get_device("cuda:0").name
+        return name, "".join(c if c.isalnum() else "-" for c in name.lower()).strip("-")
+    model = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")),
+                 platform.processor())
+    cores = len(os.sched_getaffinity(0))
+    return f"{model}, {cores} cores", f"cpu-{cores}core"
+
+
+def versions() -> dict:
+    import importlib.metadata as md
+
+    out = {"python": platform.python_version()}
+    for pkg in ("selgrasp", "jax", "jaxlib", "warp-lang", "numpy", "open3d", "trimesh"):
+        try:
+            out[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            pass
+    return out
+
+
+def _rss_mb(field: str) -> float:
+    for line in open("/proc/self/status"):
+        if line.startswith(field):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def peak_extra_mb(fn) -> float:
+    """Peak resident memory above the start while ``fn`` runs, MB (Linux: resets VmHWM first)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        return float("nan")
+    before = _rss_mb("VmRSS")
+    fn()
+    return _rss_mb("VmHWM") - before
+
+
+def gpu_high_water_mb() -> dict:
+    """Process-wide device-memory high-water marks (MB) of Warp's pool and JAX's allocator."""
+    out = {}
+    if warp_cuda():
+        import warp as wp
+
+        out["warp"] = wp.get_mempool_used_mem_high("cuda:0") / 2**20
+    import jax
+
+    stats = jax.devices()[0].memory_stats() or {}
+    if "peak_bytes_in_use" in stats:
+        out["jax"] = stats["peak_bytes_in_use"] / 2**20
+    return out
+
+
+def measure(fn, repeats: int, budget_s: float):
+    start = time.perf_counter()
+    result = fn()
+    first = time.perf_counter() - start
+    times: list[float] = []
+    while len(times) < repeats and sum(times) < budget_s:
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    run = statistics.median(times) if times else first
+    return max(first - run, 0.0), run, result
+
+
+def methods(gripper, quick: bool) -> dict:
+    """name -> (kind, prepare, max grasp x point pairs per call). ``prepare(poses, widths, points)`` does the
+    untimed set-up (device-resident copies) and returns the timed call, which returns the verdicts."""
+    budget = 2.0 if quick else 8.0
+
+    def plain(fn):
+        return lambda P, W, X: (lambda: fn(P, W, X))
+
+    def check(backend):
+        return plain(lambda P, W, X: selgrasp.check_collisions(P, X, gripper, W, backend=backend))
+
+    cuda = warp_cuda()
+    table = {}
+    if "warp" in selgrasp.available_backends():
+        table["warp-cuda" if cuda else "warp-cpu"] = ("grid", check("warp"), None)
+    if cuda:
+        table["warp-cuda-resident"] = ("grid", warp_resident(gripper), None)
+    table["jax"] = ("grid", check("jax"), 4e10 if cuda else 1e8)
+    if cuda:
+        table["jax-resident"] = ("grid", jax_resident(gripper), 4e10)
+    table["numpy-oracle"] = ("grid", check("numpy"), 5e6 if quick else 2e7)
+    table["dense-numpy-boxes"] = ("exact", plain(lambda P, W, X: baselines.dense_boxes(gripper, P, W, X)),
+                                  1e7 if quick else 5e7)
+    table["open3d-loop"] = ("loop", plain(lambda P, W, X: baselines.open3d_loop(gripper, P, W, X, budget)), None)
+    table["trimesh-loop"] = ("loop", plain(lambda P, W, X: baselines.trimesh_loop(gripper, P, W, X, budget / 2)),
+                             None)
+    return table
+
+
+def warp_resident(gripper):
+    """Warp on CUDA with poses, widths and points already on the device: hash-grid build + launch + the
+    (G,) verdicts back to the host."""
+    import warp as wp
+
+    from selgrasp.kernels._collision_warp import collide
+    from selgrasp.kernels.collision import _warp_gripper
+
+    def prepare(P, W, X):
+        wg = _warp_gripper(gripper, "cuda:0")
+        poses = wp.array(P.astype(np.float32), dtype=wp.mat44, device="cuda:0")
+        widths = wp.array(W.astype(np.float32), dtype=float, device="cuda:0")
+        points = wp.array(X.astype(np.float32), dtype=wp.vec3, device="cuda:0")
+        out = wp.zeros(len(P), dtype=wp.int32, device="cuda:0")
+
+        def run():
+            out.zero_()
+            wg.build(points, 0.0)
+            return wg.launch(collide, poses, widths, points, 0.0, out).numpy().astype(bool)
+
+        return run
+
+    return prepare
+
+
+def jax_resident(gripper):
+    """The jitted JAX kernel on device-resident arrays, (G,) verdicts back to the host."""
+    import jax.numpy as jnp
+
+    from selgrasp.kernels import _collision_jax
+    from selgrasp.kernels.collision import _jax_sdf
+
+    def prepare(P, W, X):
+        sdf = _jax_sdf(gripper)
+        args = [jnp.asarray(a, jnp.float32) for a in (P, W, X)]
+        return lambda: np.asarray(_collision_jax.collision_mask(sdf, *args))
+
+    return prepare
+
+
+def run_row(gripper, table, G: int, N: int, repeats: int, quick: bool) -> list[dict]:
+    poses, widths = aimed_grasps(G, gripper.tcp_depth, seed=G)
+    points = scene_points(N, seed=N)
+    k = int(min(G, CHECK_GRASPS, max(100, CHECK_PAIRS // N)))
+    exact = baselines.dense_boxes(gripper, poses[:k], widths[:k], points)
+    grown = baselines.dense_boxes(gripper, poses[:k], widths[:k], points, TOLERANCE)
+    shrunk = baselines.dense_boxes(gripper, poses[:k], widths[:k], points, -TOLERANCE)
+    rows = []
+    for name, (kind, prepare, cap) in table.items():
+        if kind == "loop" and name == "trimesh-loop" and N > 10_000:
+            continue  # the paper's method needs minutes per grasp there; its time is linear in N (Fig. 7)
+        sub = G if cap is None else int(max(1, min(G, cap // N)))
+        P, W = poses[:sub], widths[:sub]
+        reps = 1 if kind == "loop" else repeats
+        call = prepare(P, W, points)
+        compile_s, run_s, out = measure(call, reps, 2.0 if quick else 10.0)
+        if kind == "loop":
+            verdicts, per_grasp = out
+            run_s, compile_s, done = per_grasp * G, 0.0, len(verdicts)
+        else:
+            verdicts, done = out, sub
+            run_s *= G / sub
+        memory = peak_extra_mb(call) if kind != "loop" else float("nan")
+        m = min(len(verdicts), k)
+        v = np.asarray(verdicts[:m], dtype=bool)
+        if kind == "grid":
+            mismatches = int(np.sum(v & ~grown[:m]) + np.sum(~v & shrunk[:m]))
+        else:
+            mismatches = int(np.sum(v != exact[:m]))
+        rows.append(dict(method=name, kind=kind, G=G, N=N, compile_s=compile_s, run_s=run_s,
+                         extrapolated=bool(done < G), grasps_run=int(done), colliding_fraction=float(np.mean(v)),
+                         verdicts_checked=m, verdict_mismatches=mismatches, peak_extra_mb=memory,
+                         gpu_high_water_mb=gpu_high_water_mb() if warp_cuda() else {}))
+        print(f"  {name:18s} G={G:6d} N={N:6d} run {run_s * 1e3:12.2f} ms{' (extrap.)' if done < G else ''}"
+              f"  mismatches {mismatches}/{m}", flush=True)
+    return rows
+
+
+def markdown(records: list[dict], device: str, stamp: str, vers: dict) -> str:
+    lines = [f"Device: {device}; {stamp}; " + ", ".join(f"{k} {v}" for k, v in vers.items()), "",
+             "| method | G | N | compile s | run ms (median) | per grasp us | colliding | verdicts ok | peak MB |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in records:
+        ext = " (extrap.)" if r["extrapolated"] else ""
+        ok = f"{r['verdicts_checked'] - r['verdict_mismatches']}/{r['verdicts_checked']}"
+        lines.append(f"| {r['method']} | {r['G']} | {r['N']} | {r['compile_s']:.2f} | {r['run_s'] * 1e3:.2f}{ext} | "
+                     f"{r['run_s'] / r['G'] * 1e6:.2f} | {r['colliding_fraction']:.2f} | {ok} | "
+                     f"{r['peak_extra_mb']:.0f} |")
+    return "\n".join(lines)
+
+
+def ratios(records: list[dict], G: int = 10_000, N: int = 10_000) -> str:
+    at = {r["method"]: r["run_s"] for r in records if r["G"] == G and r["N"] == N}
+    ours = {m: t for m, t in at.items() if m.startswith(("warp", "jax"))}
+    if not ours:
+        return ""
+    best = min(ours, key=ours.get)
+    out = [f"At G={G}, N={N}: best backend {best} {ours[best] * 1e3:.2f} ms"]
+    for base in ("open3d-loop", "trimesh-loop", "dense-numpy-boxes"):
+        if base in at:
+            out.append(f"  {at[base] / ours[best]:,.0f}x faster than {base} ({at[base]:.2f} s)")
+    return "\n".join(out)
+
+
+def plots(records: list[dict], path_stem: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    names = sorted({r["method"] for r in records})
+    Gs = sorted({r["G"] for r in records})
+    Ns = sorted({r["N"] for r in records})
+    g_fix = 1000 if 1000 in Gs else Gs[-1]
+    n_fix = 10_000 if 10_000 in Ns else Ns[-1]
+    for name in names:
+        rs = sorted((r for r in records if r["method"] == name and r["G"] == g_fix), key=lambda r: r["N"])
+        if rs:
+            axes[0].loglog([r["N"] for r in rs], [r["run_s"] / r["G"] for r in rs], "o-", label=name)
+        rs = sorted((r for r in records if r["method"] == name and r["N"] == n_fix), key=lambda r: r["G"])
+        if rs:
+            axes[1].loglog([r["G"] for r in rs], [r["run_s"] for r in rs], "o-", label=name)
+    axes[0].axhline(0.8, color="grey", ls=":", label="paper, 10k points (Fig. 7)")
+    axes[0].set(xlabel="scene points N", ylabel="seconds per grasp", title=f"time per grasp vs N (G={g_fix})")
+    axes[1].set(xlabel="grasps G", ylabel="seconds (all grasps)", title=f"time vs G (N={n_fix})")
+    for ax in axes:
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(f"{path_stem}.png", dpi=110)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="small rows, short budgets (about a minute)")
+    parser.add_argument("--large", action="store_true", help="add G = N = 100 000 (GPU)")
+    parser.add_argument("--only", default="", help="comma-separated methods to run (default: all)")
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    args = parser.parse_args()
+    gripper = selgrasp.load_gripper()
+    gripper.sdf()  # build / load the grids outside the timings
+    table = methods(gripper, args.quick)
+    if args.only:
+        table = {k: v for k, v in table.items() if k in args.only.split(",")}
+    Gs, Ns = ([100, 1000], [1000, 10_000]) if args.quick else ([100, 1000, 10_000], [1000, 10_000, 100_000])
+    sizes = sorted(((g, n) for g in Gs for n in Ns), key=lambda s: (s[0] + s[1], s))
+    if args.large:
+        sizes.append((100_000, 100_000))
+    device, label = device_label()
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    vers = versions()
+    print(f"collision benchmark on {device}")
+    records = []
+    for G, N in sizes:
+        for r in run_row(gripper, table, G, N, repeats=5 if args.quick else 7, quick=args.quick):
+            records.append(dict(benchmark="collision", device=device, backend=r["method"], date=stamp,
+                                versions=vers, **r))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / f"collision-{label}{'-quick' if args.quick else ''}"
+    Path(f"{stem}.json").write_text(json.dumps(records, indent=1))
+    table_md = markdown(records, device, stamp, vers)
+    Path(f"{stem}.md").write_text(table_md + "\n\n" + ratios(records) + "\n")
+    plots(records, stem)
+    print()
+    print(table_md)
+    print(ratios(records))
+    print(f"wrote {stem}.json, .md, .png")
+
+
+if __name__ == "__main__":
+    main()

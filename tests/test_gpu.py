@@ -1,0 +1,37 @@
+"""CUDA paths at sizes a CPU test would not afford (run on a GPU machine; skipped elsewhere)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import random_poses
+
+import selgrasp
+from selgrasp.kernels._collision_numpy import point_distances
+
+pytestmark = pytest.mark.gpu
+
+
+def test_warp_and_jax_on_cuda_match_the_oracle():
+    from selgrasp.backend import warp_device
+
+    assert warp_device().startswith("cuda")
+    rng = np.random.default_rng(5)
+    gripper = selgrasp.load_gripper()
+    poses = random_poses(rng, 3000, spread=0.3)
+    points = rng.uniform(-0.4, 0.4, (20_000, 3))
+    widths = rng.uniform(0, gripper.max_width, 3000)
+    d_min = np.concatenate([point_distances(gripper.sdf(), poses[i:i + 100], widths[i:i + 100], points).min(axis=1)
+                            for i in range(0, 3000, 100)])
+    want = d_min < 0
+    sure = np.abs(d_min) > 1e-4
+    assert 0.1 < want.mean() < 0.9
+    for backend in ("warp", "jax"):
+        got = selgrasp.check_collisions(poses, points, gripper, widths, backend=backend)
+        np.testing.assert_array_equal(got[sure], want[sure])
+    f = jax.jit(selgrasp.jax_warp_collision_mask(gripper))
+    got = f(*(jnp.asarray(a, jnp.float32) for a in (poses, widths, points)), jnp.ones(len(points), bool))
+    np.testing.assert_array_equal(np.asarray(got)[sure], want[sure])
+    assert jax.devices()[0].platform == "gpu"
