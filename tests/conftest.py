@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -27,9 +29,10 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture(scope="session", autouse=True)
 def _private_cache(tmp_path_factory):
-    """SDF grids are built into a per-session cache, so tests never depend on (or touch) the user's."""
+    """SDF grids go to a per-session cache (unless $SELGRASP_CACHE_DIR names one), never the user's."""
     mp = pytest.MonkeyPatch()
-    mp.setenv("SELGRASP_CACHE_DIR", str(tmp_path_factory.mktemp("selgrasp-cache")))
+    if not os.environ.get("SELGRASP_CACHE_DIR"):
+        mp.setenv("SELGRASP_CACHE_DIR", str(tmp_path_factory.mktemp("selgrasp-cache")))
     yield
     mp.undo()
 
