@@ -37,8 +37,6 @@ class GripperSDF(NamedTuple):
                     [0, max_width] (linearly interpolated in between), metres
     max_width:      () largest opening, metres
     band:           () free space kept around the geometry inside each grid: the largest usable margin, m
-    fixed_spheres:  (S_f, 4) spheres (x, y, z, radius) in the grasp frame covering the fixed parts
-    finger_spheres: (S_m, 4) spheres in the finger frame covering one finger (S_m may be 0)
     """
 
     fixed: SDFGrid
@@ -46,5 +44,3 @@ class GripperSDF(NamedTuple):
     finger_offsets: np.ndarray
     max_width: np.ndarray
     band: np.ndarray
-    fixed_spheres: np.ndarray
-    finger_spheres: np.ndarray

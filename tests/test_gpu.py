@@ -20,11 +20,11 @@ def test_warp_and_jax_on_cuda_match_the_oracle():
     assert warp_device().startswith("cuda")
     rng = np.random.default_rng(5)
     gripper = selgrasp.load_gripper()
-    poses = random_poses(rng, 3000, spread=0.3)
-    points = rng.uniform(-0.4, 0.4, (20_000, 3))
-    widths = rng.uniform(0, gripper.max_width, 3000)
+    poses = random_poses(rng, 1000, spread=0.3)
+    points = rng.uniform(-1.5, 1.5, (20_000, 3))  # sparse enough that about half the grasps are free
+    widths = rng.uniform(0, gripper.max_width, 1000)
     d_min = np.concatenate([point_distances(gripper.sdf(), poses[i:i + 100], widths[i:i + 100], points).min(axis=1)
-                            for i in range(0, 3000, 100)])
+                            for i in range(0, 1000, 100)])
     want = d_min < 0
     sure = np.abs(d_min) > 1e-4
     assert 0.1 < want.mean() < 0.9

@@ -136,16 +136,18 @@ def test_sdf_cache_is_reused_and_keyed(tmp_path, monkeypatch):
     assert len(list(tmp_path.glob("*.npz"))) == 2
 
 
-def test_covering_spheres_cover_the_geometry():
+@pytest.mark.parametrize("cubes", [(0.05, 0.025), (0.02, 0.01)])
+def test_covering_spheres_cover_the_geometry(cubes):
     gripper = selgrasp.load_gripper()
     sdf = gripper.sdf()
+    fixed = sdf_build.covering_spheres(sdf.fixed, cubes[0])
+    finger = sdf_build.covering_spheres(sdf.finger, cubes[1])
     for width in (0.0, 0.14):
         pts = np.concatenate([trimesh.sample.volume_mesh(p, 3000) for p in gripper.collision_parts(width)])
-        plus, minus = gripper.finger_transforms(width)
-        spheres = [sdf.fixed_spheres]
-        for T in (plus, minus):
-            c = np.c_[sdf.finger_spheres[:, :3], np.ones(len(sdf.finger_spheres))] @ T.T
-            spheres.append(np.c_[c[:, :3], sdf.finger_spheres[:, 3]])
+        spheres = [fixed]
+        for T in gripper.finger_transforms(width):
+            c = np.c_[finger[:, :3], np.ones(len(finger))] @ T.T
+            spheres.append(np.c_[c[:, :3], finger[:, 3]])
         s = np.concatenate(spheres)
         covered = (np.linalg.norm(pts[:, None] - s[None, :, :3], axis=-1) <= s[None, :, 3]).any(axis=1)
         assert covered.all()

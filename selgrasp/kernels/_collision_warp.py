@@ -20,6 +20,7 @@ import numpy as np
 import warp as wp
 
 from ..types import GripperSDF
+from .sdf_build import covering_spheres
 
 _HASH_DIM = 64  # hash-grid table per axis: 32-128 ran alike on the CPU, 64 keeps it at 2 MB
 _MIN_CPU_CHUNK = 256  # grasps per CPU thread, at least
@@ -149,6 +150,8 @@ def collide(
     query = wp.hash_grid_query(hash_grid, centre, r)
     index = int(0)  # noqa: UP018 (Warp: a dynamic variable, not a constant)
     while wp.hash_grid_query_next(query, index):
+        if hit[g] != 0:  # another sphere of this grasp (running alongside on a GPU) found a hit
+            return
         p = points[index]
         if wp.length_sq(p - centre) <= r * r:
             d = gripper_distance(fixed, fixed_origin, fixed_h, finger, finger_grid_origin, finger_h, offset,
@@ -248,15 +251,22 @@ def collide_dense(
                 return
 
 
-class WarpGripper:
-    """A gripper's grids and spheres resident on one Warp device, plus a reusable hash grid."""
+# cube sides (fixed parts, finger) of the covering spheres per device kind, metres: larger cubes mean fewer
+# hash-grid queries, smaller ones fewer wasted point tests (measured: benchmarks/RESULTS.md)
+SPHERE_CUBES = {"cpu": (0.05, 0.025), "cuda": (0.05, 0.025)}
 
-    def __init__(self, sdf: GripperSDF, device: str):
+
+class WarpGripper:
+    """A gripper's grids and covering spheres resident on one Warp device, plus a reusable hash grid."""
+
+    def __init__(self, sdf: GripperSDF, device: str, sphere_cubes: tuple[float, float] | None = None):
         self.device = device
         arr = functools.partial(wp.array, device=device)
-        self.spheres = arr(np.concatenate([sdf.fixed_spheres, sdf.finger_spheres]).astype(np.float32),
-                           dtype=wp.vec4)
-        self.n_fixed, self.n_finger = len(sdf.fixed_spheres), len(sdf.finger_spheres)
+        fixed_cube, finger_cube = sphere_cubes or SPHERE_CUBES[device.split(":")[0]]
+        fixed_spheres = covering_spheres(sdf.fixed, fixed_cube)
+        finger_spheres = covering_spheres(sdf.finger, finger_cube)  # none for the "far" grid of no finger
+        self.spheres = arr(np.concatenate([fixed_spheres, finger_spheres]), dtype=wp.vec4)
+        self.n_fixed, self.n_finger = len(fixed_spheres), len(finger_spheres)
         self.cell_size = float(self.spheres.numpy()[:, 3].max())  # hash-grid cell: the largest sphere
         self.grid_args = []
         for grid in (sdf.fixed, sdf.finger):

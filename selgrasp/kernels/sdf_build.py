@@ -1,4 +1,4 @@
-"""Offline: collision meshes -> signed-distance grids (+ covering spheres), cached on disk.
+"""Offline: collision meshes -> signed-distance grids, cached on disk; grids -> covering spheres.
 
 Distances are exact (Open3D's ``RaycastingScene.compute_distance``, closest point on the triangles). The
 inside test is a multi-ray parity vote per connected shell (five fixed directions, majority of odd
@@ -22,9 +22,7 @@ from ..types import GripperSDF, SDFGrid
 
 log = logging.getLogger("selgrasp")
 
-FORMAT_VERSION = 1
-# sides of the cubes whose spheres cover the fixed parts and a finger, metres (see covering_spheres)
-SPHERE_CUBE_FIXED, SPHERE_CUBE_FINGER = 0.05, 0.025
+FORMAT_VERSION = 2
 _RAY_DIRECTIONS = np.array([[0.5377, 0.1834, 0.8229], [-0.3588, 0.8630, -0.3556], [0.7254, -0.5861, 0.3608],
                             [-0.6307, -0.7124, 0.3083], [0.1247, 0.2931, -0.9479]])
 _RAY_DIRECTIONS /= np.linalg.norm(_RAY_DIRECTIONS, axis=1, keepdims=True)
@@ -62,33 +60,28 @@ def mesh_signed_distance(meshes: list[trimesh.Trimesh], points: np.ndarray) -> n
     return np.where(inside, -dist, dist)
 
 
-def build_grid(meshes: list[trimesh.Trimesh], voxel_size: float, band: float) -> tuple[SDFGrid, np.ndarray]:
-    """Sample the union's signed distance on a grid spanning the meshes plus ``band`` of free space.
-
-    Returns the grid (float16 values) and the float32 values (for the covering spheres)."""
+def build_grid(meshes: list[trimesh.Trimesh], voxel_size: float, band: float) -> SDFGrid:
+    """Sample the union's signed distance on a grid (float16) spanning the meshes plus ``band`` of free space."""
     lo = np.min([m.bounds[0] for m in meshes], axis=0) - band - voxel_size
     hi = np.max([m.bounds[1] for m in meshes], axis=0) + band + voxel_size
     shape = tuple(int(n) for n in np.ceil((hi - lo) / voxel_size) + 1)
     axes = [lo[i] + voxel_size * np.arange(shape[i]) for i in range(3)]
     nodes = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    values = mesh_signed_distance(meshes, nodes).reshape(shape).astype(np.float32)
-    grid = SDFGrid(values.astype(np.float16), lo.astype(np.float32), np.float32(voxel_size))
-    return grid, values
+    values = mesh_signed_distance(meshes, nodes).reshape(shape)
+    return SDFGrid(values.astype(np.float16), lo.astype(np.float32), np.float32(voxel_size))
 
 
-def covering_spheres(grid: SDFGrid, values: np.ndarray, cube: float) -> np.ndarray:
+def covering_spheres(grid: SDFGrid, cube: float) -> np.ndarray:
     """Spheres ``(S, 4)`` (centre xyz, radius; metres) covering every point where the trilinear grid lookup
     can be below ``margin``, once ``margin`` is added to each radius.
 
     Nodes within one voxel of the geometry are grouped by cubes of side ``cube``; each group's sphere
-    encloses its nodes. Larger cubes mean fewer hash-grid queries but more points per query; 0.05 m for
-    the fixed parts and 0.025 m for the fingers were fastest on the benchmark scene (0.015-0.1 m measured,
-    benchmarks/RESULTS.md). The radius also
-    carries one cell diagonal: a lookup below ``margin`` has a cell
+    encloses its nodes. Larger cubes mean fewer hash-grid queries but more points per query (the Warp
+    backend picks the sizes per device). The radius also carries one cell diagonal: a lookup below ``margin`` has a cell
     corner below ``margin``, which lies within ``margin`` of the geometry (the values are distances).
     """
     h = float(grid.voxel_size)
-    idx = np.argwhere(values < h)
+    idx = np.argwhere(np.asarray(grid.values, np.float32) < h)
     if len(idx) == 0:
         return np.zeros((0, 4), dtype=np.float32)
     pos = grid.origin.astype(np.float64) + idx * h
@@ -109,7 +102,7 @@ def covering_spheres(grid: SDFGrid, values: np.ndarray, cube: float) -> np.ndarr
 
 def _cache_key(gripper) -> str:
     h = hashlib.sha256()
-    settings = (FORMAT_VERSION, gripper.voxel_size, gripper.band, SPHERE_CUBE_FIXED, SPHERE_CUBE_FINGER)
+    settings = (FORMAT_VERSION, gripper.voxel_size, gripper.band)
     h.update(repr(settings).encode())
     for group in (gripper.fixed_parts, gripper.finger_parts):
         h.update(b"|group|")
@@ -127,21 +120,19 @@ def _far_grid() -> SDFGrid:
 
 
 def build_gripper_sdf(gripper) -> GripperSDF:
-    """Build (or load from the cache) a gripper's grids and covering spheres."""
+    """Build (or load from the cache) a gripper's grids."""
     path = cache_dir() / f"{gripper.name}-{_cache_key(gripper)}.npz"
     if path.exists():
         with np.load(path) as z:
             return _unpack(z)
     log.info("building SDF grids for %s (voxel %.4f m)", gripper.name, gripper.voxel_size)
-    fixed, fixed_values = build_grid(list(gripper.fixed_parts), gripper.voxel_size, gripper.band)
-    fixed_spheres = covering_spheres(fixed, fixed_values, SPHERE_CUBE_FIXED)
+    fixed = build_grid(list(gripper.fixed_parts), gripper.voxel_size, gripper.band)
     if gripper.finger_parts:
-        finger, finger_values = build_grid(list(gripper.finger_parts), gripper.voxel_size, gripper.band)
-        finger_spheres = covering_spheres(finger, finger_values, SPHERE_CUBE_FINGER)
+        finger = build_grid(list(gripper.finger_parts), gripper.voxel_size, gripper.band)
     else:
-        finger, finger_spheres = _far_grid(), np.zeros((0, 4), np.float32)
+        finger = _far_grid()
     sdf = GripperSDF(fixed, finger, gripper.finger_table().astype(np.float32), np.float32(gripper.max_width),
-                     np.float32(gripper.band), fixed_spheres, finger_spheres)
+                     np.float32(gripper.band))
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
     np.savez(tmp, **_pack(sdf))
@@ -154,12 +145,11 @@ def _pack(sdf: GripperSDF) -> dict:
     for name in ("fixed", "finger"):
         grid = getattr(sdf, name)
         out |= {f"{name}_values": grid.values, f"{name}_origin": grid.origin, f"{name}_voxel": grid.voxel_size}
-    for name in ("finger_offsets", "max_width", "band", "fixed_spheres", "finger_spheres"):
+    for name in ("finger_offsets", "max_width", "band"):
         out[name] = getattr(sdf, name)
     return out
 
 
 def _unpack(z) -> GripperSDF:
     grids = {n: SDFGrid(z[f"{n}_values"], z[f"{n}_origin"], z[f"{n}_voxel"][()]) for n in ("fixed", "finger")}
-    return GripperSDF(grids["fixed"], grids["finger"], z["finger_offsets"], z["max_width"][()], z["band"][()],
-                      z["fixed_spheres"], z["finger_spheres"])
+    return GripperSDF(grids["fixed"], grids["finger"], z["finger_offsets"], z["max_width"][()], z["band"][()])
