@@ -281,7 +281,14 @@ def main() -> None:
     parser.add_argument("--large", action="store_true", help="add G = N = 100 000 (GPU)")
     parser.add_argument("--only", default="", help="comma-separated methods to run (default: all)")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    parser.add_argument("--sphere-cubes", default="", help="Warp covering-sphere cubes 'fixed,finger' (m)")
     args = parser.parse_args()
+    if args.sphere_cubes:
+        from selgrasp.kernels import _collision_warp
+
+        cubes = tuple(float(c) for c in args.sphere_cubes.split(","))
+        _collision_warp.SPHERE_CUBES = dict.fromkeys(_collision_warp.SPHERE_CUBES, cubes)
+        print(f"Warp covering-sphere cubes: {cubes}")
     gripper = selgrasp.load_gripper()
     gripper.sdf()  # build / load the grids outside the timings
     table = methods(gripper, args.quick)

@@ -1,0 +1,109 @@
+"""Warp collide-kernel variants on one device: covering-sphere sizes x hash-grid cell size.
+
+    python benchmarks/bench_warp_variants.py [--out DIR]
+
+Device-resident inputs; times the hash-grid build and the kernel separately (synchronised, median of 20)
+and checks every variant's verdicts against the default one. Prints a table; writes warp-variants-<dev>.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_collision import device_label, versions  # noqa: E402
+from printer_scene import aimed_grasps, scene_points  # noqa: E402
+
+import selgrasp  # noqa: E402
+from selgrasp.backend import warp_device  # noqa: E402
+from selgrasp.kernels._collision_warp import WarpGripper, collide  # noqa: E402
+
+CUBES = [(0.05, 0.025), (0.035, 0.02), (0.025, 0.015), (0.02, 0.01)]
+CELL_FACTORS = [1.0, 0.5]  # x0.5 only with the default cubes
+SIZES = [(10_000, 10_000), (10_000, 100_000), (100_000, 100_000)]
+
+
+def median_ms(fn, reps: int) -> float:
+    fn()
+    wp.synchronize_device()
+    times = []
+    for _ in range(reps):
+        start = time.perf_counter()
+        fn()
+        wp.synchronize_device()
+        times.append(time.perf_counter() - start)
+    return 1e3 * statistics.median(times)
+
+
+def time_variant(wg, poses, widths, points, out, reps: int) -> tuple[float, float, float]:
+    """(build, kernel, build + kernel) medians in ms; leaves the verdicts in ``out``."""
+
+    def build():
+        wg.build(points, 0.0)
+
+    def kernel():
+        out.zero_()
+        wg.launch(collide, poses, widths, points, 0.0, out)
+
+    def both():
+        build()
+        kernel()
+
+    return median_ms(build, reps), median_ms(kernel, reps), median_ms(both, reps)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    args = parser.parse_args()
+    device = warp_device()
+    gripper = selgrasp.load_gripper()
+    name, label = device_label()
+    records = []
+    for G, N in SIZES:
+        P, W = aimed_grasps(G, gripper.tcp_depth, seed=G)
+        X = scene_points(N, seed=N)
+        poses = wp.array(P.astype(np.float32), dtype=wp.mat44, device=device)
+        widths = wp.array(W.astype(np.float32), dtype=float, device=device)
+        points = wp.array(X.astype(np.float32), dtype=wp.vec3, device=device)
+        out = wp.zeros(G, dtype=wp.int32, device=device)
+        reference = None
+        for cubes in CUBES:
+            for factor in CELL_FACTORS if cubes == CUBES[0] else CELL_FACTORS[:1]:
+                wg = WarpGripper(gripper.sdf(), device, sphere_cubes=cubes)
+                wg.cell_size *= factor
+                reps = 20 if G * N <= 1e9 else 3
+                build_ms, kernel_ms, total_ms = time_variant(wg, poses, widths, points, out, reps)
+                verdict = out.numpy().astype(bool)
+                reference = verdict if reference is None else reference
+                records.append(dict(benchmark="warp-variants", device=name, G=G, N=N, cubes=cubes,
+                                    cell_factor=factor, spheres=wg.n_fixed + 2 * wg.n_finger, build_ms=build_ms,
+                                    kernel_ms=kernel_ms, total_ms=total_ms, colliding_fraction=float(verdict.mean()),
+                                    same_verdicts=bool(np.array_equal(verdict, reference)), versions=versions()))
+                r = records[-1]
+                print(f"G={G:6d} N={N:6d} cubes={cubes} cell x{factor} spheres={r['spheres']:4d} "
+                      f"build {build_ms:7.3f} kernel {kernel_ms:8.3f} total {total_ms:8.3f} ms "
+                      f"same={r['same_verdicts']}", flush=True)
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    Path(args.out, f"warp-variants-{label}.json").write_text(json.dumps(records, indent=1))
+    print(f"\n{name}: best total per size")
+    best_at_10k = min((r for r in records if r["G"] == r["N"] == 10_000), key=lambda r: r["total_ms"], default=None)
+    if best_at_10k and best_at_10k["cell_factor"] == 1.0:
+        Path(args.out, "best-cubes.txt").write_text(",".join(map(str, best_at_10k["cubes"])))
+    for G, N in SIZES:
+        rs = [r for r in records if r["G"] == G and r["N"] == N]
+        best = min(rs, key=lambda r: r["total_ms"])
+        print(f"  G={G} N={N}: {best['total_ms']:.3f} ms with cubes {best['cubes']}, cell x{best['cell_factor']}"
+              f" (default {rs[0]['total_ms']:.3f} ms)")
+
+
+if __name__ == "__main__":
+    main()
