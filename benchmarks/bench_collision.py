@@ -7,6 +7,9 @@ timed apart from the median of the repeats that follow. Slow methods run on a su
 grasp by grasp until a time budget is spent) and are extrapolated linearly in G, marked as such. Verdicts
 are checked on up to 2 000 grasps per row (fewer at large N) against the exact box geometry: the grid kernels must agree
 wherever the nearest point is more than 1.5 mm from the surface, the exact baselines everywhere.
+Memory: "peak MB" is the host's resident-set peak above its start during one call (Linux VmHWM); on CUDA,
+"GPU MB" is what Warp's pool holds while the resident call's arrays are alive (grids, buckets, inputs),
+to compare with ``dense_points_gb``, what one G x N x 3 float32 array of transformed points would take.
 Writes results/collision-<device>.json (one record per row and method), a markdown table and two PNGs.
 """
 
@@ -100,6 +103,13 @@ def gpu_high_water_mb() -> dict:
     return out
 
 
+def warp_live_mb() -> float:
+    """Device memory held in Warp's pool right now (grids, buckets, this row's arrays), MB."""
+    import warp as wp
+
+    return wp.get_mempool_used_mem_current("cuda:0") / 2**20
+
+
 def measure(fn, repeats: int, budget_s: float):
     start = time.perf_counter()
     result = fn()
@@ -143,7 +153,7 @@ def methods(gripper, quick: bool) -> dict:
 
 
 def warp_resident(gripper):
-    """Warp on CUDA with poses, widths and points already on the device: hash-grid build + launch + the
+    """Warp on CUDA with poses, widths and points already on the device: bucket build + launch + the
     (G,) verdicts back to the host."""
     import warp as wp
 
@@ -155,12 +165,13 @@ def warp_resident(gripper):
         poses = wp.array(P.astype(np.float32), dtype=wp.mat44, device="cuda:0")
         widths = wp.array(W.astype(np.float32), dtype=float, device="cuda:0")
         points = wp.array(X.astype(np.float32), dtype=wp.vec3, device="cuda:0")
+        bounds = (X.min(axis=0), X.max(axis=0))  # known on the host, as a sensor's workspace would be
         out = wp.zeros(len(P), dtype=wp.int32, device="cuda:0")
 
         def run():
             out.zero_()
-            wg.build(points, 0.0)
-            return wg.launch(collide, poses, widths, points, 0.0, out).numpy().astype(bool)
+            buckets = wg.buckets(points, bounds)
+            return wg.launch(collide, poses, widths, buckets, 0.0, out).numpy().astype(bool)
 
         return run
 
@@ -205,6 +216,7 @@ def run_row(gripper, table, G: int, N: int, repeats: int, quick: bool) -> list[d
             verdicts, done = out, sub
             run_s *= G / sub
         memory = peak_extra_mb(call) if kind != "loop" else float("nan")
+        live = warp_live_mb() if name == "warp-cuda-resident" else None  # its arrays are still held by call
         m = min(len(verdicts), k)
         v = np.asarray(verdicts[:m], dtype=bool)
         if kind == "grid":
@@ -214,7 +226,8 @@ def run_row(gripper, table, G: int, N: int, repeats: int, quick: bool) -> list[d
         rows.append(dict(method=name, kind=kind, G=G, N=N, compile_s=compile_s, run_s=run_s,
                          extrapolated=bool(done < G), grasps_run=int(done), colliding_fraction=float(np.mean(v)),
                          verdicts_checked=m, verdict_mismatches=mismatches, peak_extra_mb=memory,
-                         gpu_high_water_mb=gpu_high_water_mb() if warp_cuda() else {}))
+                         gpu_high_water_mb=gpu_high_water_mb() if warp_cuda() else {}, warp_live_mb=live,
+                         dense_points_gb=G * N * 3 * 4 / 1e9))
         print(f"  {name:18s} G={G:6d} N={N:6d} run {run_s * 1e3:12.2f} ms{' (extrap.)' if done < G else ''}"
               f"  mismatches {mismatches}/{m}", flush=True)
     return rows
@@ -222,14 +235,14 @@ def run_row(gripper, table, G: int, N: int, repeats: int, quick: bool) -> list[d
 
 def markdown(records: list[dict], device: str, stamp: str, vers: dict) -> str:
     lines = [f"Device: {device}; {stamp}; " + ", ".join(f"{k} {v}" for k, v in vers.items()), "",
-             "| method | G | N | compile s | run ms (median) | per grasp us | colliding | verdicts ok | peak MB |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "| method | G | N | compile s | run ms (median) | per grasp us | colliding | verdicts ok | peak MB |"
+             " GPU MB |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in records:
         ext = " (extrap.)" if r["extrapolated"] else ""
         ok = f"{r['verdicts_checked'] - r['verdict_mismatches']}/{r['verdicts_checked']}"
         lines.append(f"| {r['method']} | {r['G']} | {r['N']} | {r['compile_s']:.2f} | {r['run_s'] * 1e3:.2f}{ext} | "
                      f"{r['run_s'] / r['G'] * 1e6:.2f} | {r['colliding_fraction']:.2f} | {ok} | "
-                     f"{r['peak_extra_mb']:.0f} |")
+                     f"{r['peak_extra_mb']:.0f} | {'' if r['warp_live_mb'] is None else round(r['warp_live_mb'])} |")
     return "\n".join(lines)
 
 
@@ -281,14 +294,16 @@ def main() -> None:
     parser.add_argument("--large", action="store_true", help="add G = N = 100 000 (GPU)")
     parser.add_argument("--only", default="", help="comma-separated methods to run (default: all)")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
-    parser.add_argument("--sphere-cubes", default="", help="Warp covering-sphere cubes 'fixed,finger' (m)")
+    parser.add_argument("--warp-tuning", default="",
+                        help="'fixed_cube,finger_cube,bucket_fraction' for the Warp kernel (bench_warp_variants)")
     args = parser.parse_args()
-    if args.sphere_cubes:
+    if args.warp_tuning:
         from selgrasp.kernels import _collision_warp
 
-        cubes = tuple(float(c) for c in args.sphere_cubes.split(","))
-        _collision_warp.SPHERE_CUBES = dict.fromkeys(_collision_warp.SPHERE_CUBES, cubes)
-        print(f"Warp covering-sphere cubes: {cubes}")
+        fixed, finger, fraction = (float(c) for c in args.warp_tuning.split(","))
+        _collision_warp.SPHERE_CUBES = dict.fromkeys(_collision_warp.SPHERE_CUBES, (fixed, finger))
+        _collision_warp.BUCKET_FRACTION = dict.fromkeys(_collision_warp.BUCKET_FRACTION, fraction)
+        print(f"Warp tuning: sphere cubes {(fixed, finger)} m, bucket side {fraction} x the largest radius")
     gripper = selgrasp.load_gripper()
     gripper.sdf()  # build / load the grids outside the timings
     table = methods(gripper, args.quick)

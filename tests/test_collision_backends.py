@@ -48,12 +48,7 @@ def test_penetration_cost_matches_oracle(backend, g, n):
     margin = 0.01
     from selgrasp.kernels import _collision_numpy
     want = _collision_numpy.penetration_cost(gripper.sdf(), poses, widths, points, margin)
-    if backend == "jax":
-        got = np.asarray(selgrasp.penetration_cost(poses, points, gripper, widths, margin))
-    else:
-        from selgrasp.backend import warp_device
-        from selgrasp.kernels.collision import _warp_gripper
-        got = _warp_gripper(gripper, warp_device()).penetration_cost(poses, widths, points, margin)
+    got = np.asarray(selgrasp.penetration_cost(poses, points, gripper, widths, margin, backend=backend))
     assert np.all(np.isfinite(got))
     assert want.max() > 0
     np.testing.assert_allclose(got, want, rtol=2e-3, atol=1e-7)

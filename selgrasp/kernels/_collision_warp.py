@@ -3,8 +3,9 @@
 Thread layout: one thread per (grasp g, covering sphere s), ``tid = g * S + s`` with
 ``S = S_fixed + 2 * S_finger`` (the fixed spheres, nearest the grasp centre first, then the +x
 finger's and the mirrored -x finger's).
-A thread visits only the scene points inside its sphere (inflated by the margin), found through a
-``wp.HashGrid`` built once per cloud, so the cost follows the points near each gripper, not all points.
+A thread visits only the scene points inside its sphere (inflated by the margin), walking the buckets of
+a ``SceneBuckets`` grid built once per cloud, so the cost follows the points near each gripper, not all
+points.
 ``collide`` stops as soon as its grasp is known to collide (its own hit, or another thread's).
 ``penetration`` counts each point once per grasp: in the first sphere that contains it.
 No G x N array is ever made: extra memory is O(G + N + grid size).
@@ -22,7 +23,6 @@ import warp as wp
 from ..types import GripperSDF
 from .sdf_build import covering_spheres
 
-_HASH_DIM = 64  # hash-grid table per axis: 32-128 ran alike on the CPU, 64 keeps it at 2 MB
 _MIN_CPU_CHUNK = 256  # grasps per CPU thread, at least
 
 
@@ -116,12 +116,73 @@ def gripper_distance(fixed: wp.array3d(dtype=wp.float16), fixed_origin: wp.vec3,
 
 
 @wp.kernel
+def bucket_keys(
+    points: wp.array(dtype=wp.vec3),            # (N,) world, metres
+    origin: wp.vec3,                            # corner of the bucket grid
+    cell: float,                                # bucket side, metres
+    nx: int,
+    ny: int,
+    nz: int,
+    keys: wp.array(dtype=wp.int32),             # (2N,) out: flat cell index (radix sort needs 2N)
+    ids: wp.array(dtype=wp.int32),              # (2N,) out: point index
+):
+    i = wp.tid()
+    u = (points[i] - origin) / cell
+    cx = wp.clamp(int(wp.floor(u[0])), 0, nx - 1)
+    cy = wp.clamp(int(wp.floor(u[1])), 0, ny - 1)
+    cz = wp.clamp(int(wp.floor(u[2])), 0, nz - 1)
+    keys[i] = (cx * ny + cy) * nz + cz
+    ids[i] = i
+
+
+@wp.kernel
+def bucket_ranges(
+    keys: wp.array(dtype=wp.int32),             # (2N,) sorted flat cell index (first N used)
+    ids: wp.array(dtype=wp.int32),              # (2N,) point index in key order
+    points: wp.array(dtype=wp.vec3),            # (N,)
+    n: int,
+    sorted_points: wp.array(dtype=wp.vec3),     # (N,) out: points in cell order
+    cell_start: wp.array(dtype=wp.int32),       # (cells,) out, pre-zeroed: first sorted index of each cell
+    cell_end: wp.array(dtype=wp.int32),         # (cells,) out, pre-zeroed: one past the last
+):
+    k = wp.tid()
+    c = keys[k]
+    sorted_points[k] = points[ids[k]]
+    if k == 0 or keys[k - 1] != c:
+        cell_start[c] = k
+    if k == n - 1 or keys[k + 1] != c:
+        cell_end[c] = k + 1
+
+
+@wp.func
+def cell_range(centre: wp.vec3, r: float, origin: wp.vec3, cell: float, n: int, axis: int) -> wp.vec2i:
+    """First and last bucket index along ``axis`` touched by the sphere (last < first when none)."""
+    lo = int(wp.floor((centre[axis] - r - origin[axis]) / cell))
+    hi = int(wp.floor((centre[axis] + r - origin[axis]) / cell))
+    return wp.vec2i(wp.max(lo, 0), wp.min(hi, n - 1))
+
+
+@wp.func
+def sphere_misses_cell(centre: wp.vec3, r: float, origin: wp.vec3, cell: float, cx: int, cy: int, cz: int) -> bool:
+    lo = origin + wp.vec3(float(cx), float(cy), float(cz)) * cell
+    q = wp.vec3(wp.clamp(centre[0], lo[0], lo[0] + cell), wp.clamp(centre[1], lo[1], lo[1] + cell),
+                wp.clamp(centre[2], lo[2], lo[2] + cell))
+    return wp.length_sq(q - centre) > r * r
+
+
+@wp.kernel
 def collide(
     # inputs
     poses: wp.array(dtype=wp.mat44),            # (G,) T_world_grasp
     widths: wp.array(dtype=float),              # (G,) metres
-    points: wp.array(dtype=wp.vec3),            # (N,) world, metres
-    hash_grid: wp.uint64,                       # wp.HashGrid over points
+    sorted_points: wp.array(dtype=wp.vec3),     # (N,) world, metres, in bucket order
+    cell_start: wp.array(dtype=wp.int32),       # (nx * ny * nz,) bucket ranges into sorted_points
+    cell_end: wp.array(dtype=wp.int32),
+    bucket_origin: wp.vec3,
+    bucket_cell: float,
+    nx: int,
+    ny: int,
+    nz: int,
     spheres: wp.array(dtype=wp.vec4),           # (S_fixed + S_finger,) grasp / finger frame
     n_fixed: int,
     n_finger: int,
@@ -147,18 +208,25 @@ def collide(
     sp = sphere_in_grasp(spheres, n_fixed, n_finger, tid - g * n_spheres, offset)
     centre = wp.transform_point(T, wp.vec3(sp[0], sp[1], sp[2]))
     r = sp[3] + margin
-    query = wp.hash_grid_query(hash_grid, centre, r)
-    index = int(0)  # noqa: UP018 (Warp: a dynamic variable, not a constant)
-    while wp.hash_grid_query_next(query, index):
-        if hit[g] != 0:  # another sphere of this grasp (running alongside on a GPU) found a hit
-            return
-        p = points[index]
-        if wp.length_sq(p - centre) <= r * r:
-            d = gripper_distance(fixed, fixed_origin, fixed_h, finger, finger_grid_origin, finger_h, offset,
-                                 to_grasp(T, p))
-            if d < margin:
-                hit[g] = 1
-                return
+    rx = cell_range(centre, r, bucket_origin, bucket_cell, nx, 0)
+    ry = cell_range(centre, r, bucket_origin, bucket_cell, ny, 1)
+    rz = cell_range(centre, r, bucket_origin, bucket_cell, nz, 2)
+    for cx in range(rx[0], rx[1] + 1):
+        for cy in range(ry[0], ry[1] + 1):
+            for cz in range(rz[0], rz[1] + 1):
+                if sphere_misses_cell(centre, r, bucket_origin, bucket_cell, cx, cy, cz):
+                    continue
+                c = (cx * ny + cy) * nz + cz
+                for k in range(cell_start[c], cell_end[c]):
+                    if hit[g] != 0:  # another sphere of this grasp (running alongside on a GPU) found a hit
+                        return
+                    p = sorted_points[k]
+                    if wp.length_sq(p - centre) <= r * r:
+                        d = gripper_distance(fixed, fixed_origin, fixed_h, finger, finger_grid_origin, finger_h,
+                                             offset, to_grasp(T, p))
+                        if d < margin:
+                            hit[g] = 1
+                            return
 
 
 @wp.kernel
@@ -166,8 +234,14 @@ def penetration(
     # inputs: as collide
     poses: wp.array(dtype=wp.mat44),
     widths: wp.array(dtype=float),
-    points: wp.array(dtype=wp.vec3),
-    hash_grid: wp.uint64,
+    sorted_points: wp.array(dtype=wp.vec3),
+    cell_start: wp.array(dtype=wp.int32),
+    cell_end: wp.array(dtype=wp.int32),
+    bucket_origin: wp.vec3,
+    bucket_cell: float,
+    nx: int,
+    ny: int,
+    nz: int,
     spheres: wp.array(dtype=wp.vec4),
     n_fixed: int,
     n_finger: int,
@@ -192,24 +266,31 @@ def penetration(
     sp = sphere_in_grasp(spheres, n_fixed, n_finger, s, offset)
     centre = wp.transform_point(T, wp.vec3(sp[0], sp[1], sp[2]))
     r = sp[3] + margin
-    query = wp.hash_grid_query(hash_grid, centre, r)
-    index = int(0)  # noqa: UP018 (Warp: a dynamic variable, not a constant)
-    total = float(0.0)  # noqa: UP018
-    while wp.hash_grid_query_next(query, index):
-        p = points[index]
-        if wp.length_sq(p - centre) <= r * r:
-            q = to_grasp(T, p)
-            first = int(1)  # noqa: UP018
-            for e in range(s):  # counted by an earlier sphere already?
-                se = sphere_in_grasp(spheres, n_fixed, n_finger, e, offset)
-                re = se[3] + margin
-                if wp.length_sq(q - wp.vec3(se[0], se[1], se[2])) <= re * re:
-                    first = 0
-                    break
-            if first == 1:
-                depth = wp.max(margin - gripper_distance(fixed, fixed_origin, fixed_h, finger, finger_grid_origin,
-                                                         finger_h, offset, q), 0.0)
-                total += depth * depth
+    rx = cell_range(centre, r, bucket_origin, bucket_cell, nx, 0)
+    ry = cell_range(centre, r, bucket_origin, bucket_cell, ny, 1)
+    rz = cell_range(centre, r, bucket_origin, bucket_cell, nz, 2)
+    total = float(0.0)  # noqa: UP018 (Warp: a dynamic variable, not a constant)
+    for cx in range(rx[0], rx[1] + 1):
+        for cy in range(ry[0], ry[1] + 1):
+            for cz in range(rz[0], rz[1] + 1):
+                if sphere_misses_cell(centre, r, bucket_origin, bucket_cell, cx, cy, cz):
+                    continue
+                c = (cx * ny + cy) * nz + cz
+                for k in range(cell_start[c], cell_end[c]):
+                    p = sorted_points[k]
+                    if wp.length_sq(p - centre) <= r * r:
+                        q = to_grasp(T, p)
+                        first = int(1)  # noqa: UP018
+                        for e in range(s):  # counted by an earlier sphere already?
+                            se = sphere_in_grasp(spheres, n_fixed, n_finger, e, offset)
+                            re = se[3] + margin
+                            if wp.length_sq(q - wp.vec3(se[0], se[1], se[2])) <= re * re:
+                                first = 0
+                                break
+                        if first == 1:
+                            depth = wp.max(margin - gripper_distance(fixed, fixed_origin, fixed_h, finger,
+                                                                     finger_grid_origin, finger_h, offset, q), 0.0)
+                            total += depth * depth
     if total > 0.0:
         wp.atomic_add(cost, g, total)
 
@@ -235,7 +316,7 @@ def collide_dense(
     hit: wp.array(dtype=wp.int32),              # (G,) 1 = collides
 ):
     """Thread layout (g, b): grasp g scans point block b (every POINT_BLOCKS-th point from b) and stops at
-    its first hit or once another block of the same grasp has found one. No hash grid, so it runs inside
+    its first hit or once another block of the same grasp has found one. No buckets, so it runs inside
     ``jax.jit`` through ``wp.jax_kernel``, where every argument must be an array or a static scalar."""
     g, b = wp.tid()
     T = poses[g]
@@ -251,13 +332,44 @@ def collide_dense(
                 return
 
 
-# cube sides (fixed parts, finger) of the covering spheres per device kind, metres: larger cubes mean fewer
-# hash-grid queries, smaller ones fewer wasted point tests (measured: benchmarks/RESULTS.md)
+class SceneBuckets:
+    """Scene points sorted into cubic buckets of a dense grid over their bounds (one build per cloud).
+
+    Replaces ``wp.HashGrid``: the kernels walk only the buckets their sphere overlaps and read the points
+    of a bucket contiguously. At most ``MAX_BUCKETS`` buckets; the side grows for very large scenes."""
+
+    def __init__(self, points: wp.array, cell: float, bounds: tuple[np.ndarray, np.ndarray], device: str):
+        lo, hi = (np.asarray(b, np.float64) for b in bounds)
+        extent = np.maximum(hi - lo, 1e-6)
+        cell = max(cell, float(np.cbrt(np.prod(extent) / MAX_BUCKETS)) * 1.01)
+        self.dims = tuple(int(d) for d in np.maximum(np.ceil(extent / cell), 1))
+        self.origin, self.cell, n = wp.vec3(*lo.astype(np.float32)), float(cell), len(points)
+        keys = wp.empty(2 * n, dtype=wp.int32, device=device)
+        ids = wp.empty(2 * n, dtype=wp.int32, device=device)
+        wp.launch(bucket_keys, dim=n, device=device, inputs=[points, self.origin, self.cell, *self.dims],
+                  outputs=[keys, ids])
+        wp.utils.radix_sort_pairs(keys, ids, n)
+        self.points = wp.empty(n, dtype=wp.vec3, device=device)
+        cells = int(np.prod(self.dims))
+        self.start = wp.zeros(cells, dtype=wp.int32, device=device)
+        self.end = wp.zeros(cells, dtype=wp.int32, device=device)
+        wp.launch(bucket_ranges, dim=n, device=device, inputs=[keys, ids, points, n],
+                  outputs=[self.points, self.start, self.end])
+
+    def args(self) -> list:
+        return [self.points, self.start, self.end, self.origin, self.cell, *self.dims]
+
+
+MAX_BUCKETS = 1 << 21
+# cube sides (fixed parts, finger) of the covering spheres per device kind, metres, and the bucket side as
+# a fraction of the largest sphere radius: larger spheres mean fewer walks, smaller ones fewer wasted point
+# tests (measured: benchmarks/RESULTS.md)
 SPHERE_CUBES = {"cpu": (0.05, 0.025), "cuda": (0.05, 0.025)}
+BUCKET_FRACTION = {"cpu": 1.0, "cuda": 1.0}
 
 
 class WarpGripper:
-    """A gripper's grids and covering spheres resident on one Warp device, plus a reusable hash grid."""
+    """A gripper's grids and covering spheres resident on one Warp device."""
 
     def __init__(self, sdf: GripperSDF, device: str, sphere_cubes: tuple[float, float] | None = None):
         self.device = device
@@ -267,43 +379,42 @@ class WarpGripper:
         finger_spheres = covering_spheres(sdf.finger, finger_cube)  # none for the "far" grid of no finger
         self.spheres = arr(np.concatenate([fixed_spheres, finger_spheres]), dtype=wp.vec4)
         self.n_fixed, self.n_finger = len(fixed_spheres), len(finger_spheres)
-        self.cell_size = float(self.spheres.numpy()[:, 3].max())  # hash-grid cell: the largest sphere
+        self.bucket_cell = BUCKET_FRACTION[device.split(":")[0]] * float(self.spheres.numpy()[:, 3].max())
         self.grid_args = []
         for grid in (sdf.fixed, sdf.finger):
             self.grid_args += [arr(np.ascontiguousarray(grid.values, dtype=np.float16), dtype=wp.float16),
                                wp.vec3(*np.asarray(grid.origin, np.float32)), float(grid.voxel_size)]
         self.table = arr(np.asarray(sdf.finger_offsets, np.float32), dtype=wp.vec3)
         self.max_width = float(sdf.max_width)
-        self.hash_grid = wp.HashGrid(_HASH_DIM, _HASH_DIM, _HASH_DIM, device=device)
         wp.load_module(device=device)  # compile/load before any threaded launch
 
-    def build(self, points: wp.array, margin: float) -> None:
-        """Bucket the scene ``points (N,) vec3`` for queries up to the largest sphere + ``margin``."""
-        self.hash_grid.build(points, self.cell_size + margin)
+    def buckets(self, points: wp.array, bounds: tuple[np.ndarray, np.ndarray]) -> SceneBuckets:
+        """Sort the scene ``points (N,) vec3`` (within ``bounds``, the (lo, hi) corners, metres) into buckets."""
+        return SceneBuckets(points, self.bucket_cell, bounds, self.device)
 
-    def launch(self, kernel, poses: wp.array, widths: wp.array, points: wp.array, margin: float,
+    def launch(self, kernel, poses: wp.array, widths: wp.array, buckets: SceneBuckets, margin: float,
                out: wp.array) -> wp.array:
-        """Launch ``kernel`` (``collide`` or ``penetration``) on device-resident arrays after ``build``:
-        poses ``(G,) mat44`` T_world_grasp, widths ``(G,) float``, points ``(N,) vec3``, ``out (G,)``
-        pre-zeroed. Returns ``out``; nothing is synchronised."""
+        """Launch ``kernel`` (``collide`` or ``penetration``) on device-resident arrays: poses ``(G,) mat44``
+        T_world_grasp, widths ``(G,) float``, the scene's buckets, ``out (G,)`` pre-zeroed. Returns ``out``;
+        nothing is synchronised."""
         wp.launch(kernel, dim=len(poses) * (self.n_fixed + 2 * self.n_finger), device=self.device, inputs=[
-            poses, widths, points, self.hash_grid.id, self.spheres, self.n_fixed, self.n_finger,
-            *self.grid_args, self.table, self.max_width, float(margin)], outputs=[out])
+            poses, widths, *buckets.args(), self.spheres, self.n_fixed, self.n_finger, *self.grid_args,
+            self.table, self.max_width, float(margin)], outputs=[out])
         return out
 
     def _run(self, kernel, poses, widths, points, margin, out_dtype) -> np.ndarray:
         """NumPy in, NumPy out. On the CPU the grasps are split into one chunk per core (Warp runs a CPU
         launch on one thread and releases the GIL meanwhile)."""
         arr = functools.partial(wp.array, device=self.device)
-        points_wp = arr(np.ascontiguousarray(points, dtype=np.float32), dtype=wp.vec3)
+        points = np.ascontiguousarray(points, dtype=np.float32)
+        buckets = self.buckets(arr(points, dtype=wp.vec3), (points.min(axis=0), points.max(axis=0)))
         poses = np.ascontiguousarray(poses, dtype=np.float32)
         widths = np.ascontiguousarray(widths, dtype=np.float32)
-        self.build(points_wp, margin)
 
         def run(chunk: slice) -> np.ndarray:
             out = wp.zeros(len(poses[chunk]), dtype=out_dtype, device=self.device)
             return self.launch(kernel, arr(poses[chunk], dtype=wp.mat44), arr(widths[chunk], dtype=float),
-                               points_wp, margin, out).numpy()
+                               buckets, margin, out).numpy()
 
         if self.device != "cpu" or len(poses) < 2 * _MIN_CPU_CHUNK:
             return run(slice(None))

@@ -83,14 +83,24 @@ def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: 
                                                     margin))
 
 
-def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: float = 0.0):
-    """Smooth collision cost per grasp, differentiable with ``jax.grad`` (JAX arrays in and out).
+def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: float = 0.0,
+                     backend: str = "jax"):
+    """Smooth collision cost per grasp: ``(G,)`` sum over points of ``max(margin - signed distance, 0)^2``
+    in m^2, zero when every point is at least ``margin`` outside the gripper, growing with depth.
 
-    ``(G,)`` sum over points of ``max(margin - signed distance, 0)^2`` in m^2: zero when every point is
-    at least ``margin`` outside the gripper, growing with depth. Arguments as ``check_collisions``; widths
-    default to fully open. Shapes are always checked; values (finiteness, rigidity, width range) are
-    checked when the arguments are concrete, not when traced inside ``jax.jit``.
+    Arguments as ``check_collisions``; widths default to fully open. With ``backend="jax"`` (the default)
+    it takes and returns JAX arrays and is differentiable with ``jax.grad`` in poses, widths and points;
+    shapes are always checked, values (finiteness, rigidity, width range) only when the arguments are
+    concrete, not when traced inside ``jax.jit``. ``"warp"`` and ``"numpy"`` return NumPy values (no
+    gradient), for checking and for speed.
     """
+    if backend != "jax":
+        poses, widths, points, margin = _check_inputs(poses, points, gripper, widths, margin)
+        if len(poses) == 0 or len(points) == 0:
+            return np.zeros(len(poses))
+        if resolve_backend(backend) == "numpy":
+            return _collision_numpy.penetration_cost(gripper.sdf(), poses, widths, points, margin)
+        return _warp_gripper(gripper, warp_device()).penetration_cost(poses, widths, points, margin)
     if widths is None:
         widths = jnp.full(jnp.shape(poses)[:1], gripper.max_width, jnp.float32)
     if not any(isinstance(a, jax.core.Tracer) for a in (poses, points, widths, margin)):
