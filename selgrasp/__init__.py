@@ -4,7 +4,7 @@ Grasp frame everywhere: origin at the gripper base (mount face), +z approach, +x
 """
 
 from .backend import available_backends
-from .kernels.collision import check_collisions, jax_warp_collision_mask, penetration_cost
+from .kernels.collision import check_collisions, jax_warp_collision_mask, penetration_cost, warp_gripper
 from .robot.gripper import GripperModel
 from .robot.grippers import load_gripper
 from .types import GripperSDF, SDFGrid
@@ -18,5 +18,6 @@ __all__ = [
     "jax_warp_collision_mask",
     "load_gripper",
     "penetration_cost",
+    "warp_gripper",
 ]
 __version__ = "0.1.0"

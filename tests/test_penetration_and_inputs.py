@@ -180,3 +180,20 @@ def test_warp_kernel_inside_jax_jit(case):
     got = jax.jit(f)(jnp.asarray(poses, jnp.float32), jnp.asarray(widths, jnp.float32),
                      jnp.asarray(points, jnp.float32), valid)
     np.testing.assert_array_equal(np.asarray(got), want)
+
+
+@pytest.mark.skipif("warp" not in BACKENDS, reason="needs warp-lang (pip install 'selgrasp[warp]')")
+def test_warp_arrays_in_and_out(case):
+    import warp as wp
+
+    gripper, poses, points, widths = case
+    wg = selgrasp.warp_gripper(gripper)
+    arr = dict(device=wg.device)
+    buckets = wg.buckets(wp.array(points.astype(np.float32), dtype=wp.vec3, **arr), (points.min(0), points.max(0)))
+    P = wp.array(poses.astype(np.float32), dtype=wp.mat44, **arr)
+    W = wp.array(widths.astype(np.float32), dtype=float, **arr)
+    np.testing.assert_array_equal(wg.collide(P, W, buckets).numpy().astype(bool),
+                                  selgrasp.check_collisions(poses, points, gripper, widths, backend="numpy"))
+    np.testing.assert_allclose(wg.penetration(P, W, buckets, 0.01).numpy(),
+                               selgrasp.penetration_cost(poses, points, gripper, widths, 0.01, backend="numpy"),
+                               rtol=2e-3, atol=1e-7)

@@ -402,6 +402,17 @@ class WarpGripper:
             self.table, self.max_width, float(margin)], outputs=[out])
         return out
 
+    def collide(self, poses: wp.array, widths: wp.array, buckets: SceneBuckets, margin: float = 0.0) -> wp.array:
+        """``(G,) int32`` Warp array, 1 = collides, for device-resident inputs (see ``launch``)."""
+        out = wp.zeros(len(poses), dtype=wp.int32, device=self.device)
+        return self.launch(collide, poses, widths, buckets, margin, out)
+
+    def penetration(self, poses: wp.array, widths: wp.array, buckets: SceneBuckets,
+                    margin: float = 0.0) -> wp.array:
+        """``(G,) float32`` Warp array of penetration costs (m^2), for device-resident inputs."""
+        out = wp.zeros(len(poses), dtype=float, device=self.device)
+        return self.launch(penetration, poses, widths, buckets, margin, out)
+
     def _run(self, kernel, poses, widths, points, margin, out_dtype) -> np.ndarray:
         """NumPy in, NumPy out. On the CPU the grasps are split into one chunk per core (Warp runs a CPU
         launch on one thread and releases the GIL meanwhile)."""

@@ -112,6 +112,20 @@ def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: 
                                            margin)
 
 
+def warp_gripper(gripper: GripperModel, device: str | None = None):
+    """The gripper resident on a Warp device (default: CUDA when present, else the CPU), for callers
+    whose data already lives in Warp arrays::
+
+        wg = selgrasp.warp_gripper(gripper)
+        buckets = wg.buckets(points_wp, (lo, hi))       # (N,) wp.vec3, world frame; bounds of the points
+        hit = wg.collide(poses_wp, widths_wp, buckets)  # (G,) wp.mat44 T_world_grasp, (G,) float -> (G,) int32
+        cost = wg.penetration(poses_wp, widths_wp, buckets, margin=0.01)
+
+    Inputs are not validated on this path (``check_collisions`` does that for NumPy input).
+    """
+    return _warp_gripper(gripper, device or warp_device())
+
+
 def jax_warp_collision_mask(gripper: GripperModel, margin: float = 0.0):
     """The Warp collision check as a JAX function, for use inside ``jax.jit`` (CPU or CUDA).
 
