@@ -26,9 +26,9 @@ import selgrasp  # noqa: E402
 from selgrasp.backend import warp_device  # noqa: E402
 from selgrasp.kernels._collision_warp import WarpGripper, collide  # noqa: E402
 
-CUBES = [(0.05, 0.025), (0.035, 0.02), (0.025, 0.015), (0.02, 0.01)]
-BUCKET_FRACTIONS = [0.5, 1.0, 0.33]  # bucket side / largest sphere radius; the others only with the default cubes
-SIZES = [(10_000, 10_000), (10_000, 100_000), (100_000, 100_000)]
+CUBES = [(0.05, 0.025), (0.035, 0.02), (0.025, 0.015)]
+BUCKET_FRACTIONS = [1.0, 0.5, 0.33]  # bucket side / largest sphere radius; the others only with the default cubes
+SIZES = "10000x10000,10000x100000,100000x100000"
 
 
 def median_ms(fn, reps: int) -> float:
@@ -64,12 +64,14 @@ def time_variant(wg, poses, widths, points, bounds, out, reps: int) -> tuple[flo
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
+    parser.add_argument("--sizes", default=SIZES, help="comma-separated GxN")
     args = parser.parse_args()
+    sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     device = warp_device()
     gripper = selgrasp.load_gripper()
     name, label = device_label()
     records = []
-    for G, N in SIZES:
+    for G, N in sizes:
         P, W = aimed_grasps(G, gripper.tcp_depth, seed=G)
         X = scene_points(N, seed=N)
         poses = wp.array(P.astype(np.float32), dtype=wp.mat44, device=device)
@@ -82,7 +84,7 @@ def main() -> None:
             for factor in BUCKET_FRACTIONS if cubes == CUBES[0] else BUCKET_FRACTIONS[:1]:
                 wg = WarpGripper(gripper.sdf(), device, sphere_cubes=cubes)
                 wg.bucket_cell = factor * float(wg.spheres.numpy()[:, 3].max())
-                reps = 20 if G * N <= 1e9 else 3
+                reps = 10 if G * N <= 1e9 else 3
                 build_ms, kernel_ms, total_ms = time_variant(wg, poses, widths, points, bounds, out, reps)
                 verdict = out.numpy().astype(bool)
                 reference = verdict if reference is None else reference
@@ -101,7 +103,7 @@ def main() -> None:
     if best_at_10k:
         tuning = [*best_at_10k["cubes"], best_at_10k["bucket_fraction"]]
         Path(args.out, "best-tuning.txt").write_text(",".join(map(str, tuning)))
-    for G, N in SIZES:
+    for G, N in sizes:
         rs = [r for r in records if r["G"] == G and r["N"] == N]
         best = min(rs, key=lambda r: r["total_ms"])
         print(f"  G={G} N={N}: {best['total_ms']:.3f} ms with cubes {best['cubes']}, bucket x{best['bucket_fraction']}"
