@@ -1,15 +1,16 @@
 """Public collision checks: validate once, then dispatch by table.
 
-    backend  | check_collisions                     | penetration_cost
-    ---------+--------------------------------------+------------------------------------------
-    "jax"    | _collision_jax.collision_mask (dense,  | _collision_jax.penetration_cost
-             | blocked over grasps, jit)            | (differentiable: poses, widths, points)
-    "warp"   | _collision_warp collide (hash-grid   | _collision_warp penetration (forward only)
-             | culled, early exit; CUDA or CPU)     |
-    "numpy"  | _collision_numpy (float64 oracle)    | _collision_numpy
+    backend  | check_collisions                       | penetration_cost
+    ---------+----------------------------------------+------------------------------------------
+    "jax"    | _collision_jax.collision_mask (dense,  | _collision_jax.penetration_cost (default;
+             | blocked over grasps, jit)              | differentiable: poses, widths, points)
+    "warp"   | _collision_warp collide (bucket-culled | _collision_warp penetration (values only)
+             | covering spheres, early exit; CUDA/CPU)|
+    "numpy"  | _collision_numpy (float64 oracle)      | _collision_numpy (values only)
 
 ``jax_warp_collision_mask`` gives the Warp kernel as a function of JAX arrays for use inside ``jax.jit``
-(dense scan with early exit: the hash grid cannot be built inside a JAX program).
+(a dense scan with early exit: the scene buckets cannot be built inside a JAX program);
+``warp_gripper`` gives it to callers whose data is already in Warp arrays.
 """
 
 from __future__ import annotations

@@ -76,7 +76,7 @@ def covering_spheres(grid: SDFGrid, cube: float) -> np.ndarray:
     can be below ``margin``, once ``margin`` is added to each radius.
 
     Nodes within one voxel of the geometry are grouped by cubes of side ``cube``; each group's sphere
-    encloses its nodes. Larger cubes mean fewer hash-grid queries but more points per query (the Warp
+    encloses its nodes. Larger cubes mean fewer bucket walks but more points per walk (the Warp
     backend picks the sizes per device). The radius also carries one cell diagonal: a lookup below ``margin`` has a cell
     corner below ``margin``, which lies within ``margin`` of the geometry (the values are distances).
     """
