@@ -4,7 +4,7 @@ Grasp frame everywhere: origin at the gripper base (mount face), +z approach, +x
 """
 
 from .backend import available_backends
-from .kernels.collision import check_collisions, jax_warp_collision_mask, penetration_cost, warp_gripper
+from .kernels.collision import check_collisions, jax_warp_kernels, penetration_cost, warp_gripper
 from .robot.gripper import GripperModel
 from .robot.grippers import load_gripper
 from .types import GripperSDF, SDFGrid
@@ -15,7 +15,7 @@ __all__ = [
     "SDFGrid",
     "available_backends",
     "check_collisions",
-    "jax_warp_collision_mask",
+    "jax_warp_kernels",
     "load_gripper",
     "penetration_cost",
     "warp_gripper",

@@ -31,7 +31,7 @@ def test_warp_and_jax_on_cuda_match_the_oracle():
     for backend in ("warp", "jax"):
         got = selgrasp.check_collisions(poses, points, gripper, widths, backend=backend)
         np.testing.assert_array_equal(got[sure], want[sure])
-    f = jax.jit(selgrasp.jax_warp_collision_mask(gripper))
+    f = jax.jit(selgrasp.jax_warp_kernels(gripper)[0])
     got = f(*(jnp.asarray(a, jnp.float32) for a in (poses, widths, points)), jnp.ones(len(points), bool))
     np.testing.assert_array_equal(np.asarray(got)[sure], want[sure])
     assert jax.devices()[0].platform == "gpu"

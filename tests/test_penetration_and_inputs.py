@@ -175,11 +175,16 @@ def test_warp_kernel_inside_jax_jit(case):
     points = points * 4.0  # a sparser cloud, so that some grasps are free
     want = selgrasp.check_collisions(poses, points[:300], gripper, widths, backend="numpy")
     assert 0 < want.sum() < len(want)
-    f = selgrasp.jax_warp_collision_mask(gripper)
-    valid = jnp.arange(len(points)) < 300
-    got = jax.jit(f)(jnp.asarray(poses, jnp.float32), jnp.asarray(widths, jnp.float32),
-                     jnp.asarray(points, jnp.float32), valid)
-    np.testing.assert_array_equal(np.asarray(got), want)
+    mask, cost = selgrasp.jax_warp_kernels(gripper, margin=0.01)
+    args = (jnp.asarray(poses, jnp.float32), jnp.asarray(widths, jnp.float32), jnp.asarray(points, jnp.float32),
+            jnp.arange(len(points)) < 300)
+    got = jax.jit(mask)(*args)
+    want_margin = selgrasp.check_collisions(poses, points[:300], gripper, widths, margin=0.01, backend="numpy")
+    np.testing.assert_array_equal(np.asarray(got), want_margin)
+    assert want_margin.sum() >= want.sum()
+    want_cost = selgrasp.penetration_cost(poses, points[:300], gripper, widths, 0.01, backend="numpy")
+    np.testing.assert_allclose(np.asarray(jax.jit(cost)(*args)), want_cost, rtol=2e-3, atol=1e-7)
+    assert want_cost.max() > 0
 
 
 @pytest.mark.skipif("warp" not in BACKENDS, reason="needs warp-lang (pip install 'selgrasp[warp]')")

@@ -332,6 +332,38 @@ def collide_dense(
                 return
 
 
+@wp.kernel
+def penetration_dense(
+    # inputs: as collide_dense
+    poses: wp.array(dtype=wp.mat44),
+    widths: wp.array(dtype=float),
+    points: wp.array(dtype=wp.vec3),
+    point_valid: wp.array(dtype=wp.int32),
+    fixed: wp.array3d(dtype=wp.float16),
+    finger: wp.array3d(dtype=wp.float16),
+    grid_origins: wp.array(dtype=wp.vec3),
+    grid_voxels: wp.array(dtype=float),
+    table: wp.array(dtype=wp.vec3),
+    max_width: float,
+    margin: float,
+    # in-out (zeros on entry)
+    cost: wp.array(dtype=float),                # (G,) sum of max(margin - d, 0)^2, m^2
+):
+    """Thread layout (g, b) as ``collide_dense``; each thread adds its block's sum once."""
+    g, b = wp.tid()
+    T = poses[g]
+    offset = finger_origin(table, max_width, widths[g])
+    total = float(0.0)  # noqa: UP018 (Warp: a dynamic variable, not a constant)
+    for n in range(b, points.shape[0], POINT_BLOCKS):
+        if point_valid[n] != 0:
+            d = gripper_distance(fixed, grid_origins[0], grid_voxels[0], finger, grid_origins[1], grid_voxels[1],
+                                 offset, to_grasp(T, points[n]))
+            depth = wp.max(margin - d, 0.0)
+            total += depth * depth
+    if total > 0.0:
+        wp.atomic_add(cost, g, total)
+
+
 class SceneBuckets:
     """Scene points sorted into cubic buckets of a dense grid over their bounds (one build per cloud).
 
@@ -442,26 +474,31 @@ class WarpGripper:
 
 
 @functools.cache
-def _jax_collide_dense():
-    return wp.jax_kernel(collide_dense, num_outputs=1, in_out_argnames=["hit"])
+def _jax_kernel(kernel, output: str):
+    return wp.jax_kernel(kernel, num_outputs=1, in_out_argnames=[output])
 
 
-def jax_collision_mask(sdf: GripperSDF, margin: float = 0.0):
-    """A function ``(poses (G,4,4), widths (G,), points (N,3), point_valid (N,) bool) -> (G,) bool`` of
-    JAX float32 arrays that runs ``collide_dense`` through Warp's JAX interop, so it can sit inside
-    ``jax.jit``. ``sdf`` and ``margin`` are baked in (Warp takes scalars as static values)."""
+def jax_kernels(sdf: GripperSDF, margin: float = 0.0):
+    """``(mask, cost)``: functions of JAX float32 arrays ``(poses (G,4,4), widths (G,), points (N,3),
+    point_valid (N,) bool)`` returning ``(G,)`` bool (collides) and ``(G,)`` float32 (penetration cost, m^2,
+    values only) that run ``collide_dense`` / ``penetration_dense`` through Warp's JAX interop, so they can
+    sit inside ``jax.jit``. ``sdf`` and ``margin`` are baked in (Warp takes scalars as static values)."""
     import jax.numpy as jnp
 
     grids = [jnp.asarray(g.values, jnp.float16) for g in (sdf.fixed, sdf.finger)]
     origins = jnp.asarray(np.stack([sdf.fixed.origin, sdf.finger.origin]), jnp.float32)
     voxels = jnp.asarray([sdf.fixed.voxel_size, sdf.finger.voxel_size], jnp.float32)
     table = jnp.asarray(sdf.finger_offsets, jnp.float32)
-    max_width, kernel = float(sdf.max_width), _jax_collide_dense()
 
-    def mask(poses, widths, points, point_valid):
-        G = poses.shape[0]
-        (hit,) = kernel(poses, widths, points, point_valid.astype(jnp.int32), *grids, origins, voxels, table,
-                        max_width, float(margin), jnp.zeros(G, jnp.int32), launch_dims=(G, POINT_BLOCKS))
-        return hit != 0
+    def call(kernel, output, dtype):
+        def f(poses, widths, points, point_valid):
+            G = poses.shape[0]
+            (out,) = _jax_kernel(kernel, output)(
+                poses, widths, points, point_valid.astype(jnp.int32), *grids, origins, voxels, table,
+                float(sdf.max_width), float(margin), jnp.zeros(G, dtype), launch_dims=(G, POINT_BLOCKS))
+            return out
 
-    return mask
+        return f
+
+    collide_fn = call(collide_dense, "hit", jnp.int32)
+    return (lambda *args: collide_fn(*args) != 0), call(penetration_dense, "cost", jnp.float32)

@@ -8,7 +8,7 @@
              | covering spheres, early exit; CUDA/CPU)|
     "numpy"  | _collision_numpy (float64 oracle)      | _collision_numpy (values only)
 
-``jax_warp_collision_mask`` gives the Warp kernel as a function of JAX arrays for use inside ``jax.jit``
+``jax_warp_kernels`` gives the Warp kernels as functions of JAX arrays for use inside ``jax.jit``
 (a dense scan with early exit: the scene buckets cannot be built inside a JAX program);
 ``warp_gripper`` gives it to callers whose data is already in Warp arrays.
 """
@@ -127,16 +127,19 @@ def warp_gripper(gripper: GripperModel, device: str | None = None):
     return _warp_gripper(gripper, device or warp_device())
 
 
-def jax_warp_collision_mask(gripper: GripperModel, margin: float = 0.0):
-    """The Warp collision check as a JAX function, for use inside ``jax.jit`` (CPU or CUDA).
+def jax_warp_kernels(gripper: GripperModel, margin: float = 0.0):
+    """The Warp collision check and penetration cost as JAX functions, for use inside ``jax.jit`` (CPU or
+    CUDA, through Warp's JAX interop).
 
-    Returns ``f(poses (G,4,4), widths (G,), points (N,3), point_valid (N,) bool) -> (G,) bool`` on float32
-    JAX arrays, frames and units as ``check_collisions``. The gripper and ``margin`` are fixed when it is
-    made. It scans every valid point per grasp (with early exit) rather than culling, so for large clouds
-    outside JAX prefer ``check_collisions(..., backend="warp")``.
+    Returns ``(mask, cost)``, each ``f(poses (G,4,4), widths (G,), points (N,3), point_valid (N,) bool)`` on
+    float32 JAX arrays, frames and units as ``check_collisions``: ``mask -> (G,) bool`` (True = collides),
+    ``cost -> (G,) float32`` (``penetration_cost`` values, m^2; not differentiable: use
+    ``penetration_cost`` for gradients). The gripper and ``margin`` are fixed when they are made. They scan
+    every valid point per grasp (the mask with early exit) rather than culling, so for large clouds outside
+    JAX prefer ``check_collisions(..., backend="warp")``.
     """
     _check_inputs(np.zeros((0, 4, 4)), np.zeros((0, 3)), gripper, None, margin)
     warp_device()  # initialise Warp quietly
-    from ._collision_warp import jax_collision_mask
+    from ._collision_warp import jax_kernels
 
-    return jax_collision_mask(gripper.sdf(), margin)
+    return jax_kernels(gripper.sdf(), margin)
