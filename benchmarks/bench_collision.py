@@ -293,6 +293,7 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="small rows, short budgets (about a minute)")
     parser.add_argument("--large", action="store_true", help="add G = N = 100 000 (GPU)")
     parser.add_argument("--only", default="", help="comma-separated methods to run (default: all)")
+    parser.add_argument("--sizes", default="", help="comma-separated GxN rows instead of the default grid")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
     parser.add_argument("--warp-tuning", default="",
                         help="'fixed_cube,finger_cube,bucket_fraction' for the Warp kernel (bench_warp_variants)")
@@ -313,6 +314,8 @@ def main() -> None:
     sizes = sorted(((g, n) for g in Gs for n in Ns), key=lambda s: (s[0] + s[1], s))
     if args.large:
         sizes.append((100_000, 100_000))
+    if args.sizes:
+        sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     device, label = device_label()
     stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     vers = versions()
