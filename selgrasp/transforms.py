@@ -1,7 +1,7 @@
-"""Rigid transforms as 4x4 matrices, and the checks every public entry point runs on them.
+"""Rigid transforms as 4x4 matrices: the checks every public entry point runs on its arrays.
 
-Convention: ``T_a_b`` maps coordinates in frame b to frame a (``p_a = T_a_b @ p_b``). Everything here works
-on NumPy arrays; the kernels have their own (JAX / Warp) copies of the few lines they need.
+Convention: ``T_a_b`` maps coordinates in frame b to frame a (``p_a = T_a_b @ p_b``). The kernels move
+points into grasp frames themselves (JAX / Warp / NumPy), so only validation lives here for now.
 """
 
 from __future__ import annotations
@@ -9,32 +9,6 @@ from __future__ import annotations
 import numpy as np
 
 ROTATION_TOLERANCE = 1e-4  # max |R^T R - I| entry accepted as a rigid rotation (float32 poses pass)
-
-
-def make_transform(rotation: np.ndarray | None = None, translation=(0.0, 0.0, 0.0)) -> np.ndarray:
-    """A 4x4 float64 transform from a (3,3) rotation (default identity) and a (3,) translation in metres."""
-    T = np.eye(4)
-    if rotation is not None:
-        T[:3, :3] = rotation
-    T[:3, 3] = translation
-    return T
-
-
-def invert_transforms(T: np.ndarray) -> np.ndarray:
-    """Inverse of rigid transforms ``(..., 4, 4)`` (uses R^T, so only valid for rigid poses)."""
-    R = T[..., :3, :3]
-    t = T[..., :3, 3]
-    out = np.zeros_like(T)
-    Rt = np.swapaxes(R, -1, -2)
-    out[..., :3, :3] = Rt
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, t)
-    out[..., 3, 3] = 1.0
-    return out
-
-
-def transform_points(T_a_b: np.ndarray, p_b: np.ndarray) -> np.ndarray:
-    """Points ``(..., 3)`` in frame b to frame a with one 4x4 transform ``T_a_b``."""
-    return p_b @ T_a_b[:3, :3].T + T_a_b[:3, 3]
 
 
 def as_float_array(value, name: str, shape: tuple, allow_empty: bool = False) -> np.ndarray:
