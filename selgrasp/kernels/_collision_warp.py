@@ -154,20 +154,75 @@ def bucket_ranges(
         cell_end[c] = k + 1
 
 
+@wp.struct
+class Scene:
+    """Scene points sorted into buckets (see ``SceneBuckets``)."""
+
+    points: wp.array(dtype=wp.vec3)             # (N,) world, metres, in bucket order
+    start: wp.array(dtype=wp.int32)             # (nx * ny * nz,) first index into points of each bucket
+    end: wp.array(dtype=wp.int32)               # (nx * ny * nz,) one past the last
+    origin: wp.vec3                             # corner of the bucket grid, metres
+    cell: float                                 # bucket side, metres
+    nx: int
+    ny: int
+    nz: int
+
+
+@wp.struct
+class Gripper:
+    """A gripper's grids, finger-offset table and covering spheres (see ``WarpGripper``)."""
+
+    fixed: wp.array3d(dtype=wp.float16)         # grasp frame
+    fixed_origin: wp.vec3
+    fixed_h: float
+    finger: wp.array3d(dtype=wp.float16)        # finger frame
+    finger_origin: wp.vec3
+    finger_h: float
+    table: wp.array(dtype=wp.vec3)              # (K,) finger offsets over [0, max_width]
+    max_width: float
+    spheres: wp.array(dtype=wp.vec4)            # (S_fixed + S_finger,) grasp / finger frame
+    n_fixed: int
+    n_finger: int
+
+
 @wp.func
-def cell_range(centre: wp.vec3, r: float, origin: wp.vec3, cell: float, n: int, axis: int) -> wp.vec2i:
+def walk_sphere(grip: Gripper, T: wp.mat44, s: int, offset: wp.vec3, margin: float) -> wp.vec4:
+    """Sphere ``s`` in the world frame, radius inflated by ``margin``."""
+    sp = sphere_in_grasp(grip.spheres, grip.n_fixed, grip.n_finger, s, offset)
+    c = wp.transform_point(T, wp.vec3(sp[0], sp[1], sp[2]))
+    return wp.vec4(c[0], c[1], c[2], sp[3] + margin)
+
+
+@wp.func
+def cell_range(scene: Scene, sphere: wp.vec4, axis: int, n: int) -> wp.vec2i:
     """First and last bucket index along ``axis`` touched by the sphere (last < first when none)."""
-    lo = int(wp.floor((centre[axis] - r - origin[axis]) / cell))
-    hi = int(wp.floor((centre[axis] + r - origin[axis]) / cell))
+    lo = int(wp.floor((sphere[axis] - sphere[3] - scene.origin[axis]) / scene.cell))
+    hi = int(wp.floor((sphere[axis] + sphere[3] - scene.origin[axis]) / scene.cell))
     return wp.vec2i(wp.max(lo, 0), wp.min(hi, n - 1))
 
 
 @wp.func
-def sphere_misses_cell(centre: wp.vec3, r: float, origin: wp.vec3, cell: float, cx: int, cy: int, cz: int) -> bool:
-    lo = origin + wp.vec3(float(cx), float(cy), float(cz)) * cell
-    q = wp.vec3(wp.clamp(centre[0], lo[0], lo[0] + cell), wp.clamp(centre[1], lo[1], lo[1] + cell),
-                wp.clamp(centre[2], lo[2], lo[2] + cell))
-    return wp.length_sq(q - centre) > r * r
+def bucket_points(scene: Scene, sphere: wp.vec4, cx: int, cy: int, cz: int) -> wp.vec2i:
+    """``[start, end)`` of bucket (cx, cy, cz) in ``scene.points``; empty when the sphere misses it."""
+    lo = scene.origin + wp.vec3(float(cx), float(cy), float(cz)) * scene.cell
+    c = wp.vec3(sphere[0], sphere[1], sphere[2])
+    q = wp.vec3(wp.clamp(c[0], lo[0], lo[0] + scene.cell), wp.clamp(c[1], lo[1], lo[1] + scene.cell),
+                wp.clamp(c[2], lo[2], lo[2] + scene.cell))
+    if wp.length_sq(q - c) > sphere[3] * sphere[3]:
+        return wp.vec2i(0, 0)
+    b = (cx * scene.ny + cy) * scene.nz + cz
+    return wp.vec2i(scene.start[b], scene.end[b])
+
+
+@wp.func
+def distance(grip: Gripper, offset: wp.vec3, q: wp.vec3) -> float:
+    return gripper_distance(grip.fixed, grip.fixed_origin, grip.fixed_h, grip.finger, grip.finger_origin,
+                            grip.finger_h, offset, q)
+
+
+@wp.func
+def inside(sphere: wp.vec4, p: wp.vec3) -> bool:
+    return wp.length_sq(p - wp.vec3(sphere[0], sphere[1], sphere[2])) <= sphere[3] * sphere[3]
 
 
 @wp.kernel
@@ -175,58 +230,33 @@ def collide(
     # inputs
     poses: wp.array(dtype=wp.mat44),            # (G,) T_world_grasp
     widths: wp.array(dtype=float),              # (G,) metres
-    sorted_points: wp.array(dtype=wp.vec3),     # (N,) world, metres, in bucket order
-    cell_start: wp.array(dtype=wp.int32),       # (nx * ny * nz,) bucket ranges into sorted_points
-    cell_end: wp.array(dtype=wp.int32),
-    bucket_origin: wp.vec3,
-    bucket_cell: float,
-    nx: int,
-    ny: int,
-    nz: int,
-    spheres: wp.array(dtype=wp.vec4),           # (S_fixed + S_finger,) grasp / finger frame
-    n_fixed: int,
-    n_finger: int,
-    fixed: wp.array3d(dtype=wp.float16),
-    fixed_origin: wp.vec3,
-    fixed_h: float,
-    finger: wp.array3d(dtype=wp.float16),
-    finger_grid_origin: wp.vec3,
-    finger_h: float,
-    table: wp.array(dtype=wp.vec3),             # (K,) finger offsets over [0, max_width]
-    max_width: float,
+    scene: Scene,
+    grip: Gripper,
     margin: float,
     # outputs (pre-zeroed)
     hit: wp.array(dtype=wp.int32),              # (G,) 1 = collides
 ):
     tid = wp.tid()
-    n_spheres = n_fixed + 2 * n_finger
+    n_spheres = grip.n_fixed + 2 * grip.n_finger
     g = tid / n_spheres
     if hit[g] != 0:
         return
     T = poses[g]
-    offset = finger_origin(table, max_width, widths[g])
-    sp = sphere_in_grasp(spheres, n_fixed, n_finger, tid - g * n_spheres, offset)
-    centre = wp.transform_point(T, wp.vec3(sp[0], sp[1], sp[2]))
-    r = sp[3] + margin
-    rx = cell_range(centre, r, bucket_origin, bucket_cell, nx, 0)
-    ry = cell_range(centre, r, bucket_origin, bucket_cell, ny, 1)
-    rz = cell_range(centre, r, bucket_origin, bucket_cell, nz, 2)
+    offset = finger_origin(grip.table, grip.max_width, widths[g])
+    sphere = walk_sphere(grip, T, tid - g * n_spheres, offset, margin)
+    rx, ry, rz = cell_range(scene, sphere, 0, scene.nx), cell_range(scene, sphere, 1, scene.ny), \
+        cell_range(scene, sphere, 2, scene.nz)
     for cx in range(rx[0], rx[1] + 1):
         for cy in range(ry[0], ry[1] + 1):
             for cz in range(rz[0], rz[1] + 1):
-                if sphere_misses_cell(centre, r, bucket_origin, bucket_cell, cx, cy, cz):
-                    continue
-                c = (cx * ny + cy) * nz + cz
-                for k in range(cell_start[c], cell_end[c]):
+                span = bucket_points(scene, sphere, cx, cy, cz)
+                for k in range(span[0], span[1]):
                     if hit[g] != 0:  # another sphere of this grasp (running alongside on a GPU) found a hit
                         return
-                    p = sorted_points[k]
-                    if wp.length_sq(p - centre) <= r * r:
-                        d = gripper_distance(fixed, fixed_origin, fixed_h, finger, finger_grid_origin, finger_h,
-                                             offset, to_grasp(T, p))
-                        if d < margin:
-                            hit[g] = 1
-                            return
+                    p = scene.points[k]
+                    if inside(sphere, p) and distance(grip, offset, to_grasp(T, p)) < margin:
+                        hit[g] = 1
+                        return
 
 
 @wp.kernel
@@ -234,62 +264,36 @@ def penetration(
     # inputs: as collide
     poses: wp.array(dtype=wp.mat44),
     widths: wp.array(dtype=float),
-    sorted_points: wp.array(dtype=wp.vec3),
-    cell_start: wp.array(dtype=wp.int32),
-    cell_end: wp.array(dtype=wp.int32),
-    bucket_origin: wp.vec3,
-    bucket_cell: float,
-    nx: int,
-    ny: int,
-    nz: int,
-    spheres: wp.array(dtype=wp.vec4),
-    n_fixed: int,
-    n_finger: int,
-    fixed: wp.array3d(dtype=wp.float16),
-    fixed_origin: wp.vec3,
-    fixed_h: float,
-    finger: wp.array3d(dtype=wp.float16),
-    finger_grid_origin: wp.vec3,
-    finger_h: float,
-    table: wp.array(dtype=wp.vec3),
-    max_width: float,
+    scene: Scene,
+    grip: Gripper,
     margin: float,
     # outputs (pre-zeroed)
     cost: wp.array(dtype=float),                # (G,) sum of max(margin - d, 0)^2, m^2
 ):
     tid = wp.tid()
-    n_spheres = n_fixed + 2 * n_finger
+    n_spheres = grip.n_fixed + 2 * grip.n_finger
     g = tid / n_spheres
     s = tid - g * n_spheres
     T = poses[g]
-    offset = finger_origin(table, max_width, widths[g])
-    sp = sphere_in_grasp(spheres, n_fixed, n_finger, s, offset)
-    centre = wp.transform_point(T, wp.vec3(sp[0], sp[1], sp[2]))
-    r = sp[3] + margin
-    rx = cell_range(centre, r, bucket_origin, bucket_cell, nx, 0)
-    ry = cell_range(centre, r, bucket_origin, bucket_cell, ny, 1)
-    rz = cell_range(centre, r, bucket_origin, bucket_cell, nz, 2)
+    offset = finger_origin(grip.table, grip.max_width, widths[g])
+    sphere = walk_sphere(grip, T, s, offset, margin)
+    rx, ry, rz = cell_range(scene, sphere, 0, scene.nx), cell_range(scene, sphere, 1, scene.ny), \
+        cell_range(scene, sphere, 2, scene.nz)
     total = float(0.0)  # noqa: UP018 (Warp: a dynamic variable, not a constant)
     for cx in range(rx[0], rx[1] + 1):
         for cy in range(ry[0], ry[1] + 1):
             for cz in range(rz[0], rz[1] + 1):
-                if sphere_misses_cell(centre, r, bucket_origin, bucket_cell, cx, cy, cz):
-                    continue
-                c = (cx * ny + cy) * nz + cz
-                for k in range(cell_start[c], cell_end[c]):
-                    p = sorted_points[k]
-                    if wp.length_sq(p - centre) <= r * r:
-                        q = to_grasp(T, p)
+                span = bucket_points(scene, sphere, cx, cy, cz)
+                for k in range(span[0], span[1]):
+                    p = scene.points[k]
+                    if inside(sphere, p):
                         first = int(1)  # noqa: UP018
                         for e in range(s):  # counted by an earlier sphere already?
-                            se = sphere_in_grasp(spheres, n_fixed, n_finger, e, offset)
-                            re = se[3] + margin
-                            if wp.length_sq(q - wp.vec3(se[0], se[1], se[2])) <= re * re:
+                            if inside(walk_sphere(grip, T, e, offset, margin), p):
                                 first = 0
                                 break
                         if first == 1:
-                            depth = wp.max(margin - gripper_distance(fixed, fixed_origin, fixed_h, finger,
-                                                                     finger_grid_origin, finger_h, offset, q), 0.0)
+                            depth = wp.max(margin - distance(grip, offset, to_grasp(T, p)), 0.0)
                             total += depth * depth
     if total > 0.0:
         wp.atomic_add(cost, g, total)
@@ -388,8 +392,12 @@ class SceneBuckets:
         wp.launch(bucket_ranges, dim=n, device=device, inputs=[keys, ids, points, n],
                   outputs=[self.points, self.start, self.end])
 
-    def args(self) -> list:
-        return [self.points, self.start, self.end, self.origin, self.cell, *self.dims]
+    def struct(self) -> Scene:
+        scene = Scene()
+        scene.points, scene.start, scene.end = self.points, self.start, self.end
+        scene.origin, scene.cell = self.origin, self.cell
+        scene.nx, scene.ny, scene.nz = self.dims
+        return scene
 
 
 MAX_BUCKETS = 1 << 21
@@ -412,12 +420,16 @@ class WarpGripper:
         self.spheres = arr(np.concatenate([fixed_spheres, finger_spheres]), dtype=wp.vec4)
         self.n_fixed, self.n_finger = len(fixed_spheres), len(finger_spheres)
         self.bucket_cell = BUCKET_FRACTION[device.split(":")[0]] * float(self.spheres.numpy()[:, 3].max())
-        self.grid_args = []
-        for grid in (sdf.fixed, sdf.finger):
-            self.grid_args += [arr(np.ascontiguousarray(grid.values, dtype=np.float16), dtype=wp.float16),
-                               wp.vec3(*np.asarray(grid.origin, np.float32)), float(grid.voxel_size)]
-        self.table = arr(np.asarray(sdf.finger_offsets, np.float32), dtype=wp.vec3)
-        self.max_width = float(sdf.max_width)
+        grip = Gripper()
+        grip.fixed, grip.finger = (arr(np.ascontiguousarray(g.values, dtype=np.float16), dtype=wp.float16)
+                                   for g in (sdf.fixed, sdf.finger))
+        grip.fixed_origin, grip.finger_origin = (wp.vec3(*np.asarray(g.origin, np.float32))
+                                                 for g in (sdf.fixed, sdf.finger))
+        grip.fixed_h, grip.finger_h = float(sdf.fixed.voxel_size), float(sdf.finger.voxel_size)
+        grip.table = arr(np.asarray(sdf.finger_offsets, np.float32), dtype=wp.vec3)
+        grip.max_width = float(sdf.max_width)
+        grip.spheres, grip.n_fixed, grip.n_finger = self.spheres, self.n_fixed, self.n_finger
+        self.grip = grip
         wp.load_module(device=device)  # compile/load before any threaded launch
 
     def buckets(self, points: wp.array, bounds: tuple[np.ndarray, np.ndarray]) -> SceneBuckets:
@@ -429,9 +441,8 @@ class WarpGripper:
         """Launch ``kernel`` (``collide`` or ``penetration``) on device-resident arrays: poses ``(G,) mat44``
         T_world_grasp, widths ``(G,) float``, the scene's buckets, ``out (G,)`` pre-zeroed. Returns ``out``;
         nothing is synchronised."""
-        wp.launch(kernel, dim=len(poses) * (self.n_fixed + 2 * self.n_finger), device=self.device, inputs=[
-            poses, widths, *buckets.args(), self.spheres, self.n_fixed, self.n_finger, *self.grid_args,
-            self.table, self.max_width, float(margin)], outputs=[out])
+        wp.launch(kernel, dim=len(poses) * (self.n_fixed + 2 * self.n_finger), device=self.device,
+                  inputs=[poses, widths, buckets.struct(), self.grip, float(margin)], outputs=[out])
         return out
 
     def collide(self, poses: wp.array, widths: wp.array, buckets: SceneBuckets, margin: float = 0.0) -> wp.array:
