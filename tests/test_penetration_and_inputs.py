@@ -158,8 +158,12 @@ def test_bad_input_to_penetration_cost_and_loaders():
         gripper.collision_parts(0.2)
 
 
-def test_backend_environment_variable(monkeypatch):
+def test_backend_environment_variable(monkeypatch, case):
     from selgrasp.backend import resolve_backend
+
+    gripper, poses, points, widths = case
+    monkeypatch.setenv("SELGRASP_BACKEND", "jax")  # "auto" must resolve before the cost picks its path
+    assert isinstance(selgrasp.penetration_cost(poses, points, gripper, widths, 0.01, backend="auto"), jax.Array)
 
     monkeypatch.setenv("SELGRASP_BACKEND", "numpy")
     assert resolve_backend("auto") == "numpy"

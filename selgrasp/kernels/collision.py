@@ -95,11 +95,12 @@ def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: 
     concrete, not when traced inside ``jax.jit``. ``"warp"`` and ``"numpy"`` return NumPy values (no
     gradient), for checking and for speed.
     """
+    backend = resolve_backend(backend)
     if backend != "jax":
         poses, widths, points, margin = _check_inputs(poses, points, gripper, widths, margin)
         if len(poses) == 0 or len(points) == 0:
             return np.zeros(len(poses))
-        if resolve_backend(backend) == "numpy":
+        if backend == "numpy":
             return _collision_numpy.penetration_cost(gripper.sdf(), poses, widths, points, margin)
         return _warp_gripper(gripper, warp_device()).penetration_cost(poses, widths, points, margin)
     if widths is None:
