@@ -405,7 +405,7 @@ MAX_BUCKETS = 1 << 21
 # a fraction of the largest sphere radius: larger spheres mean fewer walks, smaller ones fewer wasted point
 # tests (measured: benchmarks/RESULTS.md)
 SPHERE_CUBES = {"cpu": (0.05, 0.025), "cuda": (0.05, 0.025)}
-BUCKET_FRACTION = {"cpu": 1.0, "cuda": 1.0}
+BUCKET_FRACTION = {"cpu": 1.0, "cuda": 0.5}  # best of bench_warp_variants (H100, 2026-12-13)
 
 
 class WarpGripper:
