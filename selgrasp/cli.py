@@ -2,11 +2,16 @@
 
     selgrasp info                                  versions, backends, grippers
     selgrasp check --poses P.npy --points X.npy    which grasps collide (writes a (G,) bool .npy)
+    selgrasp plan --rgb C --depth D --intrinsics K.json --depth-scale S --mask M --out DIR
+                                                   the 13-stage pipeline on one RGB-D capture
+    selgrasp example --out DIR                     write the bundled synthetic example scene
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import logging
 import sys
 import time
 from pathlib import Path
@@ -40,6 +45,73 @@ def _check(args) -> int:
     return 0
 
 
+def _json_array(path: str, what: str, key: str, shape: tuple) -> np.ndarray:
+    """``shape`` array from a JSON file holding it bare or under ``key``."""
+    file = Path(path)
+    if not file.is_file():
+        raise SystemExit(f"selgrasp: {what} file not found: {path}")
+    try:
+        data = json.loads(file.read_text())
+    except json.JSONDecodeError as err:
+        raise SystemExit(f"selgrasp: {what} {path} is not valid JSON ({err})") from None
+    value = np.asarray(data[key] if isinstance(data, dict) and key in data else data, dtype=np.float64)
+    if value.shape != shape:
+        raise SystemExit(f"selgrasp: {what} {path}: expected {shape} numbers (bare or under {key!r}), "
+                         f"got shape {value.shape}")
+    return value
+
+
+def _plan(args) -> int:
+    from .config import CollisionConfig, PipelineConfig
+    from .pipeline import RobotState, load_observation, run
+    from .report import write_outputs
+
+    try:
+        config = PipelineConfig.from_yaml(args.config) if args.config else PipelineConfig()
+        overrides = {"seed": args.seed if args.seed is not None else config.seed,
+                     "gripper": args.gripper or config.gripper}
+        backend = args.backend or config.collision.backend
+        config = PipelineConfig(**{**config.__dict__, **overrides,
+                                   "collision": CollisionConfig(**{**config.collision.__dict__, "backend": backend})})
+        observation = load_observation(args.rgb, args.depth, args.intrinsics, args.depth_scale, args.mask)
+    except (ValueError, FileNotFoundError) as err:
+        raise SystemExit(f"selgrasp: {err}") from None
+    state = RobotState(
+        joints=None if args.joints is None else _json_array(args.joints, "--joints", "q", (6,)),
+        T_base_camera=None if args.camera_pose is None else _json_array(args.camera_pose, "--camera-pose",
+                                                                          "T_base_camera", (4, 4)))
+
+    def progress(stage: str) -> None:
+        print(f"  stage {stage}", file=sys.stderr, flush=True)
+
+    print(f"selgrasp plan: {args.rgb} ({observation.depth.shape[1]}x{observation.depth.shape[0]}), "
+          f"gripper {config.gripper}", file=sys.stderr)
+    try:
+        result = run(observation, config, state, progress=progress)
+    except ValueError as err:
+        raise SystemExit(f"selgrasp: {err}") from None
+    written = write_outputs(args.out, result, observation, load_gripper(config.gripper))
+    funnel = " -> ".join(f"{name} {int(mask.sum())}" for name, mask in result.stage_masks.items())
+    print(f"{result.counts['candidates']} candidates: {funnel}")
+    if result.chosen is None:
+        print("no grasp survived every stage (an answer, not an error): see summary.json for where they went")
+    else:
+        i = result.chosen
+        print(f"chosen grasp {i}: score {result.grasps.scores[i]:.3f}, width {result.grasps.widths[i] * 1e3:.1f} mm"
+              + (f", trajectory {result.trajectory.t[-1]:.2f} s" if result.trajectory is not None else ""))
+    print(f"total {sum(result.timings_ms.values()):.0f} ms (first run includes compilation); wrote "
+          f"{len(written)} files to {args.out}")
+    return 0
+
+
+def _example(args) -> int:
+    from .sim.synthetic import write_example
+
+    paths = write_example(args.out, seed=args.seed)
+    print(f"wrote {', '.join(p.name for p in paths.values())} to {args.out} (depth scale 1000)")
+    return 0
+
+
 def _info(args) -> int:
     print(f"selgrasp {__version__}")
     print(f"backends: {', '.join(available_backends())}")
@@ -60,7 +132,29 @@ def main(argv: list[str] | None = None) -> int:
     check.add_argument("--backend", default="auto", choices=["auto", "jax", "warp", "numpy"])
     check.add_argument("--out", default="collides.npy", help="output (G,) bool .npy")
     check.set_defaults(run=_check)
+
+    plan = sub.add_parser("plan", help="plan a grasp of the masked object in one RGB-D capture")
+    plan.add_argument("--rgb", required=True, help="colour image (PNG/JPG)")
+    plan.add_argument("--depth", required=True, help="depth: uint16 PNG (with --depth-scale) or float .npy (m)")
+    plan.add_argument("--intrinsics", required=True, help='JSON: {"K": 3x3}, {"fx","fy","cx","cy"} or Open3D')
+    plan.add_argument("--depth-scale", type=float, required=True, help="depth units per metre (RealSense: 1000)")
+    plan.add_argument("--mask", required=True, help="target mask PNG (nonzero = target)")
+    plan.add_argument("--out", required=True, help="output folder")
+    plan.add_argument("--seed", type=int, help="random seed (default: the config's, 0)")
+    pose = plan.add_mutually_exclusive_group()
+    pose.add_argument("--camera-pose", help='JSON 4x4 T_base_camera (bare or under "T_base_camera")')
+    pose.add_argument("--joints", help='JSON current UR5 joints, rad (bare or under "q")')
+    plan.add_argument("--gripper", choices=sorted(GRIPPERS), help="default: the config's (robotiq_2f140)")
+    plan.add_argument("--backend", choices=["auto", "jax", "warp", "numpy"], help="collision backend")
+    plan.add_argument("--config", help="YAML PipelineConfig (see selgrasp.config)")
+    plan.set_defaults(run=_plan)
+
+    example = sub.add_parser("example", help="write the synthetic example scene selgrasp plan can read")
+    example.add_argument("--out", required=True, help="output folder")
+    example.add_argument("--seed", type=int, default=0, help="depth-noise seed")
+    example.set_defaults(run=_example)
     args = parser.parse_args(argv)
+    logging.basicConfig(format="selgrasp: %(message)s", level=logging.WARNING)
     return args.run(args)
 
 

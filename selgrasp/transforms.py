@@ -1,7 +1,7 @@
-"""Rigid transforms as 4x4 matrices: the checks every public entry point runs on its arrays.
+"""Rigid transforms as 4x4 matrices: validation, inversion, point transforms (NumPy, float64).
 
 Convention: ``T_a_b`` maps coordinates in frame b to frame a (``p_a = T_a_b @ p_b``). The kernels move
-points into grasp frames themselves (JAX / Warp / NumPy), so only validation lives here for now.
+points into grasp frames themselves (JAX / Warp / NumPy).
 """
 
 from __future__ import annotations
@@ -49,3 +49,20 @@ def check_rigid_poses(poses, name: str = "poses") -> np.ndarray:
             f"[0 0 0 1]); pose {g} has |R^T R - I| = {err[g]:.2e}, det = {det[g]:.4f}, last row {T[g, 3]}"
         )
     return T
+
+
+def invert_rigid(T) -> np.ndarray:
+    """Inverse of rigid transforms ``(..., 4, 4)``: ``T_b_a`` from ``T_a_b``."""
+    T = np.asarray(T, dtype=np.float64)
+    out = np.zeros_like(T)
+    Rt = np.swapaxes(T[..., :3, :3], -1, -2)
+    out[..., :3, :3] = Rt
+    out[..., :3, 3] = -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3])
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def transform_points(T_a_b, p_b) -> np.ndarray:
+    """``p_a (N, 3)`` = ``T_a_b (4, 4)`` applied to points ``p_b (N, 3)``."""
+    T = np.asarray(T_a_b, dtype=np.float64)
+    return np.asarray(p_b, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]

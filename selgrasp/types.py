@@ -44,3 +44,33 @@ class GripperSDF(NamedTuple):
     finger_offsets: np.ndarray
     max_width: np.ndarray
     band: np.ndarray
+
+
+class Grasps(NamedTuple):
+    """A fixed-size batch of candidate grasps (slots with ``valid = False`` are padding or rejected).
+
+    poses:  (G, 4, 4) T_frame_grasp (grasp frame: origin at the gripper base, +z approach, +x closing), m
+    widths: (G,) opening between the pads, metres
+    scores: (G,) quality in [0, 1], higher is better
+    valid:  (G,) bool
+    """
+
+    poses: np.ndarray
+    widths: np.ndarray
+    scores: np.ndarray
+    valid: np.ndarray
+
+
+class Observation(NamedTuple):
+    """One RGB-D capture (paper stage 2), colour and depth registered to the same pixels.
+
+    rgb:   (H, W, 3) uint8
+    depth: (H, W) float32 metres along the optical axis, 0 = no measurement
+    K:     (3, 3) pinhole intrinsics [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], pixels
+    mask:  (H, W) bool, the target object's pixels (paper stage 3), or None
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    K: np.ndarray
+    mask: np.ndarray | None = None

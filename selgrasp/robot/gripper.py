@@ -145,6 +145,17 @@ class GripperModel:
         """All collision parts at ``width`` in one mesh, for display (concatenated, not a boolean union)."""
         return trimesh.util.concatenate(self.collision_parts(width))
 
+    def hull_vertices(self) -> tuple[np.ndarray, np.ndarray]:
+        """Convex-hull vertices of the fixed parts ``(F, 3)`` (grasp frame) and of the +x finger ``(V, 3)``
+        (finger frame): enough to find the gripper's extreme points along any direction exactly."""
+
+        def hull(parts):
+            if not parts:
+                return np.zeros((0, 3))
+            return np.concatenate([np.asarray(p.convex_hull.vertices) for p in parts])
+
+        return hull(self.fixed_parts), hull(self.finger_parts)
+
     def finger_table(self) -> np.ndarray:
         """(K, 3) ``finger_offset`` at K widths evenly spaced over [0, max_width] (what the kernels use)."""
         widths = np.linspace(0.0, self.max_width, FINGER_TABLE_SIZE)

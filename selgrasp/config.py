@@ -1,0 +1,141 @@
+"""Settings of every stage as frozen dataclasses, one per stage, and ``PipelineConfig`` holding them all.
+
+``PipelineConfig.from_yaml(path)`` / ``to_yaml(path)`` read and write them; unknown keys are errors. Units:
+metres, radians, seconds. A run is reproducible from its config (the seed is part of it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import yaml
+
+
+@dataclasses.dataclass(frozen=True)
+class PerceptionConfig:
+    """Stages 4-8. min/max_depth: valid depth range, m (the D435 sees from about 0.16 m); max_object_points:
+    random subset of the masked points kept for stages 6 and 9; nb_neighbors, std_ratio: Open3D's statistical
+    outlier removal; voxel_size: scene downsampling, m."""
+
+    min_depth: float = 0.15
+    max_depth: float = 1.5
+    max_object_points: int = 2048
+    nb_neighbors: int = 20
+    std_ratio: float = 2.0
+    voxel_size: float = 0.005
+
+
+@dataclasses.dataclass(frozen=True)
+class AntipodalConfig:
+    """Stage 9, the weight-free sampler (``selgrasp.models.antipodal``). num_candidates: G; friction: mu
+    (Dex-Net uses 0.5); width_clearance: opening beyond the contacts' distance, m; min_width: smallest contact
+    distance, m; normal_neighbours: k of the PCA normals; max_approach_spread: rad; depth_range: m."""
+
+    num_candidates: int = 2000
+    friction: float = 0.5
+    width_clearance: float = 0.02
+    min_width: float = 0.004
+    normal_neighbours: int = 20
+    max_approach_spread: float = math.pi / 3
+    depth_range: float = 0.015
+
+
+@dataclasses.dataclass(frozen=True)
+class FilterConfig:
+    """Stage 10. Keep score > min_score and orientation within the limits of the current gripper orientation:
+    the angle between approach axes and the geodesic angle of the rotation (180-degree twin counted), rad;
+    pi switches a limit off."""
+
+    min_score: float = 0.8
+    max_approach_angle: float = math.radians(60.0)
+    max_rotation_angle: float = math.pi
+
+
+@dataclasses.dataclass(frozen=True)
+class CollisionConfig:
+    """Stage 11. margin: clearance, m; backend: "auto" | "jax" | "warp" | "numpy"; plane: optional (a, b, c, d)
+    with free space a x + b y + c z + d > 0 (|(a, b, c)| = 1, metres) in ``plane_frame`` ("camera" or "base")."""
+
+    margin: float = 0.0
+    backend: str = "auto"
+    plane: tuple[float, float, float, float] | None = None
+    plane_frame: str = "camera"
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotConfig:
+    """Stages 12-13. T_flange_gripper, T_gripper_camera: hand-eye mount, 4x4 nested lists (None: the 2F-140 /
+    D435 defaults of ``selgrasp.robot.mount``); home: joints (rad) the current pose's IK is chosen near when
+    only a camera pose is given; velocity/acceleration limits per joint, rad/s and rad/s^2; pregrasp_distance:
+    back-off along the approach, m; lift_height: straight up in the base frame, m; rate_hz: sampling."""
+
+    T_flange_gripper: tuple | None = None
+    T_gripper_camera: tuple | None = None
+    home: tuple[float, ...] = (0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
+    max_velocity: float = math.pi
+    max_acceleration: float = math.pi
+    pregrasp_distance: float = 0.08
+    lift_height: float = 0.15
+    rate_hz: float = 125.0
+
+
+@dataclasses.dataclass(frozen=True)
+class PipelineConfig:
+    gripper: str = "robotiq_2f140"
+    seed: int = 0
+    perception: PerceptionConfig = PerceptionConfig()
+    generator: AntipodalConfig = AntipodalConfig()
+    filters: FilterConfig = FilterConfig()
+    collision: CollisionConfig = CollisionConfig()
+    robot: RobotConfig = RobotConfig()
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> PipelineConfig:
+        return _build(cls, data, "config")
+
+    def to_yaml(self, path: str | Path) -> None:
+        Path(path).write_text(yaml.safe_dump(_plain(self.to_dict()), sort_keys=False))
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> PipelineConfig:
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"config: file not found: {path}")
+        data = yaml.safe_load(path.read_text()) or {}
+        if not isinstance(data, dict):
+            raise ValueError(f"config: {path} must hold a mapping, got {type(data).__name__}")
+        return cls.from_dict(data)
+
+
+def _plain(value):
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, tuple | list):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _tuples(value):
+    return tuple(_tuples(v) for v in value) if isinstance(value, list | tuple) else value
+
+
+def _build(cls, data: dict, where: str):
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ValueError(f"{where}: unknown keys {unknown}; expected some of {sorted(fields)}")
+    values = {}
+    for name, value in data.items():
+        default = getattr(cls(), name)
+        if dataclasses.is_dataclass(default):
+            values[name] = _build(type(default), value, f"{where}.{name}")
+        else:
+            values[name] = _tuples(value)
+    return cls(**values)

@@ -1,0 +1,24 @@
+"""The interface every grasp generator (the weight-free antipodal sampler, the learned model) offers."""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import jax
+
+from ..types import Grasps
+
+
+@runtime_checkable
+class GraspGenerator(Protocol):
+    """``generator(key, points, valid, normals) -> Grasps`` of a fixed size.
+
+    key:     a ``jax.random`` key; the same key and cloud give the same grasps
+    points:  ``(N, 3)`` object cloud in the camera frame (camera at the origin), metres
+    valid:   ``(N,)`` bool
+    normals: ``(N, 3)`` unit outward normals, (0, 0, 0) where unknown, or None; a generator may ignore them
+    Returns ``Grasps`` with poses ``T_camera_grasp``.
+    """
+
+    def __call__(self, key: jax.Array, points: jax.Array, valid: jax.Array,
+                 normals: jax.Array | None = None) -> Grasps: ...

@@ -1,0 +1,262 @@
+"""``run(observation, config, robot_state)``: the paper's 13 stages as one straight list.
+
+     1  current gripper pose        RobotState: joints (fk) or the camera pose; in the camera frame the
+                                    wrist-mounted gripper's pose is the mount's T_camera_gripper, always
+     2  capture                     the Observation (RGB, depth in metres, K)
+     3  segmentation                observation.mask (a learned segmenter is a later issue)
+   4-5  masked back-projection      N_r: a random subset of max_object_points masked pixels
+     6  statistical outlier removal N_f, and its normals (exact ones at the occluding contour)
+     7  scene cloud                 K_r: every pixel with valid depth
+     8  voxel downsampling          K_d
+     9  grasp generation            G candidates (any GraspGenerator; default the antipodal sampler)
+    10  score and orientation       score > min_score, orientation near the current gripper's
+    11  collision check             no point of K_d inside the gripper (the engine), optional plane
+    12  base frame                  T_base_grasp = T_base_camera T_camera_grasp
+    13  reachability, trajectory    UR5 IK for pre-grasp, grasp and lift; quintic segments to the best
+
+Ranking of the survivors: higher score first, then smaller rotation angle to the current gripper
+orientation, then smaller IK cost (max joint move from the current joints; only with a robot pose).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..config import PipelineConfig
+from ..kernels import quintic
+from ..kernels.backproject import backproject, random_subset
+from ..kernels.collision import check_collisions
+from ..kernels.normals import contour_normals, estimate_normals
+from ..kernels.orientation import stage10_mask
+from ..kernels.outliers import statistical_inliers
+from ..kernels.plane import plane_collisions
+from ..kernels.voxel import MAX_CELLS, voxel_downsample
+from ..models.antipodal import AntipodalGenerator
+from ..models.protocol import GraspGenerator
+from ..robot import ur5
+from ..robot.grippers import load_gripper
+from ..robot.mount import HandEyeMount
+from ..transforms import check_rigid_poses, invert_rigid
+from ..types import Grasps, Observation
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotState:
+    """Where the arm is (stage 1): ``joints (6,)`` rad, or ``T_base_camera (4, 4)`` m; at most one."""
+
+    joints: np.ndarray | None = None
+    T_base_camera: np.ndarray | None = None
+
+
+@dataclasses.dataclass
+class PlanResult:
+    """Everything ``run`` computed, in the camera frame unless named otherwise.
+
+    grasps:         all G candidates (``Grasps``: T_camera_grasp poses, widths, scores, valid), NumPy
+    stage_masks:    {stage: (G,) bool}, cumulative: "generated", "score", "orientation", "collision_free",
+                    "reachable" (the last only with a robot pose)
+    approach_angle, rotation_angle: (G,) rad, against the current gripper orientation
+    counts:         {quantity: int}, the funnel (points and grasps per stage)
+    timings_ms:     {stage: milliseconds}
+    object_points:  (N_f, 3) the cleaned object cloud; scene_points (K_d, 3) the downsampled scene
+    ranking:        (S,) survivor indices into grasps, best first
+    chosen:         index of the chosen grasp, or None when none survives
+    T_base_camera:  (4, 4) or None; joints_current (6,) or None
+    joints_grasp:   (G, 3, 6) IK at pre-grasp, grasp, lift (rad), or None
+    ik_cost:        (G,) max joint move to the pre-grasp (rad; inf where unreachable), or None
+    trajectory:     quintic.Trajectory to the chosen grasp and up, or None
+    """
+
+    config: PipelineConfig
+    grasps: Grasps
+    stage_masks: dict
+    approach_angle: np.ndarray
+    rotation_angle: np.ndarray
+    counts: dict
+    timings_ms: dict
+    object_points: np.ndarray
+    scene_points: np.ndarray
+    ranking: np.ndarray
+    chosen: int | None
+    T_base_camera: np.ndarray | None = None
+    joints_current: np.ndarray | None = None
+    joints_grasp: np.ndarray | None = None
+    ik_cost: np.ndarray | None = None
+    trajectory: quintic.Trajectory | None = None
+
+
+class _Stages:
+    """Times each stage (waiting for its device work) and reports progress."""
+
+    def __init__(self, progress: Callable[[str], None] | None):
+        self.timings_ms: dict[str, float] = {}
+        self.progress = progress
+
+    def __call__(self, name: str, fn, *args):
+        if self.progress:
+            self.progress(name)
+        start = time.perf_counter()
+        out = jax.block_until_ready(fn(*args))
+        self.timings_ms[name] = 1e3 * (time.perf_counter() - start)
+        return out
+
+
+def _mount(config: PipelineConfig) -> HandEyeMount:
+    r = config.robot
+    kwargs = {k: np.asarray(getattr(r, k), float) for k in ("T_flange_gripper", "T_gripper_camera")
+              if getattr(r, k) is not None}
+    return HandEyeMount(**kwargs)
+
+
+def _current_joints(state: RobotState, mount: HandEyeMount, config: PipelineConfig):
+    """Stage 1: (joints (6,), T_base_camera (4, 4)), or (None, None) without a robot pose."""
+    if state.joints is not None and state.T_base_camera is not None:
+        raise ValueError("robot_state: give joints or T_base_camera, not both")
+    if state.joints is not None:
+        q = np.asarray(state.joints, dtype=np.float64)
+        if q.shape != (6,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"joints: expected 6 finite joint angles in rad, got shape {q.shape}: {q}")
+        return q, np.asarray(ur5.fk(q), np.float64) @ mount.T_flange_camera
+    if state.T_base_camera is not None:
+        T = check_rigid_poses(np.asarray(state.T_base_camera)[None], "T_base_camera")[0]
+        q_all, ok = ur5.ik(T @ invert_rigid(mount.T_flange_camera), q_near=np.asarray(config.robot.home))
+        q, found, _ = ur5.closest(q_all, ok, np.asarray(config.robot.home))
+        if not bool(found):
+            raise ValueError("T_base_camera: the UR5 cannot place the camera there with this hand-eye mount")
+        return np.asarray(q, np.float64), T
+    return None, None
+
+
+def _object_cloud(key, obs: Observation, config: PipelineConfig):
+    p = config.perception
+    points, valid = backproject(obs.depth, obs.K, obs.mask, p.min_depth, p.max_depth)
+    return random_subset(key, points, valid, p.max_object_points)
+
+
+def _object_normals(points, inliers, pixel, obs: Observation, config: PipelineConfig):
+    """Exact normals at the occluding contour, PCA normals facing the camera elsewhere."""
+    pca = estimate_normals(points, inliers, config.generator.normal_neighbours)
+    contour, on_contour = contour_normals(obs.mask, obs.depth, obs.K)
+    return jnp.where(on_contour[pixel][:, None], contour[pixel], pca)
+
+
+def _scene_cloud(obs: Observation, config: PipelineConfig):
+    p = config.perception
+    return backproject(obs.depth, obs.K, None, p.min_depth, p.max_depth)
+
+
+def _reachability(poses_camera, T_base_camera, q_current, mount, config):
+    """Stages 12-13: IK of pre-grasp, grasp and lift for every grasp. Returns (q (G, 3, 6), cost (G,))."""
+    r = config.robot
+    T_base_grasp = T_base_camera @ poses_camera
+    back_off = np.eye(4)
+    back_off[2, 3] = -r.pregrasp_distance
+    lift = np.eye(4)
+    lift[2, 3] = r.lift_height
+    gripper_to_flange = invert_rigid(mount.T_flange_gripper)
+    targets = [T_base_grasp @ back_off @ gripper_to_flange, T_base_grasp @ gripper_to_flange,
+               lift @ T_base_grasp @ gripper_to_flange]
+    limits = ur5.JOINT_LIMITS
+    q_prev = np.broadcast_to(q_current, (len(poses_camera), 6))
+    solutions, found_all, cost = [], np.ones(len(poses_camera), bool), None
+    for T in targets:
+        q_all, ok = ur5.ik(T.astype(np.float32), q_near=q_prev.astype(np.float32), joint_limits=limits)
+        q, found, move = ur5.closest(q_all, ok, q_prev.astype(np.float32))
+        q, found = np.asarray(q, np.float64), np.asarray(found)
+        cost = np.asarray(move, np.float64) if cost is None else cost
+        found_all &= found
+        solutions.append(q)
+        q_prev = q
+    return np.stack(solutions, axis=1), np.where(found_all, cost, np.inf)
+
+
+def run(observation: Observation, config: PipelineConfig | None = None, robot_state: RobotState | None = None,
+        generator: GraspGenerator | None = None, progress: Callable[[str], None] | None = None) -> PlanResult:
+    """Plan a grasp of the masked object; see the module docstring for the stages and the ranking.
+
+    observation: an ``Observation`` with the target's mask; config: default ``PipelineConfig()``;
+    robot_state: joints or camera pose (without one, stages 12-13 are skipped); generator: default the
+    antipodal sampler; progress: called with each stage's name as it starts.
+    """
+    config = config or PipelineConfig()
+    if observation.mask is None:
+        raise ValueError("observation.mask: the target's mask is needed (stage 3: segmentation comes later)")
+    gripper = load_gripper(config.gripper)
+    generator = generator or AntipodalGenerator(gripper, config.generator)
+    mount = _mount(config)
+    p, f, c = config.perception, config.filters, config.collision
+    key_points, key_grasps = jax.random.split(jax.random.key(config.seed))
+    stage = _Stages(progress)
+
+    q_current, T_base_camera = stage("1 current gripper pose", _current_joints, robot_state or RobotState(), mount,
+                                     config)
+    points, valid, pixel = stage("4-5 masked back-projection", _object_cloud, key_points, observation, config)
+    inliers = stage("6 outlier removal", statistical_inliers, points, valid, p.nb_neighbors, p.std_ratio)
+    normals = stage("6 normals", _object_normals, points, inliers, pixel, observation, config)
+    scene, scene_valid = stage("7 scene cloud", _scene_cloud, observation, config)
+    centroids, voxel_valid, _, overflow = stage("8 voxel downsampling", voxel_downsample, scene, scene_valid,
+                                                p.voxel_size)
+    if bool(overflow):
+        raise ValueError(f"perception.voxel_size: the scene spans more than {MAX_CELLS} voxels of "
+                         f"{p.voxel_size} m on an axis; lower perception.max_depth or use larger voxels")
+    grasps = stage("9 grasp generation", generator, key_grasps, points, inliers, normals)
+    grasps = Grasps(*(np.asarray(a) for a in grasps))
+    R_current = mount.T_camera_gripper[:3, :3]
+    keep, score_ok, _, approach, rotation = stage(
+        "10 score and orientation filter", stage10_mask, grasps.valid, grasps.scores, grasps.poses, R_current,
+        f.min_score, f.max_approach_angle, f.max_rotation_angle)
+    scene_points = np.asarray(centroids)[np.asarray(voxel_valid)]
+    free = ~stage("11 collision check", check_collisions, grasps.poses, scene_points, gripper,
+                  grasps.widths, c.margin, c.backend)
+    if c.plane is not None:
+        plane = _plane_in_camera(np.asarray(c.plane, np.float64), c.plane_frame, T_base_camera)
+        fixed_v, finger_v = gripper.hull_vertices()
+        free &= ~np.asarray(stage("11 collision check (plane)", plane_collisions, grasps.poses, grasps.widths,
+                                  fixed_v, finger_v, gripper.sdf(), plane, c.margin))
+    masks = {"generated": grasps.valid, "score": np.asarray(score_ok), "orientation": np.asarray(keep)}
+    masks["collision_free"] = masks["orientation"] & free
+
+    joints_grasp = ik_cost = trajectory = None
+    survivors = masks["collision_free"]
+    if T_base_camera is not None:
+        joints_grasp, ik_cost = stage("12-13 base frame and IK", _reachability, grasps.poses, T_base_camera,
+                                      q_current, mount, config)
+        masks["reachable"] = survivors = survivors & np.isfinite(ik_cost)
+    idx = np.flatnonzero(survivors)
+    tiebreak = ik_cost[idx] if ik_cost is not None else np.zeros(len(idx))
+    ranking = idx[np.lexsort((tiebreak, np.asarray(rotation)[idx], -grasps.scores[idx]))]
+    chosen = int(ranking[0]) if len(ranking) else None
+    if chosen is not None and joints_grasp is not None:
+        r = config.robot
+        waypoints = np.concatenate([q_current[None], joints_grasp[chosen]])
+        trajectory = stage("13 quintic trajectory", quintic.plan, waypoints, r.max_velocity, r.max_acceleration,
+                           r.rate_hz)
+
+    counts = {"object_points": int(np.sum(valid)), "object_points_filtered": int(np.sum(inliers)),
+              "scene_points": int(np.sum(scene_valid)), "scene_points_downsampled": len(scene_points),
+              "candidates": len(grasps.valid)}
+    counts.update({f"grasps_{name}": int(m.sum()) for name, m in masks.items()})
+    points_np, inliers_np = np.asarray(points), np.asarray(inliers)
+    return PlanResult(config, grasps, masks, np.asarray(approach), np.asarray(rotation), counts, stage.timings_ms,
+                      points_np[inliers_np], scene_points, ranking, chosen, T_base_camera, q_current, joints_grasp,
+                      ik_cost, trajectory)
+
+
+def _plane_in_camera(plane, frame: str, T_base_camera) -> np.ndarray:
+    """(n, d) with free space n . p + d > 0, moved from ``frame`` into the camera frame."""
+    if plane.shape != (4,) or not np.isclose(np.linalg.norm(plane[:3]), 1.0, atol=1e-6):
+        raise ValueError(f"collision.plane: expected (a, b, c, d) with |(a, b, c)| = 1, got {plane.tolist()}")
+    if frame == "camera":
+        return plane
+    if frame != "base":
+        raise ValueError(f"collision.plane_frame: expected 'camera' or 'base', got {frame!r}")
+    if T_base_camera is None:
+        raise ValueError("collision.plane_frame = 'base' needs a robot pose (--joints or --camera-pose)")
+    R, t = T_base_camera[:3, :3], T_base_camera[:3, 3]
+    return np.append(R.T @ plane[:3], plane[3] + plane[:3] @ t)

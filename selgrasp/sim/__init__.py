@@ -1,0 +1,1 @@
+"""Simulated data for the pipeline: a ray-cast synthetic tabletop (here), the MuJoCo printer cell (later)."""

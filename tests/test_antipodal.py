@@ -1,0 +1,83 @@
+"""The weight-free antipodal generator: reproducible, valid frames, the friction-cone test holds."""
+
+import jax
+import numpy as np
+import pytest
+
+import selgrasp
+from selgrasp.config import AntipodalConfig
+from selgrasp.models import AntipodalGenerator, GraspGenerator
+
+RADIUS, HEIGHT = 0.025, 0.08
+
+
+@pytest.fixture(scope="module")
+def cylinder():
+    """A full (all-round) cylinder cloud at 0.5 m from the camera, axis along camera y, exact normals."""
+    rng = np.random.default_rng(0)
+    phi, y = rng.uniform(0, 2 * np.pi, 1024), rng.uniform(-HEIGHT / 2, HEIGHT / 2, 1024)
+    normals = np.stack([np.cos(phi), np.zeros_like(phi), np.sin(phi)], axis=1)
+    points = RADIUS * normals + np.stack([np.zeros_like(y), y, np.full_like(y, 0.5)], axis=1)
+    return points.astype(np.float32), normals.astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def generator():
+    return AntipodalGenerator(selgrasp.load_gripper(), AntipodalConfig(num_candidates=300))
+
+
+def test_is_a_grasp_generator(generator):
+    assert isinstance(generator, GraspGenerator)
+
+
+def test_same_key_same_grasps_other_key_other_grasps(generator, cylinder):
+    points, normals = cylinder
+    valid = np.ones(len(points), bool)
+    a = generator(jax.random.key(0), points, valid, normals)
+    b = generator(jax.random.key(0), points, valid, normals)
+    c = generator(jax.random.key(1), points, valid, normals)
+    np.testing.assert_array_equal(np.asarray(a.poses), np.asarray(b.poses))
+    assert not np.allclose(np.asarray(a.poses), np.asarray(c.poses))
+
+
+def test_grasps_are_rigid_antipodal_and_fit_the_gripper(generator, cylinder):
+    points, normals = cylinder
+    gripper = generator.gripper
+    grasps = generator(jax.random.key(2), points, np.ones(len(points), bool), normals)
+    poses, widths, scores, valid = map(np.asarray, grasps)
+    assert valid.mean() > 0.9 and not np.isnan(poses).any()
+    R = poses[valid, :3, :3]
+    np.testing.assert_allclose(np.einsum("gji,gjk->gik", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-5)
+    assert np.all(np.linalg.det(R) > 0)
+    assert np.all((scores >= 0) & (scores <= 1)) and np.all(scores[~valid] == 0)
+    assert np.all(widths[valid] <= gripper.max_width + 1e-6)
+    # friction cone (mu = 0.5): the closing axis is within atan(0.5) of the cylinder's normal plane
+    closing = R[:, :, 0]
+    assert np.all(np.abs(closing[:, 1]) <= np.sin(np.arctan(0.5)) + 1e-4)
+    # the pads' centre lies within depth_range of a point between the contacts, i.e. near the axis
+    tcp = poses[valid, :3, 3] + gripper.tcp_depth * R[:, :, 2]
+    off_axis = np.hypot(tcp[:, 0], tcp[:, 2] - 0.5)
+    assert np.all(off_axis <= RADIUS + generator.config.depth_range + 1e-4)
+    # the approach is perpendicular to the closing axis, within max_approach_spread of the viewing ray
+    approach = R[:, :, 2]
+    np.testing.assert_allclose(np.sum(approach * closing, axis=1), 0.0, atol=1e-5)
+    view = tcp / np.linalg.norm(tcp, axis=1, keepdims=True)
+    across = view - np.sum(view * closing, axis=1, keepdims=True) * closing
+    clear = np.linalg.norm(across, axis=1) > 0.5
+    across = across[clear] / np.linalg.norm(across[clear], axis=1, keepdims=True)
+    spread = np.arccos(np.clip(np.sum(across * approach[clear], axis=1), -1, 1))
+    assert clear.sum() > 50 and spread.max() <= generator.config.max_approach_spread + np.radians(5)
+
+
+def test_without_normals_it_estimates_them(generator, cylinder):
+    points, _ = cylinder
+    grasps = generator(jax.random.key(3), points, np.ones(len(points), bool))
+    assert np.asarray(grasps.valid).any()
+
+
+def test_bad_inputs(generator, cylinder):
+    points, normals = cylinder
+    with pytest.raises(ValueError, match="points, valid"):
+        generator(jax.random.key(0), points[:, :2], np.ones(len(points), bool))
+    with pytest.raises(ValueError, match="normals"):
+        generator(jax.random.key(0), points, np.ones(len(points), bool), normals[:10])

@@ -1,0 +1,106 @@
+"""End to end: `selgrasp plan` on the bundled ray-cast scene, its outputs checked against independent code."""
+
+import csv
+import json
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import selgrasp
+from selgrasp.cli import main
+from selgrasp.robot import ur5
+from selgrasp.robot.mount import HandEyeMount
+from selgrasp.sim.synthetic import write_example
+
+EXAMPLE = Path(str(resources.files("selgrasp") / "assets" / "example"))
+
+
+def plan_args(out, *extra, example=EXAMPLE):
+    return ["plan", "--rgb", str(example / "rgb.png"), "--depth", str(example / "depth.png"), "--depth-scale",
+            "1000", "--intrinsics", str(example / "intrinsics.json"), "--mask", str(example / "mask.png"),
+            "--out", str(out), *extra]
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory):
+    out = tmp_path_factory.mktemp("plan")
+    assert main(plan_args(out, "--joints", str(EXAMPLE / "joints.json"), "--config",
+                          str(EXAMPLE / "config.yaml"))) == 0
+    return out
+
+
+def test_plan_writes_every_output(planned):
+    names = {"grasps.npz", "object_points.npy", "scene_points.npy", "summary.json", "trajectory.csv",
+             "report.html", "overlay.png", "funnel.png"}
+    assert names <= {p.name for p in planned.iterdir()}
+    with np.load(planned / "grasps.npz") as g:
+        G = len(g["poses"])
+        assert g["poses"].shape == (G, 4, 4) and G == 2000
+        for key in ("widths", "scores", "collision_free", "ik_ok"):
+            assert g[key].shape == (G,)
+    html = (planned / "report.html").read_text()
+    assert "<canvas" in html and "data:image/png;base64," in html and "http" not in html.split("<script>")[1]
+
+
+def test_funnel_is_monotone_and_the_chosen_grasp_is_collision_free(planned):
+    summary = json.loads((planned / "summary.json").read_text())
+    c = summary["counts"]
+    funnel = [c["candidates"], c["grasps_generated"], c["grasps_score"], c["grasps_orientation"],
+              c["grasps_collision_free"], c["grasps_reachable"]]
+    assert funnel == sorted(funnel, reverse=True) and funnel[-1] > 0
+    chosen = summary["chosen"]
+    assert chosen["score"] > 0.8
+    scene = np.load(planned / "scene_points.npy")
+    gripper = selgrasp.load_gripper()
+    T = np.asarray(chosen["T_camera_grasp"])
+    assert not selgrasp.check_collisions(T[None], scene, gripper, [chosen["width"]], backend="numpy")[0]
+    T_base = np.asarray(chosen["T_base_grasp"])  # the table (z = 0 in the base frame) is below every vertex
+    vertices = np.concatenate([p.vertices for p in gripper.collision_parts(chosen["width"])])
+    assert (vertices @ T_base[:3, :3].T + T_base[:3, 3])[:, 2].min() > 0
+
+
+def test_trajectory_starts_at_the_joints_and_reaches_the_grasp(planned):
+    summary = json.loads((planned / "summary.json").read_text())
+    rows = list(csv.reader((planned / "trajectory.csv").open()))
+    assert rows[0] == ["t_s", "q1_rad", "q2_rad", "q3_rad", "q4_rad", "q5_rad", "q6_rad"]
+    data = np.array(rows[1:], dtype=float)
+    assert np.all(np.diff(data[:, 0]) <= 1 / 125 + 1e-6)
+    q_now = np.asarray(json.loads((EXAMPLE / "joints.json").read_text())["q"])
+    np.testing.assert_allclose(data[0, 1:], q_now, atol=1e-6)
+    q_pre, q_grasp, q_lift = np.asarray(summary["chosen"]["joints_pregrasp_grasp_lift"])
+    np.testing.assert_allclose(data[-1, 1:], q_lift, atol=1e-6)
+    T_base_grasp = np.asarray(summary["chosen"]["T_base_grasp"])
+    T_reached = np.asarray(ur5.fk(q_grasp), np.float64) @ HandEyeMount().T_flange_gripper
+    np.testing.assert_allclose(T_reached[:3, 3], T_base_grasp[:3, 3], atol=1e-3)
+    np.testing.assert_allclose(T_reached[:3, :3], T_base_grasp[:3, :3], atol=2e-3)
+    assert np.all(np.abs(np.diff(data[:, 1:], axis=0)) * 125 <= np.pi * 1.001)  # the velocity limit
+
+
+def test_camera_pose_input_and_an_empty_answer(tmp_path, capsys):
+    (tmp_path / "strict.yaml").write_text("filters:\n  min_score: 1.0\n")
+    assert main(plan_args(tmp_path / "a", "--camera-pose", str(EXAMPLE / "camera_pose.json"), "--config",
+                          str(tmp_path / "strict.yaml"), "--backend", "jax")) == 0
+    assert "no grasp survived" in capsys.readouterr().out
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert summary["chosen"] is None and summary["counts"]["grasps_score"] == 0
+    assert not (tmp_path / "a" / "trajectory.csv").exists()
+
+
+def test_plan_rejects_both_robot_poses_and_bad_files(tmp_path):
+    with pytest.raises(SystemExit):
+        main(plan_args(tmp_path, "--joints", "q.json", "--camera-pose", "T.json"))
+    (tmp_path / "q.json").write_text(json.dumps({"q": [0, 1, 2]}))
+    with pytest.raises(SystemExit, match=r"--joints .*expected \(6,\)"):
+        main(plan_args(tmp_path, "--joints", str(tmp_path / "q.json")))
+
+
+def test_the_bundled_example_is_what_the_generator_makes(tmp_path):
+    paths = write_example(tmp_path)
+    for name in ("rgb", "depth", "mask"):
+        ours, bundled = Image.open(paths[name]), Image.open(EXAMPLE / f"{name}.png")
+        np.testing.assert_array_equal(np.asarray(ours), np.asarray(bundled))
+    for name in ("intrinsics", "joints", "camera_pose"):
+        assert json.loads(paths[name].read_text()) == json.loads((EXAMPLE / f"{name}.json").read_text())
