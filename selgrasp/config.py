@@ -10,8 +10,6 @@ import dataclasses
 import math
 from pathlib import Path
 
-import yaml
-
 
 @dataclasses.dataclass(frozen=True)
 class PerceptionConfig:
@@ -99,10 +97,14 @@ class PipelineConfig:
         return _build(cls, data, "config")
 
     def to_yaml(self, path: str | Path) -> None:
+        import yaml
+
         Path(path).write_text(yaml.safe_dump(_plain(self.to_dict()), sort_keys=False))
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> PipelineConfig:
+        import yaml
+
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"config: file not found: {path}")

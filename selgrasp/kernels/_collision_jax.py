@@ -33,7 +33,8 @@ def _per_grasp_blocks(per_block, poses, widths, n_points: int):
 
 def _distances(sdf: GripperSDF, poses, widths, points):
     """Signed distances ``(B, N)`` of world ``points (N, 3)`` to grippers at ``poses (B, 4, 4)``."""
-    p_grasp = jnp.einsum("bnj,bji->bni", points[None] - poses[:, None, :3, 3], poses[:, :3, :3])
+    p_grasp = jnp.einsum("bnj,bji->bni", points[None] - poses[:, None, :3, 3], poses[:, :3, :3],
+                         precision="highest")
     return gripper_distance(jnp, sdf, p_grasp, widths, jnp.float32)
 
 

@@ -22,7 +22,7 @@ def estimate_normals(points, valid, k: int = 20, viewpoint=(0.0, 0.0, 0.0)):
     count = jnp.maximum(used.sum(axis=1), 1)
     centre = jnp.sum(jnp.where(used, neighbours, 0.0), axis=1) / count
     offsets = jnp.where(used, neighbours - centre[:, None, :], 0.0)
-    covariance = jnp.einsum("nki,nkj->nij", offsets, offsets) / count[..., None]
+    covariance = jnp.einsum("nki,nkj->nij", offsets, offsets, precision="highest") / count[..., None]
     _, vectors = jnp.linalg.eigh(covariance)
     normal = vectors[:, :, 0]
     toward = jnp.asarray(viewpoint, points.dtype) - points

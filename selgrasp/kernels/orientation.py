@@ -17,7 +17,7 @@ def orientation_angles(poses, R_current):
     """``(approach_angle (G,), rotation_angle (G,))`` in radians for ``poses (G, 4, 4)`` against
     ``R_current (3, 3)``, both in the same frame."""
     R = poses[:, :3, :3]
-    M = jnp.einsum("ji,gjk->gik", R_current, R)  # R_a^T R
+    M = jnp.einsum("ji,gjk->gik", R_current, R, precision="highest")  # R_a^T R
     approach = jnp.arccos(jnp.clip(M[:, 2, 2], -1.0, 1.0))
     trace = M[:, 0, 0] + M[:, 1, 1] + M[:, 2, 2]
     trace_twin = -M[:, 0, 0] - M[:, 1, 1] + M[:, 2, 2]  # R Rz(pi): x and y flip sign

@@ -24,13 +24,15 @@ def plane_collisions(poses, widths, fixed_vertices, finger_vertices, sdf, plane,
     """
     n, d = plane[:3], plane[3]
     R, t = poses[:, :3, :3], poses[:, :3, 3]
-    n_grasp = jnp.einsum("gji,j->gi", R, n)  # the normal in each grasp frame
-    height0 = t @ n + d  # height of the grasp origin
-    lowest = jnp.min(fixed_vertices @ n_grasp.T, axis=0) if fixed_vertices.shape[0] else jnp.inf
+    n_grasp = jnp.einsum("gji,j->gi", R, n, precision="highest")  # the normal in each grasp frame
+    height0 = jnp.matmul(t, n, precision="highest") + d  # height of the grasp origin
+    lowest = jnp.inf
+    if fixed_vertices.shape[0]:
+        lowest = jnp.min(jnp.matmul(fixed_vertices, n_grasp.T, precision="highest"), axis=0)
     if finger_vertices.shape[0]:
         offset = finger_offset(jnp, sdf, widths, poses.dtype)  # (G, 3)
         plus = finger_vertices[None] + offset[:, None, :]
         minus = plus * jnp.array([-1.0, 1.0, 1.0])
         fingers = jnp.concatenate([plus, minus], axis=1)
-        lowest = jnp.minimum(lowest, jnp.min(jnp.einsum("gvi,gi->gv", fingers, n_grasp), axis=1))
+        lowest = jnp.minimum(lowest, jnp.min(jnp.einsum("gvi,gi->gv", fingers, n_grasp, precision="highest"), axis=1))
     return height0 + lowest < margin

@@ -139,7 +139,7 @@ def _branches(T, q6_free):
 
 def _is_rigid(T):
     R = T[:, :3, :3]
-    err = jnp.abs(jnp.einsum("bji,bjk->bik", R, R) - jnp.eye(3, dtype=T.dtype)).max(axis=(-1, -2))
+    err = jnp.abs(jnp.einsum("bji,bjk->bik", R, R, precision="highest") - jnp.eye(3, dtype=T.dtype)).max(axis=(-1, -2))
     return (err < RIGID_TOLERANCE) & (jnp.linalg.det(R) > 0)
 
 
