@@ -19,7 +19,7 @@ from .pipeline.pipeline import PlanResult
 from .robot.gripper import GripperModel
 from .types import Observation
 
-DRAWN_GRASPS = 20  # best survivors drawn in the renders
+DRAWN_GRASPS = {"png": 5, "html": 20}  # best survivors drawn
 VIEWER_POINTS = 20000  # scene points sent to the HTML viewer at most
 
 
@@ -120,7 +120,7 @@ def _overlay_png(result: PlanResult, obs: Observation, gripper: GripperModel) ->
     if len(result.object_points):
         p = result.object_points
         ax.scatter(K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2], K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2], s=0.3, c="yellow")
-    drawn = result.ranking[:DRAWN_GRASPS]
+    drawn = result.ranking[: DRAWN_GRASPS["png"]]
     for rank, edges in reversed(list(enumerate(_outlines_in_camera(result, gripper, drawn)))):
         z = np.maximum(edges[..., 2], 1e-3)
         uv = np.stack([K[0, 0] * edges[..., 0] / z + K[0, 2], K[1, 1] * edges[..., 1] / z + K[1, 2]], axis=-1)
@@ -129,8 +129,7 @@ def _overlay_png(result: PlanResult, obs: Observation, gripper: GripperModel) ->
     ax.set_xlim(0, W)
     ax.set_ylim(H, 0)
     ax.set_axis_off()
-    ax.set_title(f"{len(result.ranking)} grasps survive; best {min(len(drawn), DRAWN_GRASPS)} drawn, chosen in blue",
-                 fontsize=8)
+    ax.set_title(f"{len(result.ranking)} grasps survive; best {len(drawn)} drawn, chosen in blue", fontsize=8)
     data = _figure_bytes(fig)
     plt.close(fig)
     return data
@@ -165,7 +164,7 @@ def _html(result: PlanResult, gripper: GripperModel, info: dict, pngs: dict) -> 
     scene = result.scene_points
     if len(scene) > VIEWER_POINTS:
         scene = scene[rng.choice(len(scene), VIEWER_POINTS, replace=False)]
-    drawn = result.ranking[:DRAWN_GRASPS]
+    drawn = result.ranking[: DRAWN_GRASPS["html"]]
     data = {"scene": np.round(scene, 4).tolist(), "object": np.round(result.object_points, 4).tolist(),
             "grasps": [np.round(e, 4).tolist() for e in _outlines_in_camera(result, gripper, drawn)]}
     rows = "".join(f"<tr><td>{html.escape(k)}</td><td>{v}</td></tr>" for k, v in result.counts.items())

@@ -3,6 +3,7 @@
 Pinhole model as in Open3D's ``create_from_depth_image``: pixel (u, v) (column, row) with depth z (metres)
 is p = ((u - cx) z / fx, (v - cy) z / fy, z) in the camera's optical frame (+z forward, +x right, +y down).
 Outputs keep one slot per pixel (row-major, H*W) and a ``valid`` mask: nothing is compacted under jit.
+The valid points equal Open3D's, in its order, to float32 rounding (tests: 1e-5 m).
 """
 
 from __future__ import annotations

@@ -1,5 +1,6 @@
 """Surface normals by principal component analysis of k nearest neighbours (as Open3D's ``estimate_normals``
-with ``KDTreeSearchParamKNN``), oriented towards a viewpoint; jit-compiled."""
+with ``KDTreeSearchParamKNN``, within 2 degrees in the tests), oriented towards a viewpoint, and exact normals at an
+object's occluding contour from its mask; jit-compiled."""
 
 from __future__ import annotations
 

@@ -2,7 +2,7 @@
 
 For every valid point, the mean distance to its ``nb_neighbors`` nearest valid points (itself included, as
 Open3D counts it); a point is an inlier when that mean is below mean + std_ratio * std (sample standard
-deviation) of the means over all valid points.
+deviation) of the means over all valid points. The inlier set equals Open3D's exactly in the tests.
 """
 
 from __future__ import annotations

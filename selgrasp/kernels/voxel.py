@@ -2,7 +2,8 @@
 
 Voxels are cells of side ``voxel_size`` anchored at (min over valid points) - voxel_size / 2, as in Open3D;
 each occupied voxel gives the mean of its points. The output has the input's length: the first ``count``
-slots hold the voxel means in increasing (ix, iy, iz) order, the rest are marked invalid.
+slots hold the voxel means in increasing (ix, iy, iz) order, the rest are marked invalid. The voxel set
+equals Open3D's and the means agree to float32 rounding (tests: 1e-6 m).
 
 Each voxel is one int32 key (ix * 1024 + iy) * 1024 + iz: sorting plain keys and finding each point's voxel
 by binary search is about 3x faster on the CPU than sorting (key, index) pairs. So the valid points may span
