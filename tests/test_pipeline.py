@@ -104,3 +104,15 @@ def test_the_bundled_example_is_what_the_generator_makes(tmp_path):
         np.testing.assert_array_equal(np.asarray(ours), np.asarray(bundled))
     for name in ("intrinsics", "joints", "camera_pose"):
         assert json.loads(paths[name].read_text()) == json.loads((EXAMPLE / f"{name}.json").read_text())
+
+
+def test_run_checks_a_hand_made_observation():
+    depth = np.full((4, 5), 0.5, np.float32)
+    rgb = np.zeros((4, 5, 3), np.uint8)
+    K = np.eye(3, dtype=np.float32)
+    with pytest.raises(ValueError, match="observation.mask"):
+        selgrasp.plan(selgrasp.Observation(rgb, depth, K, None))
+    with pytest.raises(ValueError, match="must share"):
+        selgrasp.plan(selgrasp.Observation(rgb, depth, K, np.ones((3, 5), bool)))
+    with pytest.raises(ValueError, match="observation.depth"):
+        selgrasp.plan(selgrasp.Observation(rgb, depth.astype(np.uint16), K, np.ones((4, 5), bool)))

@@ -185,8 +185,7 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     antipodal sampler; progress: called with each stage's name as it starts.
     """
     config = config or PipelineConfig()
-    if observation.mask is None:
-        raise ValueError("observation.mask: the target's mask is needed (stage 3: segmentation comes later)")
+    _check_observation(observation)
     gripper = load_gripper(config.gripper)
     generator = generator or AntipodalGenerator(gripper, config.generator)
     mount = _mount(config)
@@ -246,6 +245,19 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     return PlanResult(config, grasps, masks, np.asarray(approach), np.asarray(rotation), counts, stage.timings_ms,
                       points_np[inliers_np], scene_points, ranking, chosen, T_base_camera, q_current, joints_grasp,
                       ik_cost, trajectory)
+
+
+def _check_observation(obs: Observation) -> None:
+    depth = np.asarray(obs.depth)
+    if depth.ndim != 2 or not np.issubdtype(depth.dtype, np.floating):
+        raise ValueError(f"observation.depth: expected (H, W) float metres, got {depth.dtype} {depth.shape}")
+    if obs.mask is None:
+        raise ValueError("observation.mask: the target's mask is needed (stage 3: segmentation comes later)")
+    if np.shape(obs.mask) != depth.shape or np.shape(obs.rgb)[:2] != depth.shape:
+        raise ValueError(f"observation: rgb {np.shape(obs.rgb)}, depth {depth.shape} and mask {np.shape(obs.mask)} "
+                         "must share (H, W)")
+    if np.shape(obs.K) != (3, 3):
+        raise ValueError(f"observation.K: expected (3, 3) intrinsics, got shape {np.shape(obs.K)}")
 
 
 def _plane_in_camera(plane, frame: str, T_base_camera) -> np.ndarray:
