@@ -21,8 +21,9 @@ case "${1:-collision}" in
       --warp-tuning "$(cat "$OUT/best-tuning.txt" 2>/dev/null || echo 0.05,0.025,0.5)" 2>&1 | grep -v "^   \|^Warp 1"
     ;;
   pipeline)
-    python3 -m pytest -q -p no:cacheprovider -n 8 tests/test_gpu.py tests/test_ur5.py tests/test_filters.py \
-      tests/test_antipodal.py tests/test_quintic.py tests/test_interop.py 2>&1 | tail -3
+    XLA_PYTHON_CLIENT_PREALLOCATE=false python3 -m pytest -q -p no:cacheprovider -n 4 tests/test_gpu.py \
+      tests/test_ur5.py tests/test_filters.py tests/test_antipodal.py tests/test_quintic.py tests/test_interop.py \
+      tests/test_collision_backends.py 2>&1 | tail -3  # no preallocation: each worker's JAX would take 75 %
     python3 benchmarks/bench_pipeline.py --scenes .gpu/extra/scenes --backends auto,jax --out "$OUT" 2>&1 | grep -v "^Warp 1"
     ;;
 esac
