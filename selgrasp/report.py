@@ -42,16 +42,14 @@ def _outlines_in_camera(result: PlanResult, gripper: GripperModel, indices) -> l
 
 
 def _versions() -> dict:
-    import jax
-    import numpy
+    import importlib.metadata as md
 
-    versions = {"selgrasp": __version__, "jax": jax.__version__, "numpy": numpy.__version__}
-    try:
-        import warp
-
-        versions["warp-lang"] = warp.__version__
-    except ImportError:
-        pass
+    versions = {"selgrasp": __version__}
+    for package in ("jax", "jaxlib", "warp-lang", "numpy", "open3d"):
+        try:
+            versions[package] = md.version(package)
+        except md.PackageNotFoundError:
+            pass
     return versions
 
 

@@ -24,7 +24,6 @@ DH_A = (0.0, -0.42500, -0.39225, 0.0, 0.0, 0.0)
 DH_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
 DH_ALPHA = (np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0)
 JOINT_LIMITS = np.array([[-2 * np.pi, 2 * np.pi]] * 6)  # rad; the elbow is often restricted to +/- pi
-VELOCITY_LIMITS = np.full(6, np.pi)  # rad/s
 ELBOW_TOLERANCE = 1e-5  # |cos q3| up to 1 + this counts as reachable (a stretched arm in float32)
 RIGID_TOLERANCE = 1e-3  # max |R^T R - I| entry of a pose ik accepts
 
