@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import sys
@@ -62,17 +63,15 @@ def _json_array(path: str, what: str, key: str, shape: tuple) -> np.ndarray:
 
 
 def _plan(args) -> int:
-    from .config import CollisionConfig, PipelineConfig
+    from .config import PipelineConfig
     from .pipeline import RobotState, load_observation, run
     from .report import write_outputs
 
     try:
         config = PipelineConfig.from_yaml(args.config) if args.config else PipelineConfig()
-        overrides = {"seed": args.seed if args.seed is not None else config.seed,
-                     "gripper": args.gripper or config.gripper}
-        backend = args.backend or config.collision.backend
-        config = PipelineConfig(**{**config.__dict__, **overrides,
-                                   "collision": CollisionConfig(**{**config.collision.__dict__, "backend": backend})})
+        collision = dataclasses.replace(config.collision, backend=args.backend or config.collision.backend)
+        config = dataclasses.replace(config, seed=config.seed if args.seed is None else args.seed,
+                                     gripper=args.gripper or config.gripper, collision=collision)
         observation = load_observation(args.rgb, args.depth, args.intrinsics, args.depth_scale, args.mask)
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"selgrasp: {err}") from None
