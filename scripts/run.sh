@@ -3,7 +3,7 @@
 # table, ray-cast by selgrasp.sim.synthetic), writing grasps, clouds, trajectory, PNGs and report.html to
 # results/example/. Extra arguments go to `selgrasp plan` (e.g. --backend jax, --seed 3).
 set -euo pipefail
-source "$(dirname "${BASH_SOURCE[0]}")/setup.sh" warp,dev,bench
+source "$(dirname "${BASH_SOURCE[0]}")/setup.sh" warp,sim,dev,bench
 example=selgrasp/assets/example
 exec .venv/bin/selgrasp plan --rgb $example/rgb.png --depth $example/depth.png --depth-scale 1000 \
   --intrinsics $example/intrinsics.json --mask $example/mask.png --joints $example/joints.json \

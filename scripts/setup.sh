@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # Create or reuse .venv at the repository root and install selgrasp with the extras named in $1
-# (default "warp,dev,bench"). Installs the system libraries Open3D needs when they are missing.
+# (default "warp,sim,dev,bench"). Installs the system libraries Open3D and headless MuJoCo rendering
+# (OSMesa) need when they are missing.
 # Debian, Python >= 3.11, run as root (or with sudo rights for apt-get). Sourced by run.sh and test.sh.
 set -euo pipefail
-extras=${1:-warp,dev,bench}
+extras=${1:-warp,sim,dev,bench}
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 
 missing=()
-for pair in libusb-1.0.so.0:libusb-1.0-0 libGL.so.1:libgl1 libgomp.so.1:libgomp1; do
+for pair in libusb-1.0.so.0:libusb-1.0-0 libGL.so.1:libgl1 libgomp.so.1:libgomp1 libOSMesa.so:libosmesa6; do
   ldconfig -p | grep -q "${pair%%:*}" || missing+=("${pair##*:}")
 done
 if [ ${#missing[@]} -gt 0 ]; then

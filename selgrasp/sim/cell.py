@@ -1,0 +1,190 @@
+"""The additive-manufacturing cell in MuJoCo, built from parameters with the model-editing API (MjSpec).
+
+World frame: z up, metres, the table top at z = 0. The printer (an Ender-3-like frame inside an enclosure;
+FACTS.md section 7) stands centred on the origin with its open front facing -x, where the robot and camera
+are. Parts: bed plate, four frame posts, the gantry bar across the front, back and side walls and a top.
+Objects are free bodies: convex CoACD parts collide (geom group 3, hidden in renders, carrying the mass), the
+original mesh is drawn (group 2, no contacts, no mass). Contact settings follow FACTS.md section 5.
+
+    cell = build_cell(["vase"], seed=0)          # Cell: model, data, object names and body ids
+    settle(cell)                                 # let them drop onto the bed and come to rest
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import mujoco
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .objects import convex_parts, object_mass, object_mesh
+
+VISUAL, COLLISION = 2, 3  # geom groups
+
+
+@dataclasses.dataclass(frozen=True)
+class PrinterConfig:
+    """Metres. bed: plate side and thickness, height of its top above the table; frame: outer x (depth),
+    y (width), z (height) of the extrusion frame, post section; gantry: height of the bar's centre above the
+    bed top; enclosure: inner x, y, z and wall thickness."""
+
+    bed_side: float = 0.235
+    bed_thickness: float = 0.008
+    bed_top: float = 0.06
+    frame: tuple[float, float, float] = (0.44, 0.41, 0.465)
+    post: tuple[float, float] = (0.02, 0.04)
+    gantry_height: float = 0.25
+    enclosure: tuple[float, float, float] = (0.62, 0.60, 0.70)
+    wall: float = 0.005
+
+
+@dataclasses.dataclass
+class Cell:
+    """A compiled cell. objects: names in body order; object_bodies: their body ids; bed_top: z of the bed."""
+
+    spec: mujoco.MjSpec
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    objects: list[str]
+    object_bodies: np.ndarray
+    printer: PrinterConfig
+    rng: np.random.Generator
+
+
+def _box(body, name, centre, half, rgba, friction=0.8):
+    g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, name=name, pos=list(centre), size=list(half), rgba=rgba)
+    g.friction = [friction, 0.005, 0.0001]
+    return g
+
+
+def _add_printer(world, p: PrinterConfig) -> None:
+    metal, wall, bed = [0.25, 0.25, 0.28, 1], [0.85, 0.85, 0.82, 1], [0.1, 0.1, 0.12, 1]
+    s = p.bed_side / 2
+    _box(world, "bed", (0, 0, p.bed_top - p.bed_thickness / 2), (s, s, p.bed_thickness / 2), bed)
+    carriage = (p.bed_top - p.bed_thickness) / 2
+    _box(world, "bed_carriage", (0, 0, carriage), (0.05, 0.05, carriage), metal)
+    fx, fy, fz = p.frame
+    px, py = p.post[0] / 2, p.post[1] / 2
+    for i, (x, y) in enumerate([(-fx / 2 + px, -fy / 2 + py), (-fx / 2 + px, fy / 2 - py),
+                                (fx / 2 - px, -fy / 2 + py), (fx / 2 - px, fy / 2 - py)]):
+        _box(world, f"post{i}", (x, y, fz / 2), (px, py, fz / 2), metal)
+    gz = p.bed_top + p.gantry_height
+    _box(world, "gantry", (-s + px, 0, gz), (px, fy / 2 - 2 * py, py), metal)
+    _box(world, "top_bar", (0, 0, fz - py), (fx / 2 - 2 * px, fy / 2 - 2 * py, py), metal)
+    ex, ey, ez = p.enclosure
+    t = p.wall / 2
+    _box(world, "wall_back", (ex / 2 + t, 0, ez / 2), (t, ey / 2 + 2 * t, ez / 2), wall)
+    _box(world, "wall_left", (0, ey / 2 + t, ez / 2), (ex / 2, t, ez / 2), wall)
+    _box(world, "wall_right", (0, -ey / 2 - t, ez / 2), (ex / 2, t, ez / 2), wall)
+    _box(world, "wall_top", (0, 0, ez + t), (ex / 2 + 2 * t, ey / 2 + 2 * t, t), wall)
+
+
+def _add_object(spec, world, name: str, index: int) -> None:
+    parts = convex_parts(name)
+    volumes = [max(mujoco_hull_volume(p), 1e-9) for p in parts]
+    density = object_mass(name) / sum(volumes)
+    body = world.add_body(name=f"object{index}_{name}")
+    body.add_freejoint(name=f"object{index}_free")
+    mesh = object_mesh(name)
+    visual = spec.add_mesh(name=f"{name}_visual{index}")
+    visual.uservert = mesh.vertices.astype(np.float32).reshape(-1).tolist()
+    visual.userface = mesh.faces.astype(np.int32).reshape(-1).tolist()
+    g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=visual.name, name=f"object{index}_visual")
+    g.contype = g.conaffinity = 0
+    g.group, g.density, g.rgba = VISUAL, 0.0, [0.9, 0.55, 0.15, 1]
+    for k, part in enumerate(parts):
+        m = spec.add_mesh(name=f"{name}_part{index}_{k}")
+        m.uservert = part.astype(np.float32).reshape(-1).tolist()
+        m.maxhullvert = 64
+        c = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=m.name, name=f"object{index}_part{k}")
+        c.group, c.density, c.rgba = COLLISION, density, [0.2, 0.6, 0.9, 0.5]
+        c.friction = [0.8, 0.005, 0.002]  # with rolling resistance: round parts do not roll on forever
+        c.condim = 6
+
+
+def mujoco_hull_volume(vertices: np.ndarray) -> float:
+    from scipy.spatial import ConvexHull
+
+    return float(ConvexHull(vertices).volume)
+
+
+def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: int = 0) -> Cell:
+    """Compile a cell with the named objects (``selgrasp.sim.objects.OBJECTS``), each resting above the bed
+    at a random pose drawn from ``seed``; call ``settle`` to drop them."""
+    printer = printer or PrinterConfig()
+    spec = mujoco.MjSpec()
+    spec.modelname = "selgrasp_cell"
+    spec.option.timestep = 0.002
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10.0
+    spec.compiler.inertiagrouprange = [COLLISION, COLLISION]
+    spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 720
+    world = spec.worldbody
+    world.add_light(pos=[-0.6, 0.0, 1.2], dir=[0.5, 0.0, -1.0], diffuse=[0.8, 0.8, 0.8], castshadow=False)
+    world.add_light(pos=[-0.3, 0.4, 0.9], dir=[0.3, -0.4, -1.0], diffuse=[0.4, 0.4, 0.4], castshadow=False)
+    floor = world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, name="table", size=[2, 2, 0.1])
+    floor.rgba = [0.55, 0.5, 0.45, 1]
+    _add_printer(world, printer)
+    camera = world.add_camera(name="sensor")  # moved and given intrinsics by selgrasp.sim.camera.render
+    camera.sensor_size, camera.resolution, camera.focal_length = [0.64, 0.48], [640, 480], [0.6164, 0.6162]
+    for i, name in enumerate(objects):
+        _add_object(spec, world, name, i)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    bodies = np.array([model.body(f"object{i}_{n}").id for i, n in enumerate(objects)])
+    cell = Cell(spec, model, data, list(objects), bodies, printer, np.random.default_rng(seed))
+    _place_randomly(cell)
+    return cell
+
+
+def _place_randomly(cell: Cell, margin: float = 0.01, tries: int = 200) -> None:
+    """Each object as printed (the mesh rests on z = 0) at a random yaw, its lowest point 5 mm above the plate,
+    at a random place on the bed where its footprint (bounding box) overlaps no other; where none is found,
+    it is dropped from above the others instead (a crowded bed can then push one off: keep to 1-3 objects)."""
+    p, m, d = cell.printer, cell.model, cell.data
+    taken: list[np.ndarray] = []  # (2, 2) footprint boxes
+    stack = p.bed_top
+    for body, name in zip(cell.object_bodies, cell.objects, strict=True):
+        adr = m.jnt_qposadr[m.body_jntadr[body]]
+        R = Rotation.from_euler("z", cell.rng.uniform(0, 2 * np.pi))
+        v = object_mesh(name).vertices @ R.as_matrix().T
+        low, high = v.min(axis=0), v.max(axis=0)
+        room = p.bed_side / 2 - margin - (high[:2] - low[:2]) / 2
+        centre_offset = (low[:2] + high[:2]) / 2
+        for _ in range(tries):
+            centre = cell.rng.uniform(-1, 1, 2) * np.maximum(room, 0.0)
+            box = np.stack([centre - (high[:2] - low[:2]) / 2, centre + (high[:2] - low[:2]) / 2])
+            if all(np.any(box[0] > t[1]) or np.any(box[1] < t[0]) for t in taken):
+                base = p.bed_top
+                break
+        else:
+            base = stack
+        taken.append(box)
+        stack = max(stack, base + high[2] - low[2] + 0.01)
+        d.qpos[adr:adr + 3] = (*(centre - centre_offset), base + 0.005 - low[2])
+        d.qpos[adr + 3:adr + 7] = np.roll(R.as_quat(), 1)  # xyzw -> wxyz
+    mujoco.mj_forward(m, d)
+
+
+def settle(cell: Cell, max_seconds: float = 4.0, speed: float = 0.002) -> bool:
+    """Step until every object is at rest (linear speed below ``speed`` m/s and angular below 10 x that in
+    rad/s, checked every 0.1 s of simulated time) or ``max_seconds`` have passed; True when at rest."""
+    m, d = cell.model, cell.data
+    check = int(round(0.1 / m.opt.timestep))
+    for _ in range(int(round(max_seconds / 0.1))):
+        for _ in range(check):
+            mujoco.mj_step(m, d)
+        velocity = np.array([d.qvel[m.jnt_dofadr[m.body_jntadr[b]]:][:6] for b in cell.object_bodies])
+        if np.all(np.linalg.norm(velocity[:, :3], axis=1) < speed) and np.all(
+                np.linalg.norm(velocity[:, 3:], axis=1) < 10 * speed):
+            return True
+    return False
+
+
+def object_poses(cell: Cell) -> np.ndarray:
+    """``(K, 4, 4)`` T_world_object of every object (the mesh frame: the OBJ file's coordinates)."""
+    T = np.tile(np.eye(4), (len(cell.object_bodies), 1, 1))
+    T[:, :3, :3] = cell.data.xmat[cell.object_bodies].reshape(-1, 3, 3)
+    T[:, :3, 3] = cell.data.xpos[cell.object_bodies]
+    return T

@@ -1,0 +1,94 @@
+"""The MuJoCo printer cell: objects settle on the bed; renders are exact; the D435 noise model."""
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+
+import trimesh  # noqa: E402
+
+from selgrasp.sim.camera import Intrinsics, d435_noise, render  # noqa: E402
+from selgrasp.sim.cell import build_cell, object_poses, settle  # noqa: E402
+from selgrasp.sim.objects import OBJECTS, convex_parts, object_mass, object_mesh  # noqa: E402
+
+
+def look_at(eye, target) -> np.ndarray:
+    """T_world_camera (optical: +z forward, +y down) at ``eye`` looking at ``target``, x horizontal."""
+    z = np.subtract(target, eye) / np.linalg.norm(np.subtract(target, eye))
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    T[:3, 3] = eye
+    return T
+
+
+@pytest.fixture(scope="module")
+def settled():
+    cell = build_cell(("vase", "part1", "nozzle"), seed=3)
+    assert settle(cell)
+    return cell
+
+
+def test_every_object_ships_its_convex_parts_and_a_pla_mass():
+    for name in OBJECTS:
+        parts = convex_parts(name)
+        mesh = object_mesh(name)
+        assert 1 <= len(parts) <= 32
+        vertices = np.concatenate(parts)
+        assert np.all(vertices >= mesh.bounds[0] - 2e-3) and np.all(vertices <= mesh.bounds[1] + 2e-3)
+        assert 0.01 < object_mass(name) < 0.3  # kg: 40 % of solid PLA
+
+
+@pytest.mark.parametrize("name", OBJECTS)
+def test_each_object_settles_on_the_bed_and_stays(name):
+    cell = build_cell([name], seed=OBJECTS.index(name))
+    assert settle(cell)
+    before = object_poses(cell)
+    for _ in range(250):  # 0.5 s more
+        mujoco.mj_step(cell.model, cell.data)
+    after = object_poses(cell)
+    assert np.abs(after[:, :3, 3] - before[:, :3, 3]).max() < 1e-3  # at rest, not drifting
+    v = object_mesh(name).vertices @ after[0, :3, :3].T + after[0, :3, 3]
+    assert abs(v[:, 2].min() - cell.printer.bed_top) < 3e-3  # resting on the plate, not sunk into it
+    assert np.all(np.abs(cell.data.xipos[cell.object_bodies[0], :2]) < cell.printer.bed_side / 2)  # over it
+
+
+SMALL = Intrinsics(width=320, height=240, fx=300, fy=310, cx=150, cy=130)
+
+
+@pytest.mark.parametrize("intrinsics", [Intrinsics(), SMALL])
+def test_a_noiseless_render_back_projects_onto_the_surfaces(settled, intrinsics):
+    T = look_at([-0.45, 0.05, 0.35], [0.0, 0.0, 0.08])
+    rgbd = render(settled, T, intrinsics)
+    assert rgbd.rgb.shape == (intrinsics.height, intrinsics.width, 3) and rgbd.depth.shape == rgbd.rgb.shape[:2]
+    v, u = np.nonzero(rgbd.depth > 0)
+    z = rgbd.depth[v, u].astype(np.float64)
+    K = intrinsics.K
+    p_camera = np.column_stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z])
+    p_world = p_camera @ T[:3, :3].T + T[:3, 3]
+    seg = rgbd.segmentation[v, u]
+    seen = 0
+    for k, (name, T_obj) in enumerate(zip(settled.objects, object_poses(settled), strict=True)):
+        pts = p_world[seg == k]
+        if len(pts) < 20:
+            continue
+        seen += 1
+        _, distance, _ = trimesh.proximity.closest_point(object_mesh(name), (pts[::7] - T_obj[:3, 3]) @ T_obj[:3, :3])
+        assert distance.max() < 1e-3, name
+    assert seen >= 3
+    bed = (seg == -1) & (np.abs(p_world[:, 0]) < 0.1) & (np.abs(p_world[:, 1]) < 0.1) & (p_world[:, 2] > 0.03)
+    np.testing.assert_allclose(p_world[bed, 2], settled.printer.bed_top, atol=1e-3)
+
+
+def test_d435_noise_model():
+    rng = np.random.default_rng(0)
+    depth = np.full((200, 200), 0.5, np.float32)
+    depth[:, 100:] = 0.8  # a 30 cm jump: occlusion edge
+    noisy = d435_noise(depth, 616.4, rng)
+    assert np.all(noisy[:, [99, 100]] == 0)  # invalid at the edge
+    left = noisy[:, :98]
+    assert np.allclose(left * 1000, np.round(left * 1000))  # 1 mm steps
+    expected_rms = 0.5**2 * 0.08 / (616.4 * 0.050)
+    assert abs(np.std(noisy[:, 102:] - 0.8) - 0.8**2 * 0.08 / (616.4 * 0.05)) < 0.4e-3
+    assert np.std(left - 0.5) < expected_rms + 0.3e-3 and np.abs(np.mean(left - 0.5)) < 2e-4
