@@ -18,6 +18,8 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ..robot.gripper import GripperModel
+from .gripper import add_free_gripper
 from .objects import convex_parts, object_mass, object_mesh
 
 VISUAL, COLLISION = 2, 3  # geom groups
@@ -109,16 +111,17 @@ def mujoco_hull_volume(vertices: np.ndarray) -> float:
     return float(ConvexHull(vertices).volume)
 
 
-def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: int = 0) -> Cell:
+def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: int = 0,
+               free_gripper: GripperModel | None = None) -> Cell:
     """Compile a cell with the named objects (``selgrasp.sim.objects.OBJECTS``), each resting above the bed
-    at a random pose drawn from ``seed``; call ``settle`` to drop them."""
+    at a random pose drawn from ``seed``; call ``settle`` to drop them. ``free_gripper``: also add that
+    gripper free-floating (``selgrasp.sim.gripper``), parked above the printer."""
     printer = printer or PrinterConfig()
     spec = mujoco.MjSpec()
     spec.modelname = "selgrasp_cell"
     spec.option.timestep = 0.002
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10.0
-    spec.compiler.inertiagrouprange = [COLLISION, COLLISION]
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 720
     world = spec.worldbody
     world.add_light(pos=[-0.6, 0.0, 1.2], dir=[0.5, 0.0, -1.0], diffuse=[0.8, 0.8, 0.8], castshadow=False)
@@ -130,41 +133,71 @@ def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: in
     camera.sensor_size, camera.resolution, camera.focal_length = [0.64, 0.48], [640, 480], [0.6164, 0.6162]
     for i, name in enumerate(objects):
         _add_object(spec, world, name, i)
+    if free_gripper is not None:
+        add_free_gripper(spec, free_gripper)
     model = spec.compile()
     data = mujoco.MjData(model)
     bodies = np.array([model.body(f"object{i}_{n}").id for i, n in enumerate(objects)])
     cell = Cell(spec, model, data, list(objects), bodies, printer, np.random.default_rng(seed))
+    if free_gripper is not None:
+        park = np.eye(4)
+        park[:3, 3] = (-0.6, 0.0, 1.0)
+        set_gripper_pose(cell, park)
     _place_randomly(cell)
     return cell
 
 
+def set_gripper_pose(cell: Cell, T_world_grasp: np.ndarray) -> None:
+    """Teleport the free gripper (body and its mocap target) to ``T_world_grasp`` (grasp frame), at rest."""
+    m, d = cell.model, cell.data
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.asarray(T_world_grasp, np.float64)[:3, :3].reshape(-1))
+    body = m.body("gripper")
+    adr, dof = m.jnt_qposadr[body.jntadr[0]], m.jnt_dofadr[body.jntadr[0]]
+    d.qpos[adr:adr + 3], d.qpos[adr + 3:adr + 7] = T_world_grasp[:3, 3], quat
+    d.qvel[dof:dof + 6] = 0.0
+    mocap = m.body_mocapid[m.body("gripper_target").id]
+    d.mocap_pos[mocap], d.mocap_quat[mocap] = T_world_grasp[:3, 3], quat
+
+
+def place_object(cell: Cell, index: int, xy, yaw: float, base: float | None = None) -> None:
+    """Put object ``index`` as printed (its mesh rests on z = 0) with its footprint centred on ``xy`` (world,
+    m), turned by ``yaw`` rad, its lowest point 5 mm above ``base`` (default: the bed top)."""
+    m, d = cell.model, cell.data
+    adr = m.jnt_qposadr[m.body_jntadr[cell.object_bodies[index]]]
+    R = Rotation.from_euler("z", yaw)
+    v = object_mesh(cell.objects[index]).vertices @ R.as_matrix().T
+    low, high = v.min(axis=0), v.max(axis=0)
+    base = cell.printer.bed_top if base is None else base
+    d.qpos[adr:adr + 3] = (*(np.asarray(xy) - (low[:2] + high[:2]) / 2), base + 0.005 - low[2])
+    d.qpos[adr + 3:adr + 7] = np.roll(R.as_quat(), 1)  # xyzw -> wxyz
+    d.qvel[m.jnt_dofadr[m.body_jntadr[cell.object_bodies[index]]]:][:6] = 0.0
+    mujoco.mj_forward(m, d)
+
+
 def _place_randomly(cell: Cell, margin: float = 0.01, tries: int = 200) -> None:
-    """Each object as printed (the mesh rests on z = 0) at a random yaw, its lowest point 5 mm above the plate,
-    at a random place on the bed where its footprint (bounding box) overlaps no other; where none is found,
-    it is dropped from above the others instead (a crowded bed can then push one off: keep to 1-3 objects)."""
-    p, m, d = cell.printer, cell.model, cell.data
+    """Each object at a random yaw and a random place on the bed where its footprint (bounding box) overlaps
+    no other; where none is found, it is dropped from above the others instead (a crowded bed can then push
+    one off: keep to 1-3 objects)."""
+    p = cell.printer
     taken: list[np.ndarray] = []  # (2, 2) footprint boxes
     stack = p.bed_top
-    for body, name in zip(cell.object_bodies, cell.objects, strict=True):
-        adr = m.jnt_qposadr[m.body_jntadr[body]]
-        R = Rotation.from_euler("z", cell.rng.uniform(0, 2 * np.pi))
-        v = object_mesh(name).vertices @ R.as_matrix().T
-        low, high = v.min(axis=0), v.max(axis=0)
-        room = p.bed_side / 2 - margin - (high[:2] - low[:2]) / 2
-        centre_offset = (low[:2] + high[:2]) / 2
+    for index, name in enumerate(cell.objects):
+        yaw = cell.rng.uniform(0, 2 * np.pi)
+        v = object_mesh(name).vertices @ Rotation.from_euler("z", yaw).as_matrix().T
+        size = np.ptp(v[:, :2], axis=0)
+        room = np.maximum(p.bed_side / 2 - margin - size / 2, 0.0)
         for _ in range(tries):
-            centre = cell.rng.uniform(-1, 1, 2) * np.maximum(room, 0.0)
-            box = np.stack([centre - (high[:2] - low[:2]) / 2, centre + (high[:2] - low[:2]) / 2])
+            centre = cell.rng.uniform(-1, 1, 2) * room
+            box = np.stack([centre - size / 2, centre + size / 2])
             if all(np.any(box[0] > t[1]) or np.any(box[1] < t[0]) for t in taken):
                 base = p.bed_top
                 break
         else:
             base = stack
         taken.append(box)
-        stack = max(stack, base + high[2] - low[2] + 0.01)
-        d.qpos[adr:adr + 3] = (*(centre - centre_offset), base + 0.005 - low[2])
-        d.qpos[adr + 3:adr + 7] = np.roll(R.as_quat(), 1)  # xyzw -> wxyz
-    mujoco.mj_forward(m, d)
+        stack = max(stack, base + np.ptp(v[:, 2]) + 0.01)
+        place_object(cell, index, centre, yaw, base)
 
 
 def settle(cell: Cell, max_seconds: float = 4.0, speed: float = 0.002) -> bool:
@@ -172,14 +205,17 @@ def settle(cell: Cell, max_seconds: float = 4.0, speed: float = 0.002) -> bool:
     rad/s, checked every 0.1 s of simulated time) or ``max_seconds`` have passed; True when at rest."""
     m, d = cell.model, cell.data
     check = int(round(0.1 / m.opt.timestep))
+    at_rest = False
     for _ in range(int(round(max_seconds / 0.1))):
         for _ in range(check):
             mujoco.mj_step(m, d)
         velocity = np.array([d.qvel[m.jnt_dofadr[m.body_jntadr[b]]:][:6] for b in cell.object_bodies])
-        if np.all(np.linalg.norm(velocity[:, :3], axis=1) < speed) and np.all(
-                np.linalg.norm(velocity[:, 3:], axis=1) < 10 * speed):
-            return True
-    return False
+        at_rest = bool(np.all(np.linalg.norm(velocity[:, :3], axis=1) < speed)
+                       and np.all(np.linalg.norm(velocity[:, 3:], axis=1) < 10 * speed))
+        if at_rest:
+            break
+    mujoco.mj_forward(m, d)  # poses (xpos, xmat) of the final state, not of the step before it
+    return at_rest
 
 
 def object_poses(cell: Cell) -> np.ndarray:

@@ -1,0 +1,75 @@
+"""The pipeline's gripper (``selgrasp.robot.grippers``) as a MuJoCo body: the same collision parts, the same
+finger motion, force-limited closing; free-floating (mocap + weld) for grasp trials.
+
+Each finger body slides along the closing axis (x) and along the approach (z); a joint equality couples z to x
+with a quartic fitted to ``GripperModel.finger_offset`` (for the 2F-140 the pads stay parallel and rise on the
+R = 0.1 m arc as they close), another makes the -x finger mirror the +x one. One position actuator drives the
++x finger's x joint with its force capped (``CLOSING_FORCE``): it closes until the pads squeeze the object.
+Pads: friction 0.9, condim 4, stiffer contacts (FACTS.md section 5).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from ..robot.gripper import GripperModel
+
+CLOSING_FORCE = 60.0  # N, within the 2F-140's 10-125 N
+PAD_FRICTION = 0.9
+PAD_TORSION = 0.03  # m: torsional friction of the soft pads (a rubber pad's contact patch resists pivoting)
+HAND_MASS = 1.0  # kg (FACTS.md section 2)
+
+
+def _add_part(spec, body, mesh: trimesh.Trimesh, name: str, rgba, friction=0.6, pad=False):  # noqa: F821
+    m = spec.add_mesh(name=f"{name}_mesh")
+    m.uservert = np.asarray(mesh.vertices, np.float32).reshape(-1).tolist()
+    g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=m.name, name=name, rgba=rgba)
+    g.friction = [PAD_FRICTION if pad else friction, PAD_TORSION if pad else 0.005, 0.0001]
+    if pad:
+        g.condim, g.solref = 4, [0.01, 1.0]
+    return g
+
+
+def add_free_gripper(spec: mujoco.MjSpec, gripper: GripperModel, prefix: str = "gripper") -> None:
+    """Add the gripper as a free-floating body ``<prefix>`` welded to the mocap body ``<prefix>_target``
+    (move the mocap to move the hand), with finger joints, couplings and the closing actuator."""
+    world = spec.worldbody
+    target = world.add_body(name=f"{prefix}_target", mocap=True)
+    target.add_site(name=f"{prefix}_target_site", size=[0.005, 0.005, 0.005])
+    hand = world.add_body(name=prefix, gravcomp=1.0)  # the arm holds the hand up: only the weld moves it
+    hand.add_freejoint(name=f"{prefix}_free")
+    grey, pad_rgba = [0.3, 0.3, 0.32, 1], [0.15, 0.15, 0.15, 1]
+    for k, part in enumerate(gripper.fixed_parts):
+        g = _add_part(spec, hand, part, f"{prefix}_body{k}", grey)
+        g.density = HAND_MASS / sum(p.volume for p in gripper.fixed_parts)
+    open_width = gripper.max_width
+    offset = np.asarray(gripper.finger_offset(np.array([open_width])))[0]
+    widths = np.linspace(0.0, open_width, 50)
+    table = np.asarray(gripper.finger_offset(widths))
+    q_x = table[:, 0] - offset[0]  # finger x travel from open (<= 0)
+    coefficients = np.polynomial.polynomial.polyfit(q_x, table[:, 2] - offset[2], 4)
+    for side, sign in (("plus", 1.0), ("minus", -1.0)):
+        finger = hand.add_body(name=f"{prefix}_finger_{side}", pos=[sign * offset[0], offset[1], offset[2]],
+                               gravcomp=1.0)
+        for axis, name, limits in (([sign, 0, 0], "x", [-offset[0], 0.0]), ([0, 0, 1], "z", [-0.05, 0.05])):
+            joint = finger.add_joint(name=f"{prefix}_{side}_{name}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=axis,
+                                     range=limits, damping=5.0, armature=0.01)
+            joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
+        for k, part in enumerate(gripper.finger_parts):
+            mesh = part.copy()
+            if sign < 0:
+                mesh.vertices[:, 0] *= -1
+                mesh.invert()
+            g = _add_part(spec, finger, mesh, f"{prefix}_{side}_part{k}", pad_rgba, pad=k == 0)
+            g.density = 1000.0
+        spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1=f"{prefix}_{side}_z", name2=f"{prefix}_{side}_x",
+                          data=[*coefficients, *[0.0] * 7], solref=[0.005, 1.0])
+    spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1=f"{prefix}_minus_x", name2=f"{prefix}_plus_x",
+                      data=[0, 1, *[0.0] * 10], solref=[0.005, 1.0])
+    spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name1=prefix, name2=f"{prefix}_target",
+                      objtype=mujoco.mjtObj.mjOBJ_BODY, solref=[0.01, 1.0])
+    act = spec.add_actuator(name=f"{prefix}_close", target=f"{prefix}_plus_x", trntype=mujoco.mjtTrn.mjTRN_JOINT)
+    act.set_to_position(kp=2000.0)
+    act.forcelimited, act.forcerange = True, [-CLOSING_FORCE, CLOSING_FORCE]
+    act.ctrlrange = [-offset[0], 0.0]

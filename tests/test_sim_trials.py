@@ -1,0 +1,49 @@
+"""Free-floating grasp trials: a centred grasp holds, one 2 cm off misses, trials are reproducible."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+
+import selgrasp  # noqa: E402
+from selgrasp.sim.cell import build_cell, object_poses, place_object, settle  # noqa: E402
+from selgrasp.sim.trials import TrialRunner, topdown_grasp  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def runner():
+    gripper = selgrasp.load_gripper()
+    cell = build_cell(["vase"], seed=1, free_gripper=gripper)
+    place_object(cell, 0, (0.0, 0.0), 0.3)
+    assert settle(cell)
+    return TrialRunner(cell), gripper
+
+
+def test_a_centred_grasp_holds_and_the_cell_is_restored(runner):
+    trials, gripper = runner
+    before = object_poses(trials.cell)
+    T, width = topdown_grasp(trials.cell, gripper, yaw=np.pi / 2)
+    result = trials.run(T, width)
+    assert result.success and result.reason == "held" and result.slip < 0.01
+    np.testing.assert_allclose(object_poses(trials.cell), before, atol=1e-9)
+
+
+def test_a_grasp_beside_the_object_fails(runner):
+    trials, gripper = runner
+    T, width = topdown_grasp(trials.cell, gripper, yaw=np.pi / 2)
+    T[:3, 3] += (0.02 + width / 2) * T[:3, 0]  # 2 cm past the object's edge along the closing axis
+    result = trials.run(T, width)
+    assert not result.success and result.reason == "nothing grasped"
+
+
+def test_the_gantry_blocks_a_grasp_that_reaches_over_it(runner):
+    trials, gripper = runner
+    T, width = topdown_grasp(trials.cell, gripper, yaw=0.0)  # closing along x: a knuckle over the gantry
+    T[:3, 3] += (-0.06, 0.0, 0.0)
+    assert trials.run(T, width).reason in ("collision at pre-grasp", "hit the printer")
+
+
+def test_trials_are_reproducible(runner):
+    trials, gripper = runner
+    T, width = topdown_grasp(trials.cell, gripper, yaw=np.pi / 2 + 0.3)
+    assert trials.run(T, width) == trials.run(T, width)
