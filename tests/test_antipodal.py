@@ -55,7 +55,8 @@ def test_grasps_are_rigid_antipodal_and_fit_the_gripper(generator, cylinder):
     closing = R[:, :, 0]
     assert np.all(np.abs(closing[:, 1]) <= np.sin(np.arctan(0.5)) + 1e-4)
     # the pads' centre lies within depth_range of a point between the contacts, i.e. near the axis
-    tcp = poses[valid, :3, 3] + gripper.tcp_depth * R[:, :, 2]
+    pad_depth = np.asarray(gripper.finger_offset(widths[valid]))[:, 2]  # where the pads are at that opening
+    tcp = poses[valid, :3, 3] + pad_depth[:, None] * R[:, :, 2]
     off_axis = np.hypot(tcp[:, 0], tcp[:, 2] - 0.5)
     assert np.all(off_axis <= RADIUS + generator.config.depth_range + 1e-4)
     # the approach is perpendicular to the closing axis, within max_approach_spread of the viewing ray

@@ -92,3 +92,23 @@ def test_d435_noise_model():
     expected_rms = 0.5**2 * 0.08 / (616.4 * 0.050)
     assert abs(np.std(noisy[:, 102:] - 0.8) - 0.8**2 * 0.08 / (616.4 * 0.05)) < 0.4e-3
     assert np.std(left - 0.5) < expected_rms + 0.3e-3 and np.abs(np.mean(left - 0.5)) < 2e-4
+
+
+def test_the_simulated_ur5_is_the_pipelines_kinematics():
+    import selgrasp
+    from selgrasp.robot import ur5
+    from selgrasp.robot.mount import HandEyeMount
+    from selgrasp.sim.cell import default_robot_base
+
+    cell = build_cell(["vase"], arm_gripper=selgrasp.load_gripper())
+    m, d = cell.model, cell.data
+    q = np.array([0.3, -1.2, 1.4, -0.8, 1.1, 0.4])
+    for k in range(6):
+        d.qpos[m.joint(f"ur5_q{k + 1}").qposadr[0]] = q[k]
+    mujoco.mj_forward(m, d)
+    T_world_flange = default_robot_base() @ np.asarray(ur5.fk(q), np.float64)
+    mount = HandEyeMount()
+    for body, T_flange_x in (("gripper", mount.T_flange_gripper), ("camera_mount", mount.T_flange_camera)):
+        b = m.body(body).id
+        np.testing.assert_allclose(d.xmat[b].reshape(3, 3), (T_world_flange @ T_flange_x)[:3, :3], atol=1e-6)
+        np.testing.assert_allclose(d.xpos[b], (T_world_flange @ T_flange_x)[:3, 3], atol=1e-6)

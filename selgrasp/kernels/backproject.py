@@ -38,12 +38,16 @@ def backproject(depth, K, mask=None, min_depth: float = 0.0, max_depth: float = 
 
 
 @functools.partial(jax.jit, static_argnames=("size",))
-def random_subset(key, points, valid, size: int):
-    """A uniform random subset of ``size`` valid points, without replacement (all of them when fewer).
+def random_subset(key, points, valid, size: int, prefer=None):
+    """A uniform random subset of ``size`` valid points, without replacement (all of them when fewer);
+    valid points where ``prefer (N,)`` is True are taken first (then uniformly among the rest).
 
     points: ``(N, 3)``; valid: ``(N,)`` bool. Returns ``points (size, 3)``, ``valid (size,)`` and the chosen
     indices ``(size,)`` into the input; slots past the number of valid points are marked invalid.
     """
-    priority = jnp.where(valid, jax.random.uniform(key, valid.shape), -1.0)
+    priority = jax.random.uniform(key, valid.shape)
+    if prefer is not None:
+        priority = priority + jnp.asarray(prefer, priority.dtype)
+    priority = jnp.where(valid, priority, -1.0)
     top, index = jax.lax.top_k(priority, size)
     return points[index], top >= 0.0, index

@@ -12,11 +12,12 @@ For each of G candidates, jit-compiled and deterministic for a key:
 3. an approach direction z perpendicular to a: the viewing ray through the pair's centre projected onto the
    plane normal to a, turned about a by a uniform angle in [-max_approach_spread, +max_approach_spread]
    (so approaches come from the camera's side, where the gripper is);
-4. a depth: the pads' centre (TCP) goes to the pair's centre moved by U(-depth_range, depth_range) along z.
+4. a depth: the pads' centre goes to the pair's centre moved by U(-depth_range, depth_range) along z; where
+   the pads are at the grasp's opening, which for the 2F-140 is deeper than ``tcp_depth`` (the open pads).
 
 Score = 1 - (theta_max / cone)^2 in [0, 1], theta_max the larger contact angle, cone = atan(mu): 1 for a
 perfect antipodal pair, 0 on the cone's edge (with mu = 0.5, score > 0.8 means both angles < 11.9 deg).
-Grasp frame: x = a, z = approach, y = z x x; origin at the gripper base, tcp_depth behind the TCP.
+Grasp frame: x = a, z = approach, y = z x x; origin at the gripper base.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ BLOCK = 256  # candidates per step of the pair search: a (BLOCK, N) tile at a ti
 
 
 @functools.partial(jax.jit, static_argnames=("config",))
-def _sample(key, points, valid, normals, config: AntipodalConfig, max_width, tcp_depth):
+def _sample(key, points, valid, normals, config: AntipodalConfig, max_width, pad_depths):
     if normals is None:
         normals = estimate_normals(points, valid, config.normal_neighbours)
     cos_cone = float(np.cos(np.arctan(config.friction)))
@@ -76,14 +77,15 @@ def _sample(key, points, valid, normals, config: AntipodalConfig, max_width, tcp
     z = jnp.cos(angle) * z0 + jnp.sin(angle) * y0  # rotation about x keeps z perpendicular to x
     y = jnp.cross(z, x)
     depth = jax.random.uniform(k_depth, (config.num_candidates, 1), minval=-1.0, maxval=1.0) * config.depth_range
-    origin = centre + (depth - tcp_depth) * z
+    widths = jnp.minimum(distance + config.width_clearance, max_width)
+    pad_depth = jnp.interp(widths, jnp.linspace(0.0, max_width, pad_depths.shape[0]), pad_depths)[:, None]
+    origin = centre + (depth - pad_depth) * z
     poses = jnp.zeros((config.num_candidates, 4, 4), points.dtype)
     poses = poses.at[:, :3, 0].set(x).at[:, :3, 1].set(y).at[:, :3, 2].set(z).at[:, :3, 3].set(origin)
     poses = poses.at[:, 3, 3].set(1.0)
     ok = jnp.isfinite(quality) & (quality >= cos_cone) & usable[first]
     theta = jnp.arccos(jnp.clip(quality, -1.0, 1.0))
     score = jnp.where(ok, jnp.clip(1.0 - (theta / np.arctan(config.friction)) ** 2, 0.0, 1.0), 0.0)
-    widths = jnp.minimum(distance + config.width_clearance, max_width)
     return Grasps(poses, widths, score, ok)
 
 
@@ -97,6 +99,9 @@ class AntipodalGenerator:
     def __init__(self, gripper: GripperModel, config: AntipodalConfig | None = None):
         self.gripper = gripper
         self.config = config or AntipodalConfig()
+        # base -> pads' centre along +z at each opening (the 2F-140's pads go 2.9 cm deeper as they close)
+        table = gripper.finger_table()[:, 2] if gripper.finger_parts else np.full(2, gripper.tcp_depth)
+        self._pad_depths = jnp.asarray(table, jnp.float32)
 
     def __call__(self, key, points, valid, normals=None) -> Grasps:
         points = jnp.asarray(points, jnp.float32)
@@ -107,4 +112,4 @@ class AntipodalGenerator:
             normals = jnp.asarray(normals, jnp.float32)
             if normals.shape != points.shape:
                 raise ValueError(f"normals: expected shape {points.shape}, got {normals.shape}")
-        return _sample(key, points, valid, normals, self.config, self.gripper.max_width, self.gripper.tcp_depth)
+        return _sample(key, points, valid, normals, self.config, self.gripper.max_width, self._pad_depths)

@@ -4,7 +4,7 @@
                                     wrist-mounted gripper's pose is the mount's T_camera_gripper, always
      2  capture                     the Observation (RGB, depth in metres, K)
      3  segmentation                observation.mask (a learned segmenter is a later issue)
-   4-5  masked back-projection      N_r: a random subset of max_object_points masked pixels
+   4-5  masked back-projection      N_r: max_object_points masked pixels, occluding-contour ones first
      6  statistical outlier removal N_f, and its normals (exact ones at the occluding contour)
      7  scene cloud                 K_r: every pixel with valid depth
      8  voxel downsampling          K_d
@@ -134,16 +134,19 @@ def _current_joints(state: RobotState, mount: HandEyeMount, config: PipelineConf
 
 
 def _object_cloud(key, obs: Observation, config: PipelineConfig):
+    """The masked points, occluding-contour pixels first (where the antipodal pairs of a single view are),
+    then a uniform random subset of the rest; and the exact normals at the contour."""
     p = config.perception
     points, valid = backproject(obs.depth, obs.K, obs.mask, p.min_depth, p.max_depth)
-    return random_subset(key, points, valid, p.max_object_points)
+    contour, on_contour = contour_normals(obs.mask, obs.depth, obs.K)
+    points, valid, pixel = random_subset(key, points, valid, p.max_object_points, on_contour)
+    return points, valid, contour[pixel], on_contour[pixel]
 
 
-def _object_normals(points, inliers, pixel, obs: Observation, config: PipelineConfig):
+def _object_normals(points, inliers, contour, on_contour, config: PipelineConfig):
     """Exact normals at the occluding contour, PCA normals facing the camera elsewhere."""
     pca = estimate_normals(points, inliers, config.generator.normal_neighbours)
-    contour, on_contour = contour_normals(obs.mask, obs.depth, obs.K)
-    return jnp.where(on_contour[pixel][:, None], contour[pixel], pca)
+    return jnp.where(on_contour[:, None], contour, pca)
 
 
 def _scene_cloud(obs: Observation, config: PipelineConfig):
@@ -195,9 +198,10 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
 
     q_current, T_base_camera = stage("1 current gripper pose", _current_joints, robot_state or RobotState(), mount,
                                      config)
-    points, valid, pixel = stage("4-5 masked back-projection", _object_cloud, key_points, observation, config)
+    points, valid, contour, on_contour = stage("4-5 masked back-projection", _object_cloud, key_points,
+                                               observation, config)
     inliers = stage("6 outlier removal", statistical_inliers, points, valid, p.nb_neighbors, p.std_ratio)
-    normals = stage("6 normals", _object_normals, points, inliers, pixel, observation, config)
+    normals = stage("6 normals", _object_normals, points, inliers, contour, on_contour, config)
     scene, scene_valid = stage("7 scene cloud", _scene_cloud, observation, config)
     centroids, voxel_valid, _, overflow = stage("8 voxel downsampling", voxel_downsample, scene, scene_valid,
                                                 p.voxel_size)

@@ -19,6 +19,8 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..robot.gripper import GripperModel
+from ..robot.mount import HandEyeMount
+from .arm import add_ur5
 from .gripper import add_free_gripper
 from .objects import convex_parts, object_mass, object_mesh
 
@@ -111,11 +113,23 @@ def mujoco_hull_volume(vertices: np.ndarray) -> float:
     return float(ConvexHull(vertices).volume)
 
 
+def default_robot_base() -> np.ndarray:
+    """T_world_base of the UR5's DH base frame: on the table 0.65 m in front of the printer, turned by pi so
+    the arm's working side (-x of the DH base) faces the printer's open front."""
+    T = np.eye(4)
+    T[:3, :3] = np.diag([-1.0, -1.0, 1.0])
+    T[:3, 3] = (-0.65, 0.0, 0.0)
+    return T
+
+
 def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: int = 0,
-               free_gripper: GripperModel | None = None) -> Cell:
+               free_gripper: GripperModel | None = None, arm_gripper: GripperModel | None = None,
+               T_world_base: np.ndarray | None = None, mount: HandEyeMount | None = None) -> Cell:
     """Compile a cell with the named objects (``selgrasp.sim.objects.OBJECTS``), each resting above the bed
     at a random pose drawn from ``seed``; call ``settle`` to drop them. ``free_gripper``: also add that
-    gripper free-floating (``selgrasp.sim.gripper``), parked above the printer."""
+    gripper free-floating (``selgrasp.sim.gripper``), parked above the printer. ``arm_gripper``: add the
+    UR5 (``selgrasp.sim.arm``) at ``T_world_base`` (default ``default_robot_base()``) carrying that gripper
+    and the camera through ``mount`` (default ``HandEyeMount()``)."""
     printer = printer or PrinterConfig()
     spec = mujoco.MjSpec()
     spec.modelname = "selgrasp_cell"
@@ -135,6 +149,9 @@ def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: in
         _add_object(spec, world, name, i)
     if free_gripper is not None:
         add_free_gripper(spec, free_gripper)
+    if arm_gripper is not None:
+        add_ur5(spec, default_robot_base() if T_world_base is None else T_world_base, arm_gripper,
+                mount or HandEyeMount())
     model = spec.compile()
     data = mujoco.MjData(model)
     bodies = np.array([model.body(f"object{i}_{n}").id for i, n in enumerate(objects)])

@@ -31,14 +31,11 @@ def _add_part(spec, body, mesh: trimesh.Trimesh, name: str, rgba, friction=0.6, 
     return g
 
 
-def add_free_gripper(spec: mujoco.MjSpec, gripper: GripperModel, prefix: str = "gripper") -> None:
-    """Add the gripper as a free-floating body ``<prefix>`` welded to the mocap body ``<prefix>_target``
-    (move the mocap to move the hand), with finger joints, couplings and the closing actuator."""
-    world = spec.worldbody
-    target = world.add_body(name=f"{prefix}_target", mocap=True)
-    target.add_site(name=f"{prefix}_target_site", size=[0.005, 0.005, 0.005])
-    hand = world.add_body(name=prefix, gravcomp=1.0)  # the arm holds the hand up: only the weld moves it
-    hand.add_freejoint(name=f"{prefix}_free")
+def add_hand(spec: mujoco.MjSpec, parent, gripper: GripperModel, prefix: str = "gripper", pos=(0, 0, 0),
+             quat=(1, 0, 0, 0)):
+    """Add the hand body ``<prefix>`` (its frame = the grasp frame) under ``parent`` at ``pos``/``quat``
+    (wxyz), with finger joints, couplings and the closing actuator ``<prefix>_close``; returns the body."""
+    hand = parent.add_body(name=prefix, pos=list(pos), quat=list(quat), gravcomp=1.0)  # held up by its carrier
     grey, pad_rgba = [0.3, 0.3, 0.32, 1], [0.15, 0.15, 0.15, 1]
     for k, part in enumerate(gripper.fixed_parts):
         g = _add_part(spec, hand, part, f"{prefix}_body{k}", grey)
@@ -67,9 +64,19 @@ def add_free_gripper(spec: mujoco.MjSpec, gripper: GripperModel, prefix: str = "
                           data=[*coefficients, *[0.0] * 7], solref=[0.005, 1.0])
     spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1=f"{prefix}_minus_x", name2=f"{prefix}_plus_x",
                       data=[0, 1, *[0.0] * 10], solref=[0.005, 1.0])
-    spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name1=prefix, name2=f"{prefix}_target",
-                      objtype=mujoco.mjtObj.mjOBJ_BODY, solref=[0.01, 1.0])
     act = spec.add_actuator(name=f"{prefix}_close", target=f"{prefix}_plus_x", trntype=mujoco.mjtTrn.mjTRN_JOINT)
     act.set_to_position(kp=2000.0)
     act.forcelimited, act.forcerange = True, [-CLOSING_FORCE, CLOSING_FORCE]
     act.ctrlrange = [-offset[0], 0.0]
+    return hand
+
+
+def add_free_gripper(spec: mujoco.MjSpec, gripper: GripperModel, prefix: str = "gripper") -> None:
+    """Add the hand free-floating (gravity compensated), welded to the mocap body ``<prefix>_target``: move
+    the mocap to move the hand."""
+    target = spec.worldbody.add_body(name=f"{prefix}_target", mocap=True)
+    target.add_site(name=f"{prefix}_target_site", size=[0.005, 0.005, 0.005])
+    hand = add_hand(spec, spec.worldbody, gripper, prefix)
+    hand.add_freejoint(name=f"{prefix}_free")
+    spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name1=prefix, name2=f"{prefix}_target",
+                      objtype=mujoco.mjtObj.mjOBJ_BODY, solref=[0.01, 1.0])
