@@ -29,7 +29,9 @@ class PerceptionConfig:
 class AntipodalConfig:
     """Stage 9, the weight-free sampler (``selgrasp.models.antipodal``). num_candidates: G; friction: mu
     (Dex-Net uses 0.5); width_clearance: opening beyond the contacts' distance, m; min_width: smallest contact
-    distance, m; normal_neighbours: k of the PCA normals; max_approach_spread: rad; depth_range: m."""
+    distance, m; normal_neighbours: k of the PCA normals; max_approach_spread: rad; depth_range: (low, high)
+    m, the pads' centre goes this far past the contacts along the approach (negative: shallower, the
+    contacts nearer the fingertips; the 2F-140's pads are 0.07 m long)."""
 
     num_candidates: int = 2000
     friction: float = 0.5
@@ -37,7 +39,7 @@ class AntipodalConfig:
     min_width: float = 0.004
     normal_neighbours: int = 20
     max_approach_spread: float = math.pi / 3
-    depth_range: float = 0.015
+    depth_range: tuple[float, float] = (-0.03, 0.01)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -58,7 +58,7 @@ def test_grasps_are_rigid_antipodal_and_fit_the_gripper(generator, cylinder):
     pad_depth = np.asarray(gripper.finger_offset(widths[valid]))[:, 2]  # where the pads are at that opening
     tcp = poses[valid, :3, 3] + pad_depth[:, None] * R[:, :, 2]
     off_axis = np.hypot(tcp[:, 0], tcp[:, 2] - 0.5)
-    assert np.all(off_axis <= RADIUS + generator.config.depth_range + 1e-4)
+    assert np.all(off_axis <= RADIUS + max(map(abs, generator.config.depth_range)) + 1e-4)
     # the approach is perpendicular to the closing axis, within max_approach_spread of the viewing ray
     approach = R[:, :, 2]
     np.testing.assert_allclose(np.sum(approach * closing, axis=1), 0.0, atol=1e-5)
@@ -67,7 +67,7 @@ def test_grasps_are_rigid_antipodal_and_fit_the_gripper(generator, cylinder):
     clear = np.linalg.norm(across, axis=1) > 0.5
     across = across[clear] / np.linalg.norm(across[clear], axis=1, keepdims=True)
     spread = np.arccos(np.clip(np.sum(across * approach[clear], axis=1), -1, 1))
-    assert clear.sum() > 50 and spread.max() <= generator.config.max_approach_spread + np.radians(5)
+    assert clear.sum() > 50 and spread.max() <= generator.config.max_approach_spread + np.radians(10)  # ray at the pads
 
 
 def test_without_normals_it_estimates_them(generator, cylinder):

@@ -12,8 +12,9 @@ For each of G candidates, jit-compiled and deterministic for a key:
 3. an approach direction z perpendicular to a: the viewing ray through the pair's centre projected onto the
    plane normal to a, turned about a by a uniform angle in [-max_approach_spread, +max_approach_spread]
    (so approaches come from the camera's side, where the gripper is);
-4. a depth: the pads' centre goes to the pair's centre moved by U(-depth_range, depth_range) along z; where
-   the pads are at the grasp's opening, which for the 2F-140 is deeper than ``tcp_depth`` (the open pads).
+4. a depth: the pads' centre goes to the pair's centre moved by U(*depth_range) along z (mostly shallower:
+   in clutter the fingertips are what hits the support); the pads' centre is where the pads are at the
+   grasp's opening, which for the 2F-140 is deeper than ``tcp_depth`` (the open pads).
 
 Score = 1 - (theta_max / cone)^2 in [0, 1], theta_max the larger contact angle, cone = atan(mu): 1 for a
 perfect antipodal pair, 0 on the cone's edge (with mu = 0.5, score > 0.8 means both angles < 11.9 deg).
@@ -76,7 +77,8 @@ def _sample(key, points, valid, normals, config: AntipodalConfig, max_width, pad
     angle = angle * config.max_approach_spread
     z = jnp.cos(angle) * z0 + jnp.sin(angle) * y0  # rotation about x keeps z perpendicular to x
     y = jnp.cross(z, x)
-    depth = jax.random.uniform(k_depth, (config.num_candidates, 1), minval=-1.0, maxval=1.0) * config.depth_range
+    low, high = config.depth_range
+    depth = jax.random.uniform(k_depth, (config.num_candidates, 1), minval=low, maxval=high)
     widths = jnp.minimum(distance + config.width_clearance, max_width)
     pad_depth = jnp.interp(widths, jnp.linspace(0.0, max_width, pad_depths.shape[0]), pad_depths)[:, None]
     origin = centre + (depth - pad_depth) * z

@@ -50,8 +50,9 @@ def add_ur5(spec: mujoco.MjSpec, T_world_base: np.ndarray, gripper: GripperModel
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         link = _link(k)
         end = [ur5.DH_A[k], 0.0, ur5.DH_D[k]]
+        start = [0.0, 0.0, 0.09 if k == 0 else 0.0]  # the shoulder's capsule starts above the base housing
         if np.linalg.norm(end) > 1e-6:
-            g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[0, 0, 0, *end], size=[LINK_RADII[k], 0, 0],
+            g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[*start, *end], size=[LINK_RADII[k], 0, 0],
                               rgba=[0.55, 0.6, 0.65, 1])
             g.contype, g.conaffinity = 2, 1  # touches the world and objects, not the other links
             g.density = 1000.0

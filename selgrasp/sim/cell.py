@@ -114,11 +114,11 @@ def mujoco_hull_volume(vertices: np.ndarray) -> float:
 
 
 def default_robot_base() -> np.ndarray:
-    """T_world_base of the UR5's DH base frame: on the table 0.65 m in front of the printer, turned by pi so
+    """T_world_base of the UR5's DH base frame: on the table 0.8 m in front of the printer, turned by pi so
     the arm's working side (-x of the DH base) faces the printer's open front."""
     T = np.eye(4)
     T[:3, :3] = np.diag([-1.0, -1.0, 1.0])
-    T[:3, 3] = (-0.65, 0.0, 0.0)
+    T[:3, 3] = (-0.80, 0.0, 0.0)
     return T
 
 

@@ -32,7 +32,7 @@ from .cell import Cell, build_cell, default_robot_base, object_poses, settle
 from .objects import object_mesh
 
 VARIANTS = ("full", "stages1-10", "stages1-6")
-VIEW_OFFSET = np.array([-0.30, 0.0, 0.22])  # camera position relative to the object, world frame, m
+VIEW_OFFSET = np.array([-0.45, 0.0, 0.12])  # camera relative to the object, world frame, m: below the gantry
 
 
 @dataclasses.dataclass

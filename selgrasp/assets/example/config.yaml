@@ -14,7 +14,9 @@ generator:
   min_width: 0.004
   normal_neighbours: 20
   max_approach_spread: 1.0471975511965976
-  depth_range: 0.015
+  depth_range:
+  - -0.03
+  - 0.01
 filters:
   min_score: 0.8
   max_approach_angle: 1.0471975511965976
