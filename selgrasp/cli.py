@@ -5,6 +5,8 @@
     selgrasp plan --rgb C --depth D --intrinsics K.json --depth-scale S --mask M --out DIR
                                                    the 13-stage pipeline on one RGB-D capture
     selgrasp example --out DIR                     write the bundled synthetic example scene
+    selgrasp demo [--object vase] [--variant full] the experiment in the simulated printer cell
+    selgrasp make-dataset --per-object 150 --out DIR   synthetic segmentation data (COCO)
 """
 
 from __future__ import annotations
@@ -111,6 +113,31 @@ def _example(args) -> int:
     return 0
 
 
+def _demo(args) -> int:
+    from .report import write_demo_outputs
+    from .sim.demo import run_demo
+
+    def progress(stage: str) -> None:
+        print(f"  stage {stage}", file=sys.stderr, flush=True)
+
+    print(f"selgrasp demo: {args.object}, seed {args.seed}, variant {args.variant}", file=sys.stderr)
+    demo = run_demo(args.object, seed=args.seed, variant=args.variant, progress=progress)
+    written = write_demo_outputs(args.out, demo, load_gripper())
+    funnel = " -> ".join(f"{name} {int(mask.sum())}" for name, mask in demo.plan.stage_masks.items())
+    print(f"{demo.plan.counts['candidates']} candidates: {funnel}")
+    print(f"{'success' if demo.success else 'failure'}: {demo.reason}; wrote {len(written)} files to {args.out}")
+    return 0
+
+
+def _make_dataset(args) -> int:
+    from .sim.dataset import write_dataset
+
+    paths = write_dataset(args.out, per_object=args.per_object, seed=args.seed,
+                          progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
+    print(f"wrote {paths['train']} and {paths['val']} (COCO) and the images under {args.out}/images")
+    return 0
+
+
 def _info(args) -> int:
     print(f"selgrasp {__version__}")
     print(f"backends: {', '.join(available_backends())}")
@@ -152,6 +179,21 @@ def main(argv: list[str] | None = None) -> int:
     example.add_argument("--out", required=True, help="output folder")
     example.add_argument("--seed", type=int, default=0, help="depth-noise seed")
     example.set_defaults(run=_example)
+
+    from .sim.objects import OBJECTS  # data only: no simulator import
+
+    demo = sub.add_parser("demo", help="the paper's experiment in the simulated printer cell (needs the sim extra)")
+    demo.add_argument("--object", default="vase", choices=OBJECTS)
+    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--variant", default="full", choices=["full", "stages1-10", "stages1-6"])
+    demo.add_argument("--out", default="results/demo", help="output folder")
+    demo.set_defaults(run=_demo)
+
+    dataset = sub.add_parser("make-dataset", help="synthetic segmentation images with COCO annotations")
+    dataset.add_argument("--per-object", type=int, default=150)
+    dataset.add_argument("--out", required=True, help="output folder")
+    dataset.add_argument("--seed", type=int, default=0)
+    dataset.set_defaults(run=_make_dataset)
     args = parser.parse_args(argv)
     logging.basicConfig(format="selgrasp: %(message)s", level=logging.WARNING)
     return args.run(args)

@@ -203,3 +203,25 @@ window.onmousemove=e=>{{if(!drag)return;yaw+=(e.clientX-drag[0])*0.01;pitch+=(e.
 cv.onwheel=e=>{{e.preventDefault();zoom*=e.deltaY<0?1.1:0.9;draw();}};draw();
 </script></body></html>
 """
+
+
+def write_demo_outputs(out_dir, demo, gripper: GripperModel) -> list[Path]:
+    """``selgrasp demo``'s files: the plan's (``write_outputs``), result.json, camera_rgb/depth/mask.png and
+    one PNG per execution frame (seen from the side)."""
+    from PIL import Image
+
+    out = Path(out_dir)
+    written = write_outputs(out, demo.plan, demo.observation, gripper)
+    obs = demo.observation
+    depth = obs.depth / max(float(obs.depth.max()), 1e-6)
+    images = {"camera_rgb.png": obs.rgb, "camera_depth.png": (255 * (1 - depth) * (obs.depth > 0)).astype(np.uint8),
+              "camera_mask.png": (255 * obs.mask).astype(np.uint8)}
+    images.update({f"execution_{k}_{name}.png": rgb for k, (name, rgb) in enumerate(demo.frames)})
+    for name, array in images.items():
+        Image.fromarray(array).save(out / name)
+        written.append(out / name)
+    result = {"object": demo.object, "variant": demo.variant, "success": demo.success, "reason": demo.reason,
+              "chosen": demo.chosen, "counts": demo.plan.counts,
+              "timings_ms": {k: round(v, 3) for k, v in demo.plan.timings_ms.items()}, "versions": _versions()}
+    (out / "result.json").write_text(json.dumps(result, indent=1))
+    return [*written, out / "result.json"]

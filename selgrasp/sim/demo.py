@@ -144,7 +144,7 @@ def run_demo(name: str = "vase", seed: int = 0, variant: str = "full", config: P
         return DemoResult(name, variant, False, "no grasp survived", None, plan, observation, frames)
     executor = _Executor(cell)
     executor.start = cell.data.time
-    observer = look_at(centre + np.array([-0.25, -0.45, 0.30]), centre)
+    observer = look_at(centre + np.array([-0.65, -0.25, 0.30]), centre)  # outside the open front
     frames.append(("before", render(cell, observer).rgb))
     width = float(plan.grasps.widths[chosen])
     open_x = -cell.model.actuator_ctrlrange[executor.close][0]

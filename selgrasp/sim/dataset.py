@@ -1,0 +1,116 @@
+"""Synthetic instance-segmentation data in the cell (the paper's recipe): each object placed at random on the
+bed, rendered from plausible wrist-camera poses in front of the printer with randomised lighting, bed and wall
+colours and camera noise; COCO annotations (masks as uncompressed RLE, boxes, classes) from the segmentation
+render; a seeded 80/20 train/val split.
+
+    write_dataset(out_dir, per_object=150, seed=0)   ->  out_dir/images/*.png, train.json, val.json
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from .camera import Intrinsics, render
+from .cell import build_cell, object_poses, settle
+from .objects import OBJECTS, object_mesh
+
+CATEGORIES = [{"id": k + 1, "name": name} for k, name in enumerate(OBJECTS)]
+RECOLOURED = ("bed", "wall_back", "wall_left", "wall_right", "wall_top", "table")
+
+
+def rle(mask: np.ndarray) -> dict:
+    """COCO uncompressed RLE of a (H, W) bool mask: run lengths over the column-major pixels, first of 0s."""
+    flat = np.asarray(mask, bool).flatten(order="F")
+    change = np.flatnonzero(np.diff(flat.astype(np.int8))) + 1
+    bounds = np.concatenate([[0], change, [flat.size]])
+    counts = np.diff(bounds).tolist()
+    if flat[0]:
+        counts = [0, *counts]
+    return {"size": list(mask.shape), "counts": counts}
+
+
+def decode_rle(encoded: dict) -> np.ndarray:
+    h, w = encoded["size"]
+    values = np.zeros(h * w, bool)
+    position, value = 0, False
+    for run in encoded["counts"]:
+        values[position:position + run] = value
+        position, value = position + run, not value
+    return values.reshape((h, w), order="F")
+
+
+def _camera_pose(centre: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A wrist-camera pose in front of the printer, 0.3-0.5 m from the object, 5-35 deg below horizontal,
+    up to 25 deg to either side, rolled by up to 10 deg."""
+    distance = rng.uniform(0.30, 0.50)
+    pitch, yaw = np.radians(rng.uniform(5, 35)), np.radians(rng.uniform(-25, 25))
+    roll = np.radians(rng.uniform(-10, 10))
+    eye = centre + distance * np.array([-np.cos(pitch) * np.cos(yaw), -np.cos(pitch) * np.sin(yaw), np.sin(pitch)])
+    z = (centre - eye) / np.linalg.norm(centre - eye)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    x, y = np.cos(roll) * x + np.sin(roll) * y, -np.sin(roll) * x + np.cos(roll) * y
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = np.column_stack([x, y, z]), eye
+    return T
+
+
+def _randomise_look(cell, rng: np.random.Generator) -> None:
+    m = cell.model
+    for name in RECOLOURED:
+        grey = rng.uniform(0.1, 0.9)
+        m.geom(name).rgba[:3] = np.clip(grey + rng.normal(0, 0.08, 3), 0, 1)
+    for k in range(m.nlight):
+        m.light_pos[k] = [rng.uniform(-0.8, -0.2), rng.uniform(-0.5, 0.5), rng.uniform(0.6, 1.4)]
+        m.light_diffuse[k] = rng.uniform(0.2, 0.9, 3)
+    for body in cell.object_bodies:  # PLA colours
+        geoms = np.flatnonzero(m.geom_bodyid == body)
+        m.geom_rgba[geoms[0], :3] = rng.uniform(0.05, 1.0, 3)
+
+
+def write_dataset(out_dir, per_object: int = 150, seed: int = 0, intrinsics: Intrinsics | None = None,
+                  val_fraction: float = 0.2, progress=None) -> dict[str, Path]:
+    """Render ``per_object`` images of each of the six objects (one object per scene, as the paper pasted
+    one object per image); returns the paths of train.json and val.json (COCO)."""
+    out = Path(out_dir)
+    (out / "images").mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    images, annotations = [], []
+    for category, name in enumerate(OBJECTS, start=1):
+        for k in range(per_object):
+            scene_seed = int(rng.integers(1 << 31))
+            cell = build_cell([name], seed=scene_seed)
+            settle(cell)
+            _randomise_look(cell, rng)
+            T_obj = object_poses(cell)[0]
+            v = object_mesh(name).vertices @ T_obj[:3, :3].T + T_obj[:3, 3]
+            rgbd = render(cell, _camera_pose(0.5 * (v.min(axis=0) + v.max(axis=0)), rng), intrinsics,
+                          noise=bool(rng.random() < 0.5), rng=rng)
+            mask = rgbd.segmentation == 0
+            if mask.sum() < 50:
+                continue
+            image_id = len(images) + 1
+            file_name = f"images/{name}_{k:04d}.png"
+            Image.fromarray(rgbd.rgb).save(out / file_name)
+            rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+            box = [int(cols[0]), int(rows[0]), int(cols[-1] - cols[0] + 1), int(rows[-1] - rows[0] + 1)]
+            images.append({"id": image_id, "file_name": file_name, "width": mask.shape[1], "height": mask.shape[0]})
+            annotations.append({"id": image_id, "image_id": image_id, "category_id": category, "bbox": box,
+                                "area": int(mask.sum()), "iscrowd": 0, "segmentation": rle(mask)})
+            if progress:
+                progress(f"{name} {k + 1}/{per_object}")
+    order = rng.permutation(len(images))
+    n_val = int(round(val_fraction * len(images)))
+    paths = {}
+    for split, chosen in (("val", order[:n_val]), ("train", order[n_val:])):
+        ids = {images[i]["id"] for i in chosen}
+        coco = {"images": [im for im in images if im["id"] in ids], "categories": CATEGORIES,
+                "annotations": [a for a in annotations if a["image_id"] in ids]}
+        paths[split] = out / f"{split}.json"
+        paths[split].write_text(json.dumps(coco))
+    return paths

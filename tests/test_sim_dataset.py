@@ -1,0 +1,43 @@
+"""The synthetic segmentation dataset: COCO structure, exact RLE masks, boxes, the 80/20 split."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+
+from PIL import Image  # noqa: E402
+
+from selgrasp.sim.camera import Intrinsics  # noqa: E402
+from selgrasp.sim.dataset import decode_rle, rle, write_dataset  # noqa: E402
+
+
+def test_rle_round_trip():
+    rng = np.random.default_rng(0)
+    for shape in ((1, 1), (7, 5), (48, 64)):
+        mask = rng.random(shape) > 0.6
+        encoded = rle(mask)
+        assert sum(encoded["counts"]) == mask.size
+        np.testing.assert_array_equal(decode_rle(encoded), mask)
+    assert rle(np.ones((2, 2), bool))["counts"] == [0, 4]  # COCO: the first run counts zeros
+
+
+def test_dataset_is_valid_coco(tmp_path):
+    small = Intrinsics(width=160, height=120, fx=154.1, fy=154.0, cx=77.6, cy=59.2)
+    paths = write_dataset(tmp_path, per_object=2, seed=1, intrinsics=small)
+    train, val = (json.loads(paths[s].read_text()) for s in ("train", "val"))
+    assert len(train["images"]) + len(val["images"]) >= 10
+    assert abs(len(val["images"]) - 0.2 * (len(train["images"]) + len(val["images"]))) <= 1
+    assert not {im["id"] for im in train["images"]} & {im["id"] for im in val["images"]}
+    assert [c["name"] for c in train["categories"]][:2] == ["bar_clamp", "gearbox"]
+    for coco in (train, val):
+        for image, annotation in zip(coco["images"], coco["annotations"], strict=True):
+            assert annotation["image_id"] == image["id"]
+            rgb = np.asarray(Image.open(tmp_path / image["file_name"]))
+            assert rgb.shape == (120, 160, 3)
+            mask = decode_rle(annotation["segmentation"])
+            assert mask.sum() == annotation["area"] > 0
+            x, y, w, h = annotation["bbox"]
+            rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+            assert (x, y, w, h) == (cols[0], rows[0], cols[-1] - cols[0] + 1, rows[-1] - rows[0] + 1)
