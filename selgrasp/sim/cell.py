@@ -31,7 +31,7 @@ VISUAL, COLLISION = 2, 3  # geom groups
 class PrinterConfig:
     """Metres. bed: plate side and thickness, height of its top above the table; frame: outer x (depth),
     y (width), z (height) of the extrusion frame, post section; gantry: height of the bar's centre above the
-    bed top; enclosure: inner x, y, z and wall thickness."""
+    bed top (where the X axis stopped after the print); enclosure: inner x, y, z and wall thickness."""
 
     bed_side: float = 0.235
     bed_thickness: float = 0.008
@@ -75,7 +75,8 @@ def _add_printer(world, p: PrinterConfig) -> None:
         _box(world, f"post{i}", (x, y, fz / 2), (px, py, fz / 2), metal)
     gz = p.bed_top + p.gantry_height
     _box(world, "gantry", (-s + px, 0, gz), (px, fy / 2 - 2 * py, py), metal)
-    _box(world, "top_bar", (0, 0, fz - py), (fx / 2 - 2 * px, fy / 2 - 2 * py, py), metal)
+    for name, x in (("top_bar_front", -fx / 2 + px), ("top_bar_back", fx / 2 - px)):
+        _box(world, name, (x, 0, fz - py), (px, fy / 2 - 2 * py, py), metal)
     ex, ey, ez = p.enclosure
     t = p.wall / 2
     _box(world, "wall_back", (ex / 2 + t, 0, ez / 2), (t, ey / 2 + 2 * t, ez / 2), wall)

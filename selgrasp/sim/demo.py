@@ -32,7 +32,9 @@ from .cell import Cell, build_cell, default_robot_base, object_poses, settle
 from .objects import object_mesh
 
 VARIANTS = ("full", "stages1-10", "stages1-6")
-VIEW_OFFSET = np.array([-0.45, 0.0, 0.12])  # camera relative to the object, world frame, m: below the gantry
+# Camera positions tried, relative to the object (world frame, m), until the arm reaches one without touching
+# the printer: in front of the printer, below the gantry, looking down at 15 deg, then at 27 deg.
+VIEW_OFFSETS = np.array([[-0.45, 0.0, 0.12], [-0.40, 0.0, 0.20]])
 
 
 @dataclasses.dataclass
@@ -124,14 +126,19 @@ def run_demo(name: str = "vase", seed: int = 0, variant: str = "full", config: P
     T_obj = object_poses(cell)[0]
     vertices = object_mesh(name).vertices @ T_obj[:3, :3].T + T_obj[:3, 3]
     centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
-    T_world_camera = look_at(centre + VIEW_OFFSET, centre)
-    T_base_flange = invert_rigid(T_world_base) @ T_world_camera @ invert_rigid(mount.T_flange_camera)
-    q_all, ok = ur5.ik(T_base_flange, q_near=home)
-    q_view, found, _ = map(np.asarray, ur5.closest(q_all, ok, home))
-    if not found:
-        raise RuntimeError(f"the viewing pose for {name} (seed {seed}) is out of the UR5's reach")
+    executor = _Executor(cell)
+    for offset in VIEW_OFFSETS:
+        T_world_camera = look_at(centre + offset, centre)
+        T_base_flange = invert_rigid(T_world_base) @ T_world_camera @ invert_rigid(mount.T_flange_camera)
+        q_all, ok = ur5.ik(T_base_flange, q_near=home)
+        q_view, found, _ = map(np.asarray, ur5.closest(q_all, ok, home))
+        if found:
+            _set_arm(cell, q_view.astype(np.float64))
+            if not executor.touching(executor.robot_geoms, executor.printer_geoms):
+                break
+    else:
+        raise RuntimeError(f"no viewing pose for {name} (seed {seed}) is reachable without touching the printer")
     q_view = q_view.astype(np.float64)
-    _set_arm(cell, q_view)
     frames = []
     rgbd = render(cell, T_world_camera, noise=True, rng=np.random.default_rng(seed))
     mask = rgbd.segmentation == 0
@@ -142,7 +149,6 @@ def run_demo(name: str = "vase", seed: int = 0, variant: str = "full", config: P
     chosen = _choose(plan, variant)
     if chosen is None:
         return DemoResult(name, variant, False, "no grasp survived", None, plan, observation, frames)
-    executor = _Executor(cell)
     executor.start = cell.data.time
     observer = look_at(centre + np.array([-0.65, -0.25, 0.30]), centre)  # outside the open front
     frames.append(("before", render(cell, observer).rgb))
