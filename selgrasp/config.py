@@ -15,7 +15,8 @@ from pathlib import Path
 class PerceptionConfig:
     """Stages 4-8. min/max_depth: valid depth range, m (the D435 sees from about 0.16 m); max_object_points:
     random subset of the masked points kept for stages 6 and 9; nb_neighbors, std_ratio: Open3D's statistical
-    outlier removal; voxel_size: scene downsampling, m."""
+    outlier removal; voxel_size: scene downsampling, m; self_filter_margin: scene points closer than this to
+    the (open) wrist-mounted gripper are the gripper itself and are dropped, m."""
 
     min_depth: float = 0.15
     max_depth: float = 1.5
@@ -23,6 +24,7 @@ class PerceptionConfig:
     nb_neighbors: int = 20
     std_ratio: float = 2.0
     voxel_size: float = 0.005
+    self_filter_margin: float = 0.005
 
 
 @dataclasses.dataclass(frozen=True)

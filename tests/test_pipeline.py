@@ -116,3 +116,15 @@ def test_run_checks_a_hand_made_observation():
         selgrasp.plan(selgrasp.Observation(rgb, depth, K, np.ones((3, 5), bool)))
     with pytest.raises(ValueError, match="observation.depth"):
         selgrasp.plan(selgrasp.Observation(rgb, depth.astype(np.uint16), K, np.ones((4, 5), bool)))
+
+
+def test_the_wrist_cameras_view_of_its_own_gripper_is_dropped():
+    from selgrasp.config import PipelineConfig
+    from selgrasp.pipeline.pipeline import _downsample
+
+    gripper = selgrasp.load_gripper()
+    T_camera_gripper = HandEyeMount().T_camera_gripper
+    finger_tip = (T_camera_gripper @ np.array([gripper.max_width / 2 + 0.003, 0.0, 0.18, 1.0]))[:3]  # in a pad
+    scene = np.array([finger_tip, [0.0, 0.0, 0.5], [0.05, 0.02, 0.4]], np.float32)
+    kept = _downsample(scene, np.ones(3, bool), PipelineConfig(), gripper, T_camera_gripper)
+    assert len(kept) == 2 and not np.any(np.all(np.isclose(kept, finger_tip, atol=1e-3), axis=1))

@@ -7,7 +7,7 @@
    4-5  masked back-projection      N_r: max_object_points masked pixels, occluding-contour ones first
      6  statistical outlier removal N_f, and its normals (exact ones at the occluding contour)
      7  scene cloud                 K_r: every pixel with valid depth
-     8  voxel downsampling          K_d
+     8  voxel downsampling          K_d, less the wrist camera's view of its own gripper
      9  grasp generation            G candidates (any GraspGenerator; default the antipodal sampler)
     10  score and orientation       score > min_score, orientation near the current gripper's
     11  collision check             no point of K_d inside the gripper (the engine), optional plane
@@ -36,6 +36,7 @@ from ..kernels.normals import contour_normals, estimate_normals
 from ..kernels.orientation import stage10_mask
 from ..kernels.outliers import statistical_inliers
 from ..kernels.plane import plane_collisions
+from ..kernels.sdf_grid import gripper_distance
 from ..kernels.voxel import MAX_CELLS, voxel_downsample
 from ..models.antipodal import AntipodalGenerator
 from ..models.protocol import GraspGenerator
@@ -154,6 +155,32 @@ def _scene_cloud(obs: Observation, config: PipelineConfig):
     return backproject(obs.depth, obs.K, None, p.min_depth, p.max_depth)
 
 
+def _downsample(scene, scene_valid, config: PipelineConfig, gripper, T_camera_gripper):
+    """Voxel means of the scene (compacted, on the host), less the wrist-mounted gripper's own fingers and
+    body where the camera sees them: voxels within ``perception.self_filter_margin`` of the open gripper."""
+    p = config.perception
+    centroids, valid, _, overflow = voxel_downsample(scene, scene_valid, p.voxel_size)
+    if bool(overflow):
+        raise ValueError(f"perception.voxel_size: the scene spans more than {MAX_CELLS} voxels of "
+                         f"{p.voxel_size} m on an axis; lower perception.max_depth or use larger voxels")
+    points = np.asarray(centroids)[np.asarray(valid)]
+    in_gripper = (points - T_camera_gripper[:3, 3]) @ T_camera_gripper[:3, :3]  # camera -> gripper frame
+    near = np.flatnonzero(np.linalg.norm(in_gripper, axis=1) < _reach(gripper.sdf()) + p.self_filter_margin)
+    own = gripper_distance(np, gripper.sdf(), in_gripper[near], np.asarray(gripper.max_width), np.float32)
+    return np.delete(points, near[own <= p.self_filter_margin], axis=0)
+
+
+def _reach(sdf) -> float:
+    """Distance from the gripper origin beyond which no point can be inside any of its grids, m."""
+    def farthest_corner(grid):
+        extent = (np.asarray(grid.values.shape) - 1) * float(grid.voxel_size)
+        box = np.stack(np.meshgrid(*[[0.0, e] for e in extent], indexing="ij"), -1).reshape(-1, 3)
+        return np.linalg.norm(box + np.asarray(grid.origin), axis=1).max()
+
+    finger_shift = np.linalg.norm(np.asarray(sdf.finger_offsets), axis=1).max()
+    return float(max(farthest_corner(sdf.fixed), farthest_corner(sdf.finger) + finger_shift))
+
+
 def _reachability(poses_camera, T_base_camera, q_current, mount, config):
     """Stages 12-13: IK of pre-grasp, grasp and lift for every grasp. Returns (q (G, 3, 6), cost (G,))."""
     r = config.robot
@@ -203,18 +230,14 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     inliers = stage("6 outlier removal", statistical_inliers, points, valid, p.nb_neighbors, p.std_ratio)
     normals = stage("6 normals", _object_normals, points, inliers, contour, on_contour, config)
     scene, scene_valid = stage("7 scene cloud", _scene_cloud, observation, config)
-    centroids, voxel_valid, _, overflow = stage("8 voxel downsampling", voxel_downsample, scene, scene_valid,
-                                                p.voxel_size)
-    if bool(overflow):
-        raise ValueError(f"perception.voxel_size: the scene spans more than {MAX_CELLS} voxels of "
-                         f"{p.voxel_size} m on an axis; lower perception.max_depth or use larger voxels")
+    scene_points = stage("8 voxel downsampling", _downsample, scene, scene_valid, config, gripper,
+                         mount.T_camera_gripper)
     grasps = stage("9 grasp generation", generator, key_grasps, points, inliers, normals)
     grasps = Grasps(*(np.asarray(a) for a in grasps))
     R_current = mount.T_camera_gripper[:3, :3]
     keep, score_ok, _, approach, rotation = stage(
         "10 score and orientation filter", stage10_mask, grasps.valid, grasps.scores, grasps.poses, R_current,
         f.min_score, f.max_approach_angle, f.max_rotation_angle)
-    scene_points = np.asarray(centroids)[np.asarray(voxel_valid)]
     free = ~stage("11 collision check", check_collisions, grasps.poses, scene_points, gripper,
                   grasps.widths, c.margin, c.backend)
     if c.plane is not None:
