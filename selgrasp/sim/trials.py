@@ -130,12 +130,11 @@ class TrialRunner:
         sideways = np.cross(approach, [0.0, 0.0, 1.0])
         sideways = sideways / n if (n := np.linalg.norm(sideways)) > 1e-6 else np.array([0.0, 1.0, 0.0])
         quarter = cfg.shake_time / (4 * cfg.shake_cycles)
-        position = top
+        left, right = top + cfg.shake_amplitude * sideways, top - cfg.shake_amplitude * sideways
         for _ in range(cfg.shake_cycles):
-            for target in (top + cfg.shake_amplitude * sideways, top - cfg.shake_amplitude * sideways, top):
-                self._move(position, target, quarter if target is top else 2 * quarter if position is not top
-                           else quarter)
-                position = target
+            self._move(top, left, quarter)
+            self._move(left, right, 2 * quarter)
+            self._move(right, top, quarter)
         after = self._object_in_hand()
         slip = float(np.linalg.norm(after[:3, 3] - before[:3, 3]))
         tilt = float(np.arccos(np.clip((np.trace(before[:3, :3].T @ after[:3, :3]) - 1) / 2, -1, 1)))
