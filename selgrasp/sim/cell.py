@@ -2,7 +2,8 @@
 
 World frame: z up, metres, the table top at z = 0. The printer (an Ender-3-like frame inside an enclosure;
 FACTS.md section 7) stands centred on the origin with its open front facing -x, where the robot and camera
-are. Parts: bed plate, four frame posts, the gantry bar across the front, back and side walls and a top.
+are. Parts: bed plate and carriage, four frame posts, the gantry bar across the front, two top bars, and
+an enclosure's back, side and top walls.
 Objects are free bodies: convex CoACD parts collide (geom group 3, hidden in renders, carrying the mass), the
 original mesh is drawn (group 2, no contacts, no mass). Contact settings follow FACTS.md section 5.
 
@@ -16,6 +17,7 @@ import dataclasses
 
 import mujoco
 import numpy as np
+import trimesh
 from scipy.spatial.transform import Rotation
 
 from ..robot.gripper import GripperModel
@@ -45,7 +47,8 @@ class PrinterConfig:
 
 @dataclasses.dataclass
 class Cell:
-    """A compiled cell. objects: names in body order; object_bodies: their body ids; bed_top: z of the bed."""
+    """A compiled cell. objects: names in body order; object_bodies: their body ids; rng: the placement
+    generator (from the seed)."""
 
     spec: mujoco.MjSpec
     model: mujoco.MjModel
@@ -87,7 +90,7 @@ def _add_printer(world, p: PrinterConfig) -> None:
 
 def _add_object(spec, world, name: str, index: int) -> None:
     parts = convex_parts(name)
-    volumes = [max(mujoco_hull_volume(p), 1e-9) for p in parts]
+    volumes = [max(trimesh.convex.convex_hull(p).volume, 1e-9) for p in parts]
     density = object_mass(name) / sum(volumes)
     body = world.add_body(name=f"object{index}_{name}")
     body.add_freejoint(name=f"object{index}_free")
@@ -106,12 +109,6 @@ def _add_object(spec, world, name: str, index: int) -> None:
         c.group, c.density, c.rgba = COLLISION, density, [0.2, 0.6, 0.9, 0.5]
         c.friction = [0.8, 0.005, 0.002]  # with rolling resistance: round parts do not roll on forever
         c.condim = 6
-
-
-def mujoco_hull_volume(vertices: np.ndarray) -> float:
-    from scipy.spatial import ConvexHull
-
-    return float(ConvexHull(vertices).volume)
 
 
 def default_robot_base() -> np.ndarray:
