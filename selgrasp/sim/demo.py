@@ -89,6 +89,7 @@ class _Executor:
         self.pads = [m.geom("gripper_plus_part0").id, m.geom("gripper_minus_part0").id]
         self.close = m.actuator("gripper_close").id
         self.arm_actuators = [m.actuator(f"ur5_q{k}").id for k in range(1, 7)]
+        self.start = cell.data.time  # when the current trajectory began, s
 
     def touching(self, a, b) -> bool:
         d = self.cell.data
@@ -149,7 +150,7 @@ def run_demo(name: str = "vase", seed: int = 0, variant: str = "full", config: P
     chosen = _choose(plan, variant)
     if chosen is None:
         return DemoResult(name, variant, False, "no grasp survived", None, plan, observation, frames)
-    executor.start = cell.data.time
+    executor.start = cell.data.time  # the pipeline ran: the trajectory starts now
     observer = look_at(centre + np.array([-0.65, -0.25, 0.30]), centre)  # outside the open front
     frames.append(("before", render(cell, observer).rgb))
     width = float(plan.grasps.widths[chosen])
