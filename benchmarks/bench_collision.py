@@ -32,6 +32,7 @@ import baselines  # noqa: E402
 from printer_scene import aimed_grasps, scene_points  # noqa: E402
 
 import selgrasp  # noqa: E402
+from selgrasp.backend import package_versions  # noqa: E402
 
 TOLERANCE = 0.0015
 CHECK_GRASPS, CHECK_PAIRS = 2000, 2e7  # verdicts checked per row: at most this many grasps / grasp x point pairs
@@ -55,18 +56,6 @@ def device_label() -> tuple[str, str]:
                  platform.processor())
     cores = len(os.sched_getaffinity(0))
     return f"{model}, {cores} cores", f"cpu-{cores}core"
-
-
-def versions() -> dict:
-    import importlib.metadata as md
-
-    out = {"python": platform.python_version()}
-    for pkg in ("selgrasp", "jax", "jaxlib", "warp-lang", "numpy", "open3d", "trimesh"):
-        try:
-            out[pkg] = md.version(pkg)
-        except md.PackageNotFoundError:
-            pass
-    return out
 
 
 def _rss_mb(field: str) -> float:
@@ -318,7 +307,7 @@ def main() -> None:
         sizes = [tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
     device, label = device_label()
     stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    vers = versions()
+    vers = package_versions()
     print(f"collision benchmark on {device}")
     records = []
     for G, N in sizes:

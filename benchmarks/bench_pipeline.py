@@ -22,8 +22,9 @@ import jax.numpy as jnp
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_collision import device_label, versions  # noqa: E402
+from bench_collision import device_label  # noqa: E402
 
+from selgrasp.backend import package_versions  # noqa: E402
 from selgrasp.config import CollisionConfig, PipelineConfig  # noqa: E402
 from selgrasp.kernels.orientation import stage10_mask  # noqa: E402
 from selgrasp.pipeline import RobotState, run  # noqa: E402
@@ -129,7 +130,7 @@ def main() -> None:
     ik = time_filter_and_ik(args.reps)
     print(f"stage 10 + IK over 10 000 grasps: {ik['filter_ik_x1_ms']:.1f} ms (grasp pose), "
           f"{ik['filter_ik_x3_ms']:.1f} ms (pre-grasp, grasp, lift)")
-    info = dict(device=name, date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), versions=versions(),
+    info = dict(device=name, date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), versions=package_versions(),
                 jax_devices=[str(d) for d in jax.devices()], runs=records, filter_and_ik=ik)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -23,9 +23,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_collision import device_label, versions  # noqa: E402
+from bench_collision import device_label  # noqa: E402
 
 import selgrasp  # noqa: E402
+from selgrasp.backend import package_versions  # noqa: E402
 from selgrasp.sim.cell import build_cell, place_object, settle  # noqa: E402
 from selgrasp.sim.objects import OBJECTS  # noqa: E402
 from selgrasp.sim.trials import TrialPool, TrialRunner, topdown_grasp  # noqa: E402
@@ -86,7 +87,8 @@ def main() -> None:
     per_s = {w: n / t for w, t in timings.items()}
     reasons = Counter((r["kind"], r["reason"]) for r in records)
     info = dict(device=name, cpu=platform.processor(), date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-                versions=versions(), trials_per_second=per_s, centred_success=rate(centred), off_success=rate(off),
+                versions=package_versions(), trials_per_second=per_s, centred_success=rate(centred),
+                off_success=rate(off),
                 reasons={f"{k[0]}: {k[1]}": v for k, v in reasons.items()}, records=records)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -19,11 +19,14 @@ import numpy as np
 import warp as wp
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_collision import device_label, versions  # noqa: E402
+from bench_collision import device_label  # noqa: E402
 from printer_scene import aimed_grasps, scene_points  # noqa: E402
 
 import selgrasp  # noqa: E402
-from selgrasp.backend import warp_device  # noqa: E402
+from selgrasp.backend import (
+    package_versions,  # noqa: E402
+    warp_device,  # noqa: E402
+)
 from selgrasp.kernels._collision_warp import WarpGripper, collide  # noqa: E402
 
 CUBES = [(0.05, 0.025), (0.035, 0.02), (0.025, 0.015)]
@@ -91,7 +94,8 @@ def main() -> None:
                 records.append(dict(benchmark="warp-variants", device=name, G=G, N=N, cubes=cubes,
                                     bucket_fraction=factor, spheres=wg.n_fixed + 2 * wg.n_finger, build_ms=build_ms,
                                     kernel_ms=kernel_ms, total_ms=total_ms, colliding_fraction=float(verdict.mean()),
-                                    same_verdicts=bool(np.array_equal(verdict, reference)), versions=versions()))
+                                    same_verdicts=bool(np.array_equal(verdict, reference)),
+                                    versions=package_versions()))
                 r = records[-1]
                 print(f"G={G:6d} N={N:6d} cubes={cubes} bucket x{factor} spheres={r['spheres']:4d} "
                       f"build {build_ms:7.3f} kernel {kernel_ms:8.3f} total {total_ms:8.3f} ms "

@@ -31,6 +31,21 @@ def warp_device() -> str:
     return "cuda:0" if wp.is_cuda_available() else "cpu"
 
 
+def package_versions() -> dict:
+    """Python and the installed versions of selgrasp and the packages its results depend on (metadata only:
+    nothing is imported)."""
+    import importlib.metadata as md
+    import platform
+
+    versions = {"python": platform.python_version()}
+    for package in ("selgrasp", "jax", "jaxlib", "warp-lang", "numpy", "open3d", "trimesh", "mujoco"):
+        try:
+            versions[package] = md.version(package)
+        except md.PackageNotFoundError:
+            pass
+    return versions
+
+
 def available_backends() -> list[str]:
     """Names of the collision backends usable in this environment, fastest first."""
     return (["warp"] if warp_installed() else []) + ["jax", "numpy"]

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from .backend import package_versions
 from .pipeline.pipeline import PlanResult
 from .robot.gripper import GripperModel
 from .types import Observation
@@ -41,18 +41,6 @@ def _outlines_in_camera(result: PlanResult, gripper: GripperModel, indices) -> l
     return out
 
 
-def _versions() -> dict:
-    import importlib.metadata as md
-
-    versions = {"selgrasp": __version__}
-    for package in ("jax", "jaxlib", "warp-lang", "numpy", "open3d"):
-        try:
-            versions[package] = md.version(package)
-        except md.PackageNotFoundError:
-            pass
-    return versions
-
-
 def summary(result: PlanResult) -> dict:
     chosen = None
     if result.chosen is not None:
@@ -65,7 +53,7 @@ def summary(result: PlanResult) -> dict:
             chosen["joints_pregrasp_grasp_lift"] = result.joints_grasp[i].tolist()
             chosen["T_base_grasp"] = (result.T_base_camera @ result.grasps.poses[i]).tolist()
     return {"counts": result.counts, "timings_ms": {k: round(v, 3) for k, v in result.timings_ms.items()},
-            "chosen": chosen, "survivors": len(result.ranking), "versions": _versions(),
+            "chosen": chosen, "survivors": len(result.ranking), "versions": package_versions(),
             "config": result.config.to_dict(),
             "trajectory_s": None if result.trajectory is None else float(result.trajectory.t[-1])}
 
@@ -222,6 +210,6 @@ def write_demo_outputs(out_dir, demo, gripper: GripperModel) -> list[Path]:
         written.append(out / name)
     result = {"object": demo.object, "variant": demo.variant, "success": demo.success, "reason": demo.reason,
               "chosen": demo.chosen, "counts": demo.plan.counts,
-              "timings_ms": {k: round(v, 3) for k, v in demo.plan.timings_ms.items()}, "versions": _versions()}
+              "timings_ms": {k: round(v, 3) for k, v in demo.plan.timings_ms.items()}, "versions": package_versions()}
     (out / "result.json").write_text(json.dumps(result, indent=1))
     return [*written, out / "result.json"]

@@ -7,20 +7,9 @@ mujoco = pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
 
 import trimesh  # noqa: E402
 
-from selgrasp.sim.camera import Intrinsics, d435_noise, render  # noqa: E402
+from selgrasp.sim.camera import Intrinsics, d435_noise, look_at, render  # noqa: E402
 from selgrasp.sim.cell import build_cell, object_poses, settle  # noqa: E402
 from selgrasp.sim.objects import OBJECTS, convex_parts, object_mass, object_mesh  # noqa: E402
-
-
-def look_at(eye, target) -> np.ndarray:
-    """T_world_camera (optical: +z forward, +y down) at ``eye`` looking at ``target``, x horizontal."""
-    z = np.subtract(target, eye) / np.linalg.norm(np.subtract(target, eye))
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
-    T[:3, 3] = eye
-    return T
 
 
 @pytest.fixture(scope="module")

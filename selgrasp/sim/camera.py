@@ -66,6 +66,17 @@ def _intrinsic_lengths(intr: Intrinsics) -> np.ndarray:
     return np.array([intr.fx, intr.fy, intr.width / 2 - cx, intr.height / 2 - cy]) * 1e-3
 
 
+def look_at(eye, target) -> np.ndarray:
+    """T_world_camera (optical frame: +z forward, +y down) at ``eye`` looking at ``target``, x horizontal."""
+    z = np.subtract(target, eye) / np.linalg.norm(np.subtract(target, eye))
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    T[:3, 3] = eye
+    return T
+
+
 def render(cell: Cell, T_world_camera, intrinsics: Intrinsics | None = None, noise: bool = False,
            rng: np.random.Generator | None = None) -> RGBD:
     """Render colour, depth and segmentation from ``T_world_camera (4, 4)`` (optical frame, metres)."""

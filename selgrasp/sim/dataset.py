@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from .camera import Intrinsics, render
+from .camera import Intrinsics, look_at, render
 from .cell import build_cell, object_poses, settle
 from .objects import OBJECTS, object_mesh
 
@@ -50,13 +50,9 @@ def _camera_pose(centre: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     pitch, yaw = np.radians(rng.uniform(5, 35)), np.radians(rng.uniform(-25, 25))
     roll = np.radians(rng.uniform(-10, 10))
     eye = centre + distance * np.array([-np.cos(pitch) * np.cos(yaw), -np.cos(pitch) * np.sin(yaw), np.sin(pitch)])
-    z = (centre - eye) / np.linalg.norm(centre - eye)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    x, y = np.cos(roll) * x + np.sin(roll) * y, -np.sin(roll) * x + np.cos(roll) * y
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = np.column_stack([x, y, z]), eye
+    T = look_at(eye, centre)
+    x, y = T[:3, 0].copy(), T[:3, 1].copy()
+    T[:3, 0], T[:3, 1] = np.cos(roll) * x + np.sin(roll) * y, -np.sin(roll) * x + np.cos(roll) * y
     return T
 
 

@@ -27,7 +27,7 @@ from ..robot.grippers import load_gripper
 from ..robot.mount import HandEyeMount
 from ..transforms import invert_rigid
 from ..types import Observation
-from .camera import render
+from .camera import look_at, render
 from .cell import Cell, build_cell, default_robot_base, object_poses, settle
 from .objects import object_mesh
 
@@ -47,17 +47,6 @@ class DemoResult:
     plan: PlanResult
     observation: Observation
     frames: list  # (name, RGB image) of the execution seen from the side
-
-
-def look_at(eye, target) -> np.ndarray:
-    """T_world_camera (optical frame: +z forward, +y down) at ``eye`` looking at ``target``, x horizontal."""
-    z = np.subtract(target, eye) / np.linalg.norm(np.subtract(target, eye))
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    T = np.eye(4)
-    T[:3, :3] = np.column_stack([x, np.cross(z, x), z])
-    T[:3, 3] = eye
-    return T
 
 
 def _set_arm(cell: Cell, q: np.ndarray) -> None:

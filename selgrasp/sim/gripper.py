@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+import trimesh
 
 from ..robot.gripper import GripperModel
 
@@ -21,7 +22,7 @@ PAD_TORSION = 0.03  # m: torsional friction of the soft pads (a rubber pad's con
 HAND_MASS = 1.0  # kg (FACTS.md section 2)
 
 
-def _add_part(spec, body, mesh: trimesh.Trimesh, name: str, rgba, friction=0.6, pad=False):  # noqa: F821
+def _add_part(spec, body, mesh: trimesh.Trimesh, name: str, rgba, friction=0.6, pad=False):
     m = spec.add_mesh(name=f"{name}_mesh")
     m.uservert = np.asarray(mesh.vertices, np.float32).reshape(-1).tolist()
     g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=m.name, name=name, rgba=rgba)

@@ -14,7 +14,9 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from .cell import Cell, object_poses, set_gripper_pose
+from ..robot.grippers import load_gripper
+from .cell import Cell, build_cell, object_poses, place_object, set_gripper_pose, settle
+from .objects import object_mesh
 
 
 @dataclasses.dataclass(frozen=True)
@@ -160,8 +162,6 @@ def topdown_grasp(cell: Cell, gripper, index: int = 0, yaw: float = 0.0, offset:
     pads' centre (where they are at that opening) 3 cm below the top, fingertips at least ``bed_gap`` above
     the bed. Returns ``(T_world_grasp (4, 4), width)``."""
     T_obj = object_poses(cell)[index]
-    from .objects import object_mesh
-
     V = object_mesh(cell.objects[index]).vertices @ T_obj[:3, :3].T + T_obj[:3, 3]
     x = np.array([np.cos(yaw), np.sin(yaw), 0.0])
     z = np.array([0.0, 0.0, -1.0])
@@ -178,11 +178,11 @@ def topdown_grasp(cell: Cell, gripper, index: int = 0, yaw: float = 0.0, offset:
     return T, width
 
 
+_RUNNER: TrialRunner | None = None  # one per TrialPool worker process
+
+
 def _worker_init(name: str, seed: int, xy, yaw: float) -> None:
     global _RUNNER
-    from ..robot.grippers import load_gripper
-    from .cell import build_cell, place_object, settle
-
     cell = build_cell([name], seed=seed, free_gripper=load_gripper())
     if xy is not None:
         place_object(cell, 0, xy, yaw)
