@@ -5,7 +5,7 @@
     selgrasp plan --rgb C --depth D --intrinsics K.json --depth-scale S --mask M --out DIR
                                                    the 13-stage pipeline on one RGB-D capture
     selgrasp example --out DIR                     write the bundled synthetic example scene
-    selgrasp demo [--object vase] [--variant full] the experiment in the simulated printer cell
+    selgrasp demo [--object gearbox] [--variant full]  the experiment in the simulated printer cell
     selgrasp make-dataset --per-object 150 --out DIR   synthetic segmentation data (COCO)
 """
 
@@ -183,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     from .sim.objects import OBJECTS  # data only: no simulator import
 
     demo = sub.add_parser("demo", help="the paper's experiment in the simulated printer cell (needs the sim extra)")
-    demo.add_argument("--object", default="vase", choices=OBJECTS)
+    demo.add_argument("--object", default="gearbox", choices=OBJECTS)
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--variant", default="full", choices=["full", "stages1-10", "stages1-6"])
     demo.add_argument("--out", default="results/demo", help="output folder")

@@ -29,18 +29,21 @@ class PerceptionConfig:
 
 @dataclasses.dataclass(frozen=True)
 class AntipodalConfig:
-    """Stage 9, the weight-free sampler (``selgrasp.models.antipodal``). num_candidates: G; friction: mu
-    (Dex-Net uses 0.5); width_clearance: opening beyond the contacts' distance, m; min_width: smallest contact
-    distance, m; normal_neighbours: k of the PCA normals; max_approach_spread: rad; depth_range: (low, high)
-    m, the pads' centre goes this far past the contacts along the approach (negative: shallower, the
-    contacts nearer the fingertips; the 2F-140's pads are 0.07 m long)."""
+    """Stage 9, the weight-free sampler (``selgrasp.models.antipodal``). num_candidates: G; friction: mu of
+    the pads on the object (rubber on PLA, 0.7-1.0; Dex-Net's conservative 0.5 finds few level pairs on the
+    paper's objects); width_clearance: opening beyond the contacts' distance, m; min_width: smallest contact
+    distance, m; normal_neighbours: k of the PCA normals; max_approach_spread: rad; max_axis_tilt: rad, how
+    far from level the closing axis may be when the support's normal is known; depth_range: (low, high) m,
+    the pads' centre goes this far past the contacts along the approach (negative: shallower, the contacts
+    nearer the fingertips; the 2F-140's pads are 0.07 m long)."""
 
     num_candidates: int = 2000
-    friction: float = 0.5
+    friction: float = 0.8
     width_clearance: float = 0.02
     min_width: float = 0.004
     normal_neighbours: int = 20
     max_approach_spread: float = math.pi / 3
+    max_axis_tilt: float = math.radians(25.0)
     depth_range: tuple[float, float] = (-0.03, 0.01)
 
 
@@ -58,12 +61,18 @@ class FilterConfig:
 @dataclasses.dataclass(frozen=True)
 class CollisionConfig:
     """Stage 11. margin: clearance, m; backend: "auto" | "jax" | "warp" | "numpy"; plane: optional (a, b, c, d)
-    with free space a x + b y + c z + d > 0 (|(a, b, c)| = 1, metres) in ``plane_frame`` ("camera" or "base")."""
+    with free space a x + b y + c z + d > 0 (|(a, b, c)| = 1, metres) in ``plane_frame`` ("camera" or "base");
+    approach_checks: how many more hand poses, evenly spaced back along the approach up to the pre-grasp
+    (``robot.pregrasp_distance``), must be free too (0: the grasp pose only, as in the paper); path_margin:
+    clearance of the open hand on its way to the pre-grasp (stage 13), m (waypoints are 3 cm apart and a
+    servoed arm lags its trajectory)."""
 
     margin: float = 0.0
     backend: str = "auto"
     plane: tuple[float, float, float, float] | None = None
     plane_frame: str = "camera"
+    approach_checks: int = 4
+    path_margin: float = 0.015
 
 
 @dataclasses.dataclass(frozen=True)
@@ -71,7 +80,10 @@ class RobotConfig:
     """Stages 12-13. T_flange_gripper, T_gripper_camera: hand-eye mount, 4x4 nested lists (None: the 2F-140 /
     D435 defaults of ``selgrasp.robot.mount``); home: joints (rad) the current pose's IK is chosen near when
     only a camera pose is given; velocity/acceleration limits per joint, rad/s and rad/s^2; pregrasp_distance:
-    back-off along the approach, m; lift_height: straight up in the base frame, m; rate_hz: sampling."""
+    back-off along the approach, m; lift_height: straight up in the base frame, m; entry_distance: when > 0,
+    the hand first turns to the grasp's orientation this far out from the pre-grasp, level (base frame) and
+    away from the approach, then moves in (how a hand enters a machine through its front), m; rate_hz:
+    sampling."""
 
     T_flange_gripper: tuple | None = None
     T_gripper_camera: tuple | None = None
@@ -80,6 +92,7 @@ class RobotConfig:
     max_acceleration: float = math.pi
     pregrasp_distance: float = 0.08
     lift_height: float = 0.15
+    entry_distance: float = 0.0
     rate_hz: float = 125.0
 
 

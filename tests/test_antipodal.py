@@ -51,9 +51,9 @@ def test_grasps_are_rigid_antipodal_and_fit_the_gripper(generator, cylinder):
     assert np.all(np.linalg.det(R) > 0)
     assert np.all((scores >= 0) & (scores <= 1)) and np.all(scores[~valid] == 0)
     assert np.all(widths[valid] <= gripper.max_width + 1e-6)
-    # friction cone (mu = 0.5): the closing axis is within atan(0.5) of the cylinder's normal plane
+    # friction cone: the closing axis is within atan(mu) of the cylinder's normal plane
     closing = R[:, :, 0]
-    assert np.all(np.abs(closing[:, 1]) <= np.sin(np.arctan(0.5)) + 1e-4)
+    assert np.all(np.abs(closing[:, 1]) <= np.sin(np.arctan(generator.config.friction)) + 1e-4)
     # the pads' centre lies within depth_range of a point between the contacts, i.e. near the axis
     pad_depth = np.asarray(gripper.finger_offset(widths[valid]))[:, 2]  # where the pads are at that opening
     tcp = poses[valid, :3, 3] + pad_depth[:, None] * R[:, :, 2]
@@ -76,9 +76,50 @@ def test_without_normals_it_estimates_them(generator, cylinder):
     assert np.asarray(grasps.valid).any()
 
 
+def _sphere(n=2048, radius=0.03, centre=(0.0, 0.0, 0.5)):
+    rng = np.random.default_rng(1)
+    normals = rng.normal(size=(n, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    return (radius * normals + centre).astype(np.float32), normals.astype(np.float32)
+
+
+def test_a_support_normal_keeps_closing_axes_near_level(generator):
+    points, normals = _sphere()
+    up = np.array([0.0, -1.0, 0.0], np.float32)  # camera -y: up in the image
+    key, valid = jax.random.key(4), np.ones(len(points), bool)
+    free = generator(key, points, valid, normals)
+    level = generator(key, points, valid, normals, support_normal=up)
+    rise = lambda g: np.abs(np.asarray(g.poses)[np.asarray(g.valid), :3, 0] @ up)  # noqa: E731
+    limit = np.sin(generator.config.max_axis_tilt)
+    assert rise(free).max() > limit + 0.1
+    assert np.asarray(level.valid).sum() > 100 and rise(level).max() <= limit + 1e-5
+
+
+def test_flat_pads_open_to_the_outermost_points_under_them(generator):
+    """A box's side faces seen edge-on: every grasp across the box opens to its size + the clearance."""
+    rng = np.random.default_rng(2)
+    half = np.array([0.02, 0.03, 0.02])  # m; camera looks along +z at the box centred 0.5 m away
+    side = rng.uniform(-1, 1, (2048, 3)) * half
+    axis = rng.integers(0, 2, 2048) * 2  # faces normal to x or z (seen side-on and head-on)
+    sign = rng.choice([-1.0, 1.0], 2048)
+    side[np.arange(2048), axis] = sign * half[axis]
+    normals = np.zeros((2048, 3), np.float32)
+    normals[np.arange(2048), axis] = sign
+    points = (side + [0.0, 0.0, 0.5]).astype(np.float32)
+    grasps = generator(jax.random.key(5), points, np.ones(2048, bool), normals)
+    valid = np.asarray(grasps.valid)
+    closing = np.asarray(grasps.poses)[valid, :3, 0]
+    across_x = np.abs(closing[:, 0]) > 0.999
+    assert across_x.sum() > 50
+    expected = 2 * half[0] + generator.config.width_clearance
+    np.testing.assert_allclose(np.asarray(grasps.widths)[valid][across_x], expected, atol=1e-3)
+
+
 def test_bad_inputs(generator, cylinder):
     points, normals = cylinder
     with pytest.raises(ValueError, match="points, valid"):
         generator(jax.random.key(0), points[:, :2], np.ones(len(points), bool))
     with pytest.raises(ValueError, match="normals"):
         generator(jax.random.key(0), points, np.ones(len(points), bool), normals[:10])
+    with pytest.raises(ValueError, match="support_normal"):
+        generator(jax.random.key(0), points, np.ones(len(points), bool), normals, support_normal=[0.0, 2.0, 0.0])

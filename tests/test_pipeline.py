@@ -128,3 +128,35 @@ def test_the_wrist_cameras_view_of_its_own_gripper_is_dropped():
     scene = np.array([finger_tip, [0.0, 0.0, 0.5], [0.05, 0.02, 0.4]], np.float32)
     kept = _downsample(scene, np.ones(3, bool), PipelineConfig(), gripper, T_camera_gripper)
     assert len(kept) == 2 and not np.any(np.all(np.isclose(kept, finger_tip, atol=1e-3), axis=1))
+
+
+def _example_observation():
+    rgb = np.asarray(Image.open(EXAMPLE / "rgb.png"))
+    depth = np.asarray(Image.open(EXAMPLE / "depth.png")).astype(np.float32) / 1000
+    K = np.asarray(json.loads((EXAMPLE / "intrinsics.json").read_text())["K"], np.float32)
+    mask = np.asarray(Image.open(EXAMPLE / "mask.png")) > 0
+    q = np.asarray(json.loads((EXAMPLE / "joints.json").read_text())["q"])
+    return selgrasp.Observation(rgb, depth, K, mask), q
+
+
+def test_known_obstacles_and_the_approach_corridor_reject_grasps():
+    from selgrasp.config import CollisionConfig, PipelineConfig
+    from selgrasp.pipeline.pipeline import RobotState, run
+
+    observation, q = _example_observation()
+    state = RobotState(joints=q)
+    paper = run(observation, PipelineConfig(collision=CollisionConfig(approach_checks=0)), state)
+    corridor = run(observation, PipelineConfig(), state)
+    free_paper, free_corridor = paper.stage_masks["collision_free"], corridor.stage_masks["collision_free"]
+    assert not np.any(free_corridor & ~free_paper) and free_corridor.sum() > 0  # the corridor only removes
+    # a block of points where the chosen grasp's hand will be (base frame) rules that grasp out
+    chosen = corridor.chosen
+    T_base_grasp = corridor.T_base_camera @ corridor.grasps.poses[chosen]
+    local = np.stack(np.meshgrid(*[np.linspace(-0.02, 0.02, 5)] * 2, [0.05], indexing="ij"), -1).reshape(-1, 3)
+    block = local @ T_base_grasp[:3, :3].T + T_base_grasp[:3, 3]  # in the palm, 5 cm out from the base
+    blocked = run(observation, PipelineConfig(), state, known_obstacles=block)
+    assert not blocked.stage_masks["collision_free"][chosen] and blocked.chosen != chosen
+    with pytest.raises(ValueError, match="known_obstacles"):
+        run(observation, PipelineConfig(), state, known_obstacles=block[:, :2])
+    with pytest.raises(ValueError, match="robot pose"):
+        run(observation, PipelineConfig(), None, known_obstacles=block)

@@ -101,3 +101,20 @@ def test_the_simulated_ur5_is_the_pipelines_kinematics():
         b = m.body(body).id
         np.testing.assert_allclose(d.xmat[b].reshape(3, 3), (T_world_flange @ T_flange_x)[:3, :3], atol=1e-6)
         np.testing.assert_allclose(d.xpos[b], (T_world_flange @ T_flange_x)[:3, 3], atol=1e-6)
+
+
+def test_the_arms_joint_limits_are_in_radians_and_it_does_not_touch_itself():
+    import selgrasp
+    from selgrasp.robot import ur5
+
+    cell = build_cell(["vase"], arm_gripper=selgrasp.load_gripper())
+    m, d = cell.model, cell.data
+    ids = [m.joint(f"ur5_q{k}").id for k in range(1, 7)]
+    np.testing.assert_allclose(m.jnt_range[ids], ur5.JOINT_LIMITS)  # MjSpec defaults to degrees
+    arm = [m.body(f"ur5_link{k}").id for k in range(1, 7)] + [m.body("ur5_base").id]
+    for q in ([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0], [-0.9, -1.9, 2.7, -3.3, -0.8, -0.5]):
+        for k, joint in enumerate(ids):
+            d.qpos[m.jnt_qposadr[joint]] = q[k]
+        mujoco.mj_forward(m, d)
+        bodies = {(m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]) for c in d.contact[: d.ncon]}
+        assert not any(a in arm and b in arm for a, b in bodies)

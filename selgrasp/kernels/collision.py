@@ -36,8 +36,9 @@ def _check_inputs(poses, points, gripper, widths, margin):
     if widths is None:
         widths = np.full(len(poses), gripper.max_width)
     widths = as_float_array(widths, "widths", (len(poses),), allow_empty=True)
-    if len(widths) and (widths.min() < 0 or widths.max() > gripper.max_width):
-        bad = widths[(widths < 0) | (widths > gripper.max_width)][0]
+    widest = gripper.max_width + 1e-6  # m: max_width rounded to float32 is still the widest opening
+    if len(widths) and (widths.min() < 0 or widths.max() > widest):
+        bad = widths[(widths < 0) | (widths > widest)][0]
         raise ValueError(f"widths: expected values in [0, max_width = {gripper.max_width}] m, got {bad}")
     margin = float(margin)
     if not 0.0 <= margin <= gripper.band:

@@ -1,24 +1,27 @@
 """Weight-free antipodal grasp sampler (stands in for 6-DOF GraspNet until the learned model exists).
 
-For each of G candidates, jit-compiled and deterministic for a key:
-1. a first contact p1 drawn uniformly from the valid object points with a normal (given, or PCA normals
-   facing the camera);
-2. the second contact p2: the object point that makes the best antipodal pair with p1, i.e. that maximises
-   the smaller of cos(angle(-n1, a)) and cos(angle(n2, a)), a = (p2 - p1) / |p2 - p1| the closing axis,
-   among pairs whose distance fits the gripper (friction-cone test: both angles within atan(mu)). One camera
-   sees an object's opposite sides only at its occluding contour, where PCA normals of a one-sided
-   neighbourhood tilt towards the camera: give the generator better normals there (the pipeline passes the
-   exact contour normals of ``kernels.normals.contour_normals``);
-3. an approach direction z perpendicular to a: the viewing ray through the pair's centre projected onto the
-   plane normal to a, turned about a by a uniform angle in [-max_approach_spread, +max_approach_spread]
-   (so approaches come from the camera's side, where the gripper is);
-4. a depth: the pads' centre goes to the pair's centre moved by U(*depth_range) along z (mostly shallower:
-   in clutter the fingertips are what hits the support); the pads' centre is where the pads are at the
-   grasp's opening, which for the 2F-140 is deeper than ``tcp_depth`` (the open pads).
+Dex-Net's antipodal sampler on a cloud, with the flat pads of a parallel-jaw gripper. For each of G
+candidates, jit-compiled and deterministic for a key:
+1. a first contact p1 drawn from the valid object points with a normal (given, or PCA normals facing the
+   camera), mostly among those whose normal is within 30 degrees of perpendicular to the viewing ray: one
+   camera sees both sides of a pair only at the object's occluding contour (the pipeline passes the exact
+   contour normals of ``kernels.normals.contour_normals``); points that face the camera are drawn 1000x less;
+2. the closing axis x = -n1, or, given the normal of the surface the object rests on, -n1 turned towards
+   level until it is at most ``max_axis_tilt`` from it (a parallel gripper lifting from a bed closes nearly
+   level: its 0.2 m wide palm leaves little room for a tilt);
+3. an approach z perpendicular to x: the viewing ray through p1 projected onto the plane normal to x, turned
+   about x by a uniform angle in [-max_approach_spread, +max_approach_spread] (so approaches come from the
+   camera's side, where the gripper is); and a depth: the pads' centres go U(*depth_range) past p1 along z
+   (mostly shallower: in clutter the fingertips are what hits the support);
+4. the contacts: the flat pads, closing along x on the line through p1 at that depth, first touch the
+   object points under them (within the pad's half width across and half length along the approach)
+   outermost along -x and +x; their distance must fit the gripper, and both pass the friction-cone test:
+   cos(angle(-n_near, x)) and cos(angle(n_far, x)) at least cos(atan(mu)); the pads' centre goes midway.
+   It is where the pads are at the grasp's opening, which for the 2F-140 is deeper than ``tcp_depth``.
 
 Score = 1 - (theta_max / cone)^2 in [0, 1], theta_max the larger contact angle, cone = atan(mu): 1 for a
-perfect antipodal pair, 0 on the cone's edge (with mu = 0.5, score > 0.8 means both angles < 11.9 deg).
-Grasp frame: x = a, z = approach, y = z x x; origin at the gripper base.
+perfect antipodal pair, 0 on the cone's edge (with mu = 0.8, score > 0.8 means both angles < 17.3 deg).
+Grasp frame: x = closing axis, z = approach, y = z x x; origin at the gripper base.
 """
 
 from __future__ import annotations
@@ -37,65 +40,79 @@ from ..types import Grasps
 BLOCK = 256  # candidates per step of the pair search: a (BLOCK, N) tile at a time
 
 
-@functools.partial(jax.jit, static_argnames=("config",))
-def _sample(key, points, valid, normals, config: AntipodalConfig, max_width, pad_depths):
+@functools.partial(jax.jit, static_argnames=("config", "pad_half"))
+def _sample(key, points, valid, normals, support_normal, config: AntipodalConfig, max_width, pad_depths, pad_half):
     if normals is None:
         normals = estimate_normals(points, valid, config.normal_neighbours)
     cos_cone = float(np.cos(np.arctan(config.friction)))
+    g = config.num_candidates
     k_first, k_angle, k_depth = jax.random.split(key, 3)
     usable = valid & jnp.any(normals != 0.0, axis=-1)
-    first = jax.random.categorical(k_first, jnp.where(usable, 0.0, -jnp.inf), shape=(config.num_candidates,))
-    max_distance = max_width - config.width_clearance
-
-    def best_partner(i):
-        p1, n1 = points[i], normals[i]  # (B, 3)
-        d = points[None, :, :] - p1[:, None, :]  # (B, N, 3)
-        dist = jnp.linalg.norm(d, axis=-1)
-        a = d / jnp.maximum(dist, 1e-9)[..., None]
-        cos1 = -jnp.sum(a * n1[:, None, :], axis=-1)
-        cos2 = jnp.sum(a * normals[None, :, :], axis=-1)
-        quality = jnp.minimum(cos1, cos2)
-        fits = usable[None, :] & (dist >= config.min_width) & (dist <= max_distance)
-        quality = jnp.where(fits, quality, -jnp.inf)
-        j = jnp.argmax(quality, axis=-1)
-        return j, jnp.take_along_axis(quality, j[:, None], axis=-1)[:, 0]
-
-    pad = (-config.num_candidates) % BLOCK
-    blocks = jnp.pad(first, (0, pad)).reshape(-1, BLOCK)
-    second, quality = jax.lax.map(best_partner, blocks)
-    second, quality = second.reshape(-1)[: config.num_candidates], quality.reshape(-1)[: config.num_candidates]
-    p1, p2 = points[first], points[second]
-    axis = p2 - p1
-    distance = jnp.linalg.norm(axis, axis=-1)
-    x = axis / jnp.maximum(distance, 1e-9)[:, None]
-    centre = 0.5 * (p1 + p2)
-    view = centre / jnp.maximum(jnp.linalg.norm(centre, axis=-1, keepdims=True), 1e-9)  # camera at the origin
-    z0 = view - jnp.sum(view * x, axis=-1, keepdims=True) * x
-    z0 = z0 / jnp.maximum(jnp.linalg.norm(z0, axis=-1, keepdims=True), 1e-9)
-    y0 = jnp.cross(z0, x)
-    angle = jax.random.uniform(k_angle, (config.num_candidates, 1), minval=-1.0, maxval=1.0)
-    angle = angle * config.max_approach_spread
-    z = jnp.cos(angle) * z0 + jnp.sin(angle) * y0  # rotation about x keeps z perpendicular to x
-    y = jnp.cross(z, x)
+    rays = points / jnp.maximum(jnp.linalg.norm(points, axis=-1, keepdims=True), 1e-9)
+    side_on = jnp.abs(jnp.sum(rays * normals, axis=-1)) < 0.5  # normal within 30 deg of perpendicular
+    logits = jnp.where(usable, jnp.where(side_on, 0.0, -np.log(1000.0)), -jnp.inf)
+    first = jax.random.categorical(k_first, logits, shape=(g,))
+    p1 = points[first]
+    x = _unit(-normals[first])
+    if support_normal is not None:  # tilt the axis to at most max_axis_tilt from level
+        rise = jnp.sum(x * support_normal, axis=-1, keepdims=True)
+        level = _unit(x - rise * support_normal)
+        limit = float(np.sin(config.max_axis_tilt))
+        x = _unit(jnp.where(jnp.abs(rise) <= limit, x, np.sqrt(1 - limit**2) * level
+                            + jnp.sign(rise) * limit * support_normal))
+    z0 = _unit(rays[first] - jnp.sum(rays[first] * x, axis=-1, keepdims=True) * x)  # camera at the origin
+    angle = jax.random.uniform(k_angle, (g, 1), minval=-1.0, maxval=1.0) * config.max_approach_spread
+    z = jnp.cos(angle) * z0 + jnp.sin(angle) * jnp.cross(z0, x)  # rotation about x keeps z perpendicular to x
+    y = _unit(jnp.cross(z, x))
+    z = jnp.cross(x, y)  # exactly orthonormal in float32
     low, high = config.depth_range
-    depth = jax.random.uniform(k_depth, (config.num_candidates, 1), minval=low, maxval=high)
+    depth = jax.random.uniform(k_depth, (g,), minval=low, maxval=high)
+
+    def contacts(block):
+        """Where the two pads, closing along x with their centres on the line through p1 (moved ``depth``
+        along z), first touch the object: the object points under the pads outermost along -x and +x."""
+        q1, bx, by, bz, bdepth = block
+        d = points[None, :, :] - q1[:, None, :]  # (B, N, 3)
+        along = jnp.sum(d * bx[:, None, :], axis=-1)
+        under = (usable[None, :] & (jnp.abs(jnp.sum(d * by[:, None, :], axis=-1)) <= pad_half[0])
+                 & (jnp.abs(jnp.sum(d * bz[:, None, :], axis=-1) - bdepth[:, None]) <= pad_half[1]))
+        near = jnp.argmin(jnp.where(under, along, jnp.inf), axis=-1)
+        far = jnp.argmax(jnp.where(under, along, -jnp.inf), axis=-1)
+        return near, far, jnp.take_along_axis(along, near[:, None], -1)[:, 0], jnp.take_along_axis(
+            along, far[:, None], -1)[:, 0]
+
+    pad = (-g) % BLOCK
+    blocks = tuple(jnp.pad(v, ((0, pad),) + ((0, 0),) * (v.ndim - 1)).reshape(-1, BLOCK, *v.shape[1:])
+                   for v in (p1, x, y, z, depth))
+    near, far, t_near, t_far = (v.reshape(-1)[:g] for v in jax.lax.map(contacts, blocks))
+    distance = t_far - t_near
+    quality = jnp.minimum(jnp.sum(-normals[near] * x, axis=-1), jnp.sum(normals[far] * x, axis=-1))
+    fits = (distance >= config.min_width) & (distance <= max_width - config.width_clearance)
+    quality = jnp.where(fits, quality, -jnp.inf)
+    centre = p1 + (0.5 * (t_near + t_far))[:, None] * x
     widths = jnp.minimum(distance + config.width_clearance, max_width)
-    pad_depth = jnp.interp(widths, jnp.linspace(0.0, max_width, pad_depths.shape[0]), pad_depths)[:, None]
-    origin = centre + (depth - pad_depth) * z
-    poses = jnp.zeros((config.num_candidates, 4, 4), points.dtype)
+    pad_depth = jnp.interp(widths, jnp.linspace(0.0, max_width, pad_depths.shape[0]), pad_depths)
+    origin = centre + (depth - pad_depth)[:, None] * z
+    poses = jnp.zeros((g, 4, 4), points.dtype)
     poses = poses.at[:, :3, 0].set(x).at[:, :3, 1].set(y).at[:, :3, 2].set(z).at[:, :3, 3].set(origin)
     poses = poses.at[:, 3, 3].set(1.0)
-    ok = jnp.isfinite(quality) & (quality >= cos_cone) & usable[first]
+    ok = (quality >= cos_cone) & usable[first]
     theta = jnp.arccos(jnp.clip(quality, -1.0, 1.0))
     score = jnp.where(ok, jnp.clip(1.0 - (theta / np.arctan(config.friction)) ** 2, 0.0, 1.0), 0.0)
     return Grasps(poses, widths, score, ok)
 
 
+def _unit(v):
+    return v / jnp.maximum(jnp.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
+
+
 class AntipodalGenerator:
-    """``AntipodalGenerator(gripper, config)(key, points (N, 3), valid (N,), normals=None) -> Grasps``.
+    """``AntipodalGenerator(gripper, config)(key, points (N, 3), valid (N,), normals=None,
+    support_normal=None) -> Grasps``.
 
     A ``GraspGenerator`` (camera frame): the same key and cloud give the same grasps. ``normals (N, 3)``:
     unit outward normals, (0, 0, 0) where unknown; default: PCA normals facing the camera.
+    ``support_normal (3,)``: unit up-normal of the surface the object rests on; closing axes are then level.
     """
 
     def __init__(self, gripper: GripperModel, config: AntipodalConfig | None = None):
@@ -104,8 +121,12 @@ class AntipodalGenerator:
         # base -> pads' centre along +z at each opening (the 2F-140's pads go 2.9 cm deeper as they close)
         table = gripper.finger_table()[:, 2] if gripper.finger_parts else np.full(2, gripper.tcp_depth)
         self._pad_depths = jnp.asarray(table, jnp.float32)
+        # half the pad's extent across (y) and along (z) the approach: the far side of a pair may touch anywhere
+        # under it; a gripper without moving fingers is treated as point contacts (1 mm)
+        pad = gripper.finger_parts[0].extents[1:] / 2 if gripper.finger_parts else np.full(2, 0.001)
+        self._pad_half = tuple(float(v) for v in pad)
 
-    def __call__(self, key, points, valid, normals=None) -> Grasps:
+    def __call__(self, key, points, valid, normals=None, support_normal=None) -> Grasps:
         points = jnp.asarray(points, jnp.float32)
         valid = jnp.asarray(valid, bool)
         if points.ndim != 2 or points.shape[1] != 3 or valid.shape != points.shape[:1]:
@@ -114,4 +135,9 @@ class AntipodalGenerator:
             normals = jnp.asarray(normals, jnp.float32)
             if normals.shape != points.shape:
                 raise ValueError(f"normals: expected shape {points.shape}, got {normals.shape}")
-        return _sample(key, points, valid, normals, self.config, self.gripper.max_width, self._pad_depths)
+        if support_normal is not None:
+            support_normal = jnp.asarray(support_normal, jnp.float32)
+            if support_normal.shape != (3,) or not np.isclose(float(jnp.linalg.norm(support_normal)), 1.0, atol=1e-4):
+                raise ValueError(f"support_normal: expected a (3,) unit vector, got {np.asarray(support_normal)}")
+        return _sample(key, points, valid, normals, support_normal, self.config, self.gripper.max_width,
+                       self._pad_depths, self._pad_half)

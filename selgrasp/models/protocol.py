@@ -11,14 +11,16 @@ from ..types import Grasps
 
 @runtime_checkable
 class GraspGenerator(Protocol):
-    """``generator(key, points, valid, normals) -> Grasps`` of a fixed size.
+    """``generator(key, points, valid, normals, support_normal) -> Grasps`` of a fixed size.
 
     key:     a ``jax.random`` key; the same key and cloud give the same grasps
     points:  ``(N, 3)`` object cloud in the camera frame (camera at the origin), metres
     valid:   ``(N,)`` bool
     normals: ``(N, 3)`` unit outward normals, (0, 0, 0) where unknown, or None; a generator may ignore them
+    support_normal: ``(3,)`` unit up-normal of the surface the object rests on (camera frame), or None; a
+             generator may ignore it
     Returns ``Grasps`` with poses ``T_camera_grasp``.
     """
 
     def __call__(self, key: jax.Array, points: jax.Array, valid: jax.Array,
-                 normals: jax.Array | None = None) -> Grasps: ...
+                 normals: jax.Array | None = None, support_normal: jax.Array | None = None) -> Grasps: ...

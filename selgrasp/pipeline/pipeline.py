@@ -8,11 +8,15 @@
      6  statistical outlier removal N_f, and its normals (exact ones at the occluding contour)
      7  scene cloud                 K_r: every pixel with valid depth
      8  voxel downsampling          K_d, less the wrist camera's view of its own gripper
-     9  grasp generation            G candidates (any GraspGenerator; default the antipodal sampler)
+     9  grasp generation            G candidates (any GraspGenerator; default the antipodal sampler),
+                                    told the collision plane's normal (the support) when there is one
     10  score and orientation       score > min_score, orientation near the current gripper's
-    11  collision check             no point of K_d inside the gripper (the engine), optional plane
+    11  collision check             no point of K_d (and of known obstacles) inside the gripper (the
+                                    engine), optional plane; also along the approach from the pre-grasp
+                                    (collision.approach_checks), and lifted clear of the known obstacles
     12  base frame                  T_base_grasp = T_base_camera T_camera_grasp
-    13  reachability, trajectory    UR5 IK for pre-grasp, grasp and lift; quintic segments to the best
+    13  reachability, trajectory    UR5 IK for pre-grasp, grasp and lift; quintic segments along straight
+                                    lines to the best one that has them
 
 Ranking of the survivors: higher score first, then smaller rotation angle to the current gripper
 orientation, then smaller IK cost (max joint move from the current joints; only with a robot pose).
@@ -43,7 +47,8 @@ from ..models.protocol import GraspGenerator
 from ..robot import ur5
 from ..robot.grippers import load_gripper
 from ..robot.mount import HandEyeMount
-from ..transforms import check_rigid_poses, invert_rigid
+from ..robot.paths import joint_waypoints, linear_waypoints
+from ..transforms import check_rigid_poses, invert_rigid, transform_points
 from ..types import Grasps, Observation
 
 
@@ -65,13 +70,16 @@ class PlanResult:
     approach_angle, rotation_angle: (G,) rad, against the current gripper orientation
     counts:         {quantity: int}, the funnel (points and grasps per stage)
     timings_ms:     {stage: milliseconds}
-    object_points:  (N_f, 3) the cleaned object cloud; scene_points (K_d, 3) the downsampled scene
+    object_points:  (N_f, 3) the cleaned object cloud; scene_points (K_d, 3) the downsampled scene (and the
+                    known obstacles, when given)
     ranking:        (S,) survivor indices into grasps, best first
     chosen:         index of the chosen grasp, or None when none survives
     T_base_camera:  (4, 4) or None; joints_current (6,) or None
     joints_grasp:   (G, 3, 6) IK at pre-grasp, grasp, lift (rad), or None
     ik_cost:        (G,) max joint move to the pre-grasp (rad; inf where unreachable), or None
-    trajectory:     quintic.Trajectory to the chosen grasp and up, or None
+    trajectory:     quintic.Trajectory to the chosen grasp and up (linear moves between the poses), or None
+    trajectory_marks: {"entry" (when robot.entry_distance > 0), "pregrasp", "grasp", "lift": the time (s)
+                    the trajectory reaches that pose}
     """
 
     config: PipelineConfig
@@ -90,6 +98,23 @@ class PlanResult:
     joints_grasp: np.ndarray | None = None
     ik_cost: np.ndarray | None = None
     trajectory: quintic.Trajectory | None = None
+    trajectory_marks: dict = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass(frozen=True)
+class MotionInputs:
+    """What stage 13 needs (``plan_motion``); camera frame unless named: scene_points (K, 3) the downsampled
+    scene and known obstacles (None: the path is not checked), poses_camera (G, 4, 4), joints_grasp
+    (G, 3, 6) rad, T_base_camera (4, 4), q_current (6,) rad."""
+
+    config: PipelineConfig
+    gripper: object
+    mount: HandEyeMount
+    scene_points: np.ndarray
+    poses_camera: np.ndarray
+    joints_grasp: np.ndarray
+    T_base_camera: np.ndarray
+    q_current: np.ndarray
 
 
 class _Stages:
@@ -170,6 +195,34 @@ def _downsample(scene, scene_valid, config: PipelineConfig, gripper, T_camera_gr
     return np.delete(points, near[own <= p.self_filter_margin], axis=0)
 
 
+def _obstacles_in_camera(points, T_base_camera) -> np.ndarray:
+    points = np.asarray(points, np.float64)
+    if points.ndim != 2 or points.shape[1] != 3 or not np.all(np.isfinite(points)):
+        raise ValueError(f"known_obstacles: expected (M, 3) finite points in metres, got shape {points.shape}")
+    if T_base_camera is None:
+        raise ValueError("known_obstacles are in the base frame: give a robot pose (joints or T_base_camera)")
+    return transform_points(invert_rigid(T_base_camera), points).astype(np.float32)
+
+
+def _approach_corridor(poses, widths, checks: int, distance: float):
+    """The hand where it travels to each grasp: the grasp poses and ``checks`` more, evenly spaced back along
+    the approach up to ``distance`` m (the pre-grasp). Returns ``((checks + 1) G, 4, 4)`` poses, ordered by
+    back-off then grasp, and their widths."""
+    if checks < 0:
+        raise ValueError(f"collision.approach_checks: expected >= 0, got {checks}")
+    back = np.tile(np.eye(4, dtype=poses.dtype), (checks + 1, 1, 1))
+    back[:, 2, 3] = -np.linspace(0.0, distance, checks + 1)
+    path = np.einsum("gij,kjl->kgil", poses, back).reshape(-1, 4, 4)
+    return path, np.tile(widths, checks + 1)
+
+
+def _lifted(poses, T_base_camera, height: float):
+    """The grasp poses moved ``height`` m straight up in the base frame (camera frame, (G, 4, 4))."""
+    lifted = poses.copy()
+    lifted[:, :3, 3] += height * T_base_camera[2, :3].astype(poses.dtype)  # base z in the camera frame
+    return lifted
+
+
 def _reach(sdf) -> float:
     """Distance from the gripper origin beyond which no point can be inside any of its grids, m."""
     def farthest_corner(grid):
@@ -207,12 +260,15 @@ def _reachability(poses_camera, T_base_camera, q_current, mount, config):
 
 
 def run(observation: Observation, config: PipelineConfig | None = None, robot_state: RobotState | None = None,
-        generator: GraspGenerator | None = None, progress: Callable[[str], None] | None = None) -> PlanResult:
+        generator: GraspGenerator | None = None, progress: Callable[[str], None] | None = None,
+        known_obstacles: np.ndarray | None = None) -> PlanResult:
     """Plan a grasp of the masked object; see the module docstring for the stages and the ranking.
 
     observation: an ``Observation`` with the target's mask; config: default ``PipelineConfig()``;
     robot_state: joints or camera pose (without one, stages 12-13 are skipped); generator: default the
-    antipodal sampler; progress: called with each stage's name as it starts.
+    antipodal sampler; progress: called with each stage's name as it starts; known_obstacles: ``(M, 3)``
+    points in the robot's base frame, metres, on fixtures the camera may not see (sampled from a CAD model of
+    the workcell), joined to the scene cloud for stage 11 (needs a robot pose).
     """
     config = config or PipelineConfig()
     _check_observation(observation)
@@ -232,23 +288,36 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     scene, scene_valid = stage("7 scene cloud", _scene_cloud, observation, config)
     scene_points = stage("8 voxel downsampling", _downsample, scene, scene_valid, config, gripper,
                          mount.T_camera_gripper)
-    grasps = stage("9 grasp generation", generator, key_grasps, points, inliers, normals)
+    if known_obstacles is not None:
+        obstacles = _obstacles_in_camera(known_obstacles, T_base_camera)
+        scene_points = np.concatenate([scene_points, obstacles])
+    plane = None if c.plane is None else _plane_in_camera(np.asarray(c.plane, np.float64), c.plane_frame,
+                                                          T_base_camera)
+    support = None if plane is None else plane[:3]
+    grasps = stage("9 grasp generation", generator, key_grasps, points, inliers, normals, support)
     grasps = Grasps(*(np.asarray(a) for a in grasps))
     R_current = mount.T_camera_gripper[:3, :3]
     keep, score_ok, _, approach, rotation = stage(
         "10 score and orientation filter", stage10_mask, grasps.valid, grasps.scores, grasps.poses, R_current,
         f.min_score, f.max_approach_angle, f.max_rotation_angle)
-    free = ~stage("11 collision check", check_collisions, grasps.poses, scene_points, gripper,
-                  grasps.widths, c.margin, c.backend)
-    if c.plane is not None:
-        plane = _plane_in_camera(np.asarray(c.plane, np.float64), c.plane_frame, T_base_camera)
+    path, path_widths = _approach_corridor(grasps.poses, grasps.widths, c.approach_checks,
+                                           config.robot.pregrasp_distance)
+    hit = np.asarray(stage("11 collision check", check_collisions, path, scene_points, gripper, path_widths,
+                           c.margin, c.backend))
+    if plane is not None:
         fixed_v, finger_v = gripper.hull_vertices()
-        free &= ~np.asarray(stage("11 collision check (plane)", plane_collisions, grasps.poses, grasps.widths,
-                                  fixed_v, finger_v, gripper.sdf(), plane, c.margin))
+        hit |= np.asarray(stage("11 collision check (plane)", plane_collisions, path, path_widths, fixed_v,
+                                finger_v, gripper.sdf(), plane, c.margin))
+    free = ~hit.reshape(-1, len(grasps.poses)).any(axis=0)
+    if known_obstacles is not None:  # lifting, the object goes with the hand: only the fixtures can be hit
+        free &= ~np.asarray(stage("11 collision check (lift)", check_collisions,
+                                  _lifted(grasps.poses, T_base_camera, config.robot.lift_height), obstacles,
+                                  gripper, grasps.widths, c.margin, c.backend))
     masks = {"generated": grasps.valid, "score": np.asarray(score_ok), "orientation": np.asarray(keep)}
     masks["collision_free"] = masks["orientation"] & free
 
     joints_grasp = ik_cost = trajectory = None
+    marks = {}
     survivors = masks["collision_free"]
     if T_base_camera is not None:
         joints_grasp, ik_cost = stage("12-13 base frame and IK", _reachability, grasps.poses, T_base_camera,
@@ -258,11 +327,12 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     tiebreak = ik_cost[idx] if ik_cost is not None else np.zeros(len(idx))
     ranking = idx[np.lexsort((tiebreak, np.asarray(rotation)[idx], -grasps.scores[idx]))]
     chosen = int(ranking[0]) if len(ranking) else None
-    if chosen is not None and joints_grasp is not None:
-        r = config.robot
-        waypoints = np.concatenate([q_current[None], joints_grasp[chosen]])
-        trajectory = stage("13 quintic trajectory", quintic.plan, waypoints, r.max_velocity, r.max_acceleration,
-                           r.rate_hz)
+    if joints_grasp is not None and len(ranking):
+        motion = MotionInputs(config, gripper, mount, scene_points, grasps.poses, joints_grasp, T_base_camera,
+                              q_current)
+        chosen, trajectory, marks, joints = stage("13 quintic trajectory", plan_motion, ranking, motion)
+        if chosen is not None:
+            joints_grasp[chosen] = joints
 
     counts = {"object_points": int(np.sum(valid)), "object_points_filtered": int(np.sum(inliers)),
               "scene_points": int(np.sum(scene_valid)), "scene_points_downsampled": len(scene_points),
@@ -271,7 +341,52 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     points_np, inliers_np = np.asarray(points), np.asarray(inliers)
     return PlanResult(config, grasps, masks, np.asarray(approach), np.asarray(rotation), counts, stage.timings_ms,
                       points_np[inliers_np], scene_points, ranking, chosen, T_base_camera, q_current, joints_grasp,
-                      ik_cost, trajectory)
+                      ik_cost, trajectory, marks)
+
+
+def plan_motion(ranking, motion: MotionInputs):
+    """Stage 13: the first grasp of ``ranking`` (indices, best first) whose hand can move there and up in
+    straight lines (``robot.paths``; the first move in joint space where its line would cross a singularity)
+    without touching the scene: current joints -> entry
+    (``robot.entry_distance`` m out from the pre-grasp, level, away from the approach; only when > 0) ->
+    pre-grasp -> grasp -> lift; the open hand is checked against ``motion.scene_points`` (unless None) at
+    every waypoint up to the pre-grasp, with ``collision.path_margin`` (stage 11 checked the rest). Returns
+    (chosen or None, Trajectory or None, marks: the time each pose is reached (s), joints (3, 6) at the
+    pre-grasp, grasp and lift (rad), the trajectory's IK branch)."""
+    m = motion
+    r = m.config.robot
+    camera_base = invert_rigid(m.T_base_camera)
+    for index in ranking:
+        goals = {name: np.asarray(ur5.fk(q), np.float64) for name, q in zip(("pregrasp", "grasp", "lift"),
+                                                                            m.joints_grasp[index], strict=True)}
+        if r.entry_distance > 0:
+            out = -(m.T_base_camera[:3, :3] @ m.poses_camera[index, :3, 2]) * [1.0, 1.0, 0.0]
+            entry = goals["pregrasp"].copy()
+            entry[:3, 3] += r.entry_distance * out / max(np.linalg.norm(out), 1e-9)
+            goals = {"entry": entry, **goals}
+        legs, q = [], m.q_current
+        for T in goals.values():
+            leg = linear_waypoints(q, T)
+            if leg is None and not legs:  # the first move may go around a singularity, in joint space
+                leg = joint_waypoints(q, T)
+            if leg is None:
+                break
+            legs.append(leg if not legs else leg[1:])
+            q = leg[-1]
+        else:
+            waypoints = np.concatenate(legs)
+            ends = np.cumsum([len(leg) for leg in legs]) - 1  # index of each leg's last waypoint
+            to_pregrasp = waypoints[1: ends[list(goals).index("pregrasp")] + 1]
+            hand = camera_base @ np.asarray(ur5.fk(to_pregrasp), np.float64) @ m.mount.T_flange_gripper
+            c = m.config.collision
+            if m.scene_points is not None and np.any(check_collisions(
+                    hand.astype(np.float32), m.scene_points, m.gripper, None, c.path_margin, c.backend)):
+                continue
+            trajectory = quintic.plan(waypoints, r.max_velocity, r.max_acceleration, r.rate_hz)
+            marks = {name: float(trajectory.segment_ends[e - 1]) for name, e in zip(goals, ends, strict=True)}
+            joints = np.stack([waypoints[ends[list(goals).index(n)]] for n in ("pregrasp", "grasp", "lift")])
+            return int(index), trajectory, marks, joints
+    return None, None, {}, None
 
 
 def _check_observation(obs: Observation) -> None:

@@ -19,6 +19,7 @@ from .gripper import add_hand
 
 LINK_RADII = (0.06, 0.055, 0.045, 0.04, 0.04, 0.035)  # m (approx.)
 SERVO_KP = 3000.0  # N m / rad
+SERVO_KV = 2 * np.sqrt(SERVO_KP)  # N m s / rad; command q + SERVO_KV / SERVO_KP * qd to follow without lag
 
 
 def _wxyz(R: np.ndarray) -> list[float]:
@@ -39,8 +40,9 @@ def add_ur5(spec: mujoco.MjSpec, T_world_base: np.ndarray, gripper: GripperModel
     ``gripper`` on the flange and a body ``camera_mount`` at the mount's camera frame."""
     parent = spec.worldbody.add_body(name="ur5_base", pos=T_world_base[:3, 3].tolist(),
                                      quat=_wxyz(T_world_base[:3, :3]))
-    parent.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.075, 0.04], pos=[0, 0, 0.04],
-                    rgba=[0.4, 0.45, 0.5, 1])
+    housing = parent.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.075, 0.04], pos=[0, 0, 0.04],
+                              rgba=[0.4, 0.45, 0.5, 1])
+    housing.contype, housing.conaffinity = 2, 1  # like the links: not touching them
     place = np.eye(4)
     for k in range(6):
         body = parent.add_body(name=f"ur5_link{k + 1}", pos=place[:3, 3].tolist(), quat=_wxyz(place[:3, :3]),
@@ -57,7 +59,7 @@ def add_ur5(spec: mujoco.MjSpec, T_world_base: np.ndarray, gripper: GripperModel
             g.contype, g.conaffinity = 2, 1  # touches the world and objects, not the other links
             g.density = 1000.0
         actuator = spec.add_actuator(name=f"ur5_q{k + 1}", target=f"ur5_q{k + 1}", trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        actuator.set_to_position(kp=SERVO_KP, kv=2 * np.sqrt(SERVO_KP))
+        actuator.set_to_position(kp=SERVO_KP, kv=SERVO_KV)
         actuator.ctrlrange = list(ur5.JOINT_LIMITS[k])
         parent, place = body, link
     T_link6_gripper = place @ mount.T_flange_gripper  # place = link 6's constant part: the flange

@@ -24,7 +24,7 @@ from ..robot.gripper import GripperModel
 from ..robot.mount import HandEyeMount
 from .arm import add_ur5
 from .gripper import add_free_gripper
-from .objects import convex_parts, object_mass, object_mesh
+from .objects import convex_parts, merged_parts, object_mass, object_mesh
 
 VISUAL, COLLISION = 2, 3  # geom groups
 
@@ -65,12 +65,14 @@ def _box(body, name, centre, half, rgba, friction=0.8):
     return g
 
 
-def _add_printer(world, p: PrinterConfig) -> None:
+def _add_printer(world, p: PrinterConfig, frame: bool = True) -> None:
     metal, wall, bed = [0.25, 0.25, 0.28, 1], [0.85, 0.85, 0.82, 1], [0.1, 0.1, 0.12, 1]
     s = p.bed_side / 2
     _box(world, "bed", (0, 0, p.bed_top - p.bed_thickness / 2), (s, s, p.bed_thickness / 2), bed)
     carriage = (p.bed_top - p.bed_thickness) / 2
     _box(world, "bed_carriage", (0, 0, carriage), (0.05, 0.05, carriage), metal)
+    if not frame:
+        return
     fx, fy, fz = p.frame
     px, py = p.post[0] / 2, p.post[1] / 2
     for i, (x, y) in enumerate([(-fx / 2 + px, -fy / 2 + py), (-fx / 2 + px, fy / 2 - py),
@@ -88,8 +90,8 @@ def _add_printer(world, p: PrinterConfig) -> None:
     _box(world, "wall_top", (0, 0, ez + t), (ex / 2 + 2 * t, ey / 2 + 2 * t, t), wall)
 
 
-def _add_object(spec, world, name: str, index: int) -> None:
-    parts = convex_parts(name)
+def _add_object(spec, world, name: str, index: int, max_parts: int | None, hull_vertices: int) -> None:
+    parts = convex_parts(name) if max_parts is None else merged_parts(name, max_parts)
     volumes = [max(trimesh.convex.convex_hull(p).volume, 1e-9) for p in parts]
     density = object_mass(name) / sum(volumes)
     body = world.add_body(name=f"object{index}_{name}")
@@ -104,7 +106,7 @@ def _add_object(spec, world, name: str, index: int) -> None:
     for k, part in enumerate(parts):
         m = spec.add_mesh(name=f"{name}_part{index}_{k}")
         m.uservert = part.astype(np.float32).reshape(-1).tolist()
-        m.maxhullvert = 64
+        m.maxhullvert = hull_vertices
         c = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=m.name, name=f"object{index}_part{k}")
         c.group, c.density, c.rgba = COLLISION, density, [0.2, 0.6, 0.9, 0.5]
         c.friction = [0.8, 0.005, 0.002]  # with rolling resistance: round parts do not roll on forever
@@ -122,15 +124,20 @@ def default_robot_base() -> np.ndarray:
 
 def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: int = 0,
                free_gripper: GripperModel | None = None, arm_gripper: GripperModel | None = None,
-               T_world_base: np.ndarray | None = None, mount: HandEyeMount | None = None) -> Cell:
+               T_world_base: np.ndarray | None = None, mount: HandEyeMount | None = None, frame: bool = True,
+               max_parts: int | None = None, hull_vertices: int = 64) -> Cell:
     """Compile a cell with the named objects (``selgrasp.sim.objects.OBJECTS``), each resting above the bed
     at a random pose drawn from ``seed``; call ``settle`` to drop them. ``free_gripper``: also add that
     gripper free-floating (``selgrasp.sim.gripper``), parked above the printer. ``arm_gripper``: add the
     UR5 (``selgrasp.sim.arm``) at ``T_world_base`` (default ``default_robot_base()``) carrying that gripper
-    and the camera through ``mount`` (default ``HandEyeMount()``)."""
+    and the camera through ``mount`` (default ``HandEyeMount()``). For MJX (batched trials on a GPU):
+    ``frame=False`` leaves out the printer's frame and enclosure (the bed stays), ``max_parts`` merges each
+    object's convex parts into at most that many (``objects.merged_parts``), ``hull_vertices`` caps each
+    part's hull (FACTS.md: 64)."""
     printer = printer or PrinterConfig()
     spec = mujoco.MjSpec()
     spec.modelname = "selgrasp_cell"
+    spec.compiler.degree = False  # angles (joint ranges) in radians, as everywhere in selgrasp
     spec.option.timestep = 0.002
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10.0
@@ -140,11 +147,11 @@ def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: in
     world.add_light(pos=[-0.3, 0.4, 0.9], dir=[0.3, -0.4, -1.0], diffuse=[0.4, 0.4, 0.4], castshadow=False)
     floor = world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, name="table", size=[2, 2, 0.1])
     floor.rgba = [0.55, 0.5, 0.45, 1]
-    _add_printer(world, printer)
+    _add_printer(world, printer, frame)
     camera = world.add_camera(name="sensor")  # moved and given intrinsics by selgrasp.sim.camera.render
     camera.sensor_size, camera.resolution, camera.focal_length = [0.64, 0.48], [640, 480], [0.6164, 0.6162]
     for i, name in enumerate(objects):
-        _add_object(spec, world, name, i)
+        _add_object(spec, world, name, i, max_parts, hull_vertices)
     if free_gripper is not None:
         add_free_gripper(spec, free_gripper)
     if arm_gripper is not None:
@@ -231,6 +238,28 @@ def settle(cell: Cell, max_seconds: float = 4.0, speed: float = 0.002) -> bool:
             break
     mujoco.mj_forward(m, d)  # poses (xpos, xmat) of the final state, not of the step before it
     return at_rest
+
+
+FRAME_PARTS = ("post0", "post1", "post2", "post3", "gantry", "top_bar_front", "top_bar_back")
+
+
+def frame_points(cell: Cell, spacing: float = 0.005) -> np.ndarray:
+    """``(M, 3)`` world points (m) on the surfaces of the printer's frame (posts, gantry, top bars; its CAD
+    model, as a robot cell knows it), a grid of at most ``spacing`` m on every face."""
+    m, points = cell.model, []
+    for name in FRAME_PARTS:
+        g = m.geom(name)
+        half = m.geom_size[g.id]
+        for axis in range(3):
+            u, v = [a for a in range(3) if a != axis]
+            nu, nv = (int(np.ceil(2 * half[a] / spacing)) + 1 for a in (u, v))
+            grid = np.stack(np.meshgrid(np.linspace(-half[u], half[u], nu), np.linspace(-half[v], half[v], nv)),
+                            -1).reshape(-1, 2)
+            for sign in (-1.0, 1.0):
+                face = np.zeros((len(grid), 3))
+                face[:, [u, v]], face[:, axis] = grid, sign * half[axis]
+                points.append(face @ cell.data.geom_xmat[g.id].reshape(3, 3).T + cell.data.geom_xpos[g.id])
+    return np.concatenate(points)
 
 
 def object_poses(cell: Cell) -> np.ndarray:

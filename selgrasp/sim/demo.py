@@ -1,15 +1,19 @@
-"""``selgrasp demo``: the paper's experiment in the simulated cell, one object, one grasp.
+"""``selgrasp demo``: the paper's experiment in the simulated cell, one object, one grasp (a full-cell trial).
 
 1. build the cell with the object at a random place on the bed (seeded) and let it settle;
-2. put the arm where the wrist camera looks into the printer at the object from the open front (IK);
+2. put the arm where the wrist camera looks into the printer at the object from the open front (IK, at least
+   ``VIEW_CLEARANCE`` from the printer);
 3. render RGB-D (D435 noise) and take the object's mask from the simulator (ground truth until a trained
    segmenter exists);
-4. run the pipeline (``selgrasp.pipeline.run``) with the arm's joints; ``variant`` picks the grasp as the
-   paper's ablation does: "full" (all 13 stages), "stages1-10" (score + orientation filters, no collision
-   check), "stages1-6" (the best-scoring grasp, no filter, no collision check), always a reachable one;
-5. execute it with the arm: quintic segments to the pre-grasp and the grasp (a contact of the arm or hand
-   with the printer before the fingers close fails the trial), close, lift; success = the object is held
-   by both pads and was lifted.
+4. run the pipeline (``selgrasp.pipeline.run``) with the arm's joints, the bed as the collision plane and the
+   printer's frame (its CAD: posts, gantry, top bars; the camera does not see them all) as known obstacles;
+   ``variant`` picks the grasp as the paper's ablation does: "full" (all 13 stages), "stages1-10" (score +
+   orientation filters, no collision check), "stages1-6" (the best-scoring grasp, no filter, no collision
+   check), always a reachable one;
+5. execute the pipeline's trajectory with the arm (the hand turns outside the printer, goes in level, then
+   along the approach; any contact of the arm or hand with the printer fails the trial), open to the grasp's
+   width at the pre-grasp, close, lift ``LIFT_HEIGHT`` (under the gantry) and retreat out of the printer;
+   success = the object is held by both pads, raised and out of the printer. ``OUTCOMES`` lists the reasons.
 """
 
 from __future__ import annotations
@@ -19,22 +23,38 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from ..config import CollisionConfig, PipelineConfig
+from ..config import CollisionConfig, PipelineConfig, RobotConfig
 from ..kernels import quintic
-from ..pipeline.pipeline import PlanResult, RobotState, run
+from ..pipeline.pipeline import MotionInputs, PlanResult, RobotState, plan_motion, run
 from ..robot import ur5
 from ..robot.grippers import load_gripper
 from ..robot.mount import HandEyeMount
-from ..transforms import invert_rigid
+from ..robot.paths import linear_waypoints
+from ..transforms import invert_rigid, transform_points
 from ..types import Observation
+from .arm import SERVO_KP, SERVO_KV
 from .camera import look_at, render
-from .cell import Cell, build_cell, default_robot_base, object_poses, settle
+from .cell import Cell, build_cell, default_robot_base, frame_points, object_poses, settle
 from .objects import object_mesh
 
 VARIANTS = ("full", "stages1-10", "stages1-6")
-# Camera positions tried, relative to the object (world frame, m), until the arm reaches one without touching
-# the printer: in front of the printer, below the gantry, looking down at 15 deg, then at 27 deg.
-VIEW_OFFSETS = np.array([[-0.45, 0.0, 0.12], [-0.40, 0.0, 0.20]])
+OUTCOMES = ("held", "dropped", "not lifted out", "robot hit the printer", "no grasp survived", "no safe path")
+# Camera positions tried, relative to the object (world frame, m), until the arm reaches one clear of the
+# printer: in front of it, below the gantry, looking down at 27 deg, then 20 deg, then from either side.
+VIEW_OFFSETS = np.array([[-0.40, 0.0, 0.20], [-0.45, 0.0, 0.16], [-0.40, 0.08, 0.20], [-0.40, -0.08, 0.20]])
+# The camera sits 7.5 cm off the gripper's axis (robot.mount); upright, the hand would be above it, at the
+# gantry's height: the view is taken with the camera turned about its optical axis, the hand below it.
+UPSIDE_DOWN = np.diag([-1.0, -1.0, 1.0, 1.0])
+ENTRY_DISTANCE = 0.15  # m: the hand turns to the grasp's orientation this far out from the pre-grasp
+# (horizontally, towards the open front), goes in level under the gantry, then along the approach
+LIFT_HEIGHT = 0.05  # m: under the gantry (0.25 m above the bed), then out through the open front
+RETREAT_DISTANCE = 0.35  # m, horizontally back along the approach
+LEAD = SERVO_KV / SERVO_KP  # s: velocity feed-forward of the joint servos
+VIEW_CLEARANCE = 0.02  # m, between the robot at the viewing pose and the printer (the arm sags when servoed)
+
+
+class NoViewingPose(RuntimeError):
+    """The arm cannot put the camera at any of ``VIEW_OFFSETS`` clear of the printer."""
 
 
 @dataclasses.dataclass
@@ -57,13 +77,14 @@ def _set_arm(cell: Cell, q: np.ndarray) -> None:
     mujoco.mj_forward(m, d)
 
 
-def _choose(plan: PlanResult, variant: str) -> int | None:
+def _ranking(plan: PlanResult, variant: str) -> np.ndarray:
+    """The variant's candidates, best first: the pipeline's ranking ("full"), or every reachable grasp that
+    passed stage 10 ("stages1-10") or was generated ("stages1-6"), by score."""
     if variant == "full":
-        return plan.chosen
-    masks = plan.stage_masks
-    keep = masks["orientation"] if variant == "stages1-10" else masks["generated"]
-    candidates = np.flatnonzero(keep & np.isfinite(plan.ik_cost))
-    return None if len(candidates) == 0 else int(candidates[np.argmax(plan.grasps.scores[candidates])])
+        return plan.ranking
+    keep = plan.stage_masks["orientation" if variant == "stages1-10" else "generated"] & np.isfinite(plan.ik_cost)
+    candidates = np.flatnonzero(keep)
+    return candidates[np.argsort(-plan.grasps.scores[candidates], kind="stable")]
 
 
 class _Executor:
@@ -78,31 +99,37 @@ class _Executor:
         self.pads = [m.geom("gripper_plus_part0").id, m.geom("gripper_minus_part0").id]
         self.close = m.actuator("gripper_close").id
         self.arm_actuators = [m.actuator(f"ur5_q{k}").id for k in range(1, 7)]
-        self.start = cell.data.time  # when the current trajectory began, s
 
     def touching(self, a, b) -> bool:
         d = self.cell.data
         return any((c.geom1 in a and c.geom2 in b) or (c.geom1 in b and c.geom2 in a) for c in d.contact[: d.ncon])
 
-    def follow(self, trajectory: quintic.Trajectory, watch: bool) -> bool:
-        """Servo the arm along the samples; False when (watched) the robot touched the printer."""
+    def clear_of_printer(self, margin: float) -> bool:
+        """True when every arm and hand geom is at least ``margin`` m from every printer geom."""
         m, d = self.cell.model, self.cell.data
-        for k in range(int(np.ceil(trajectory.t[-1] / m.opt.timestep)) + 150):  # + 0.3 s to settle
-            q = np.array([np.interp(d.time - self.start, trajectory.t, trajectory.q[:, j]) for j in range(6)])
-            d.ctrl[self.arm_actuators] = q
+        return all(mujoco.mj_geomDistance(m, d, int(a), int(b), margin, None) >= margin
+                   for a in self.robot_geoms for b in self.printer_geoms)
+
+    def follow(self, trajectory: quintic.Trajectory, t_from: float, t_to: float, watch: bool) -> bool:
+        """Servo the arm along the trajectory from ``t_from`` to ``t_to`` s (then 0.3 s to settle); False when
+        (watched) the robot touched the printer."""
+        m, d = self.cell.model, self.cell.data
+        start = d.time
+        for k in range(int(np.ceil((t_to - t_from) / m.opt.timestep)) + 150):
+            t = min(t_from + d.time - start, t_to)
+            q, qd = ([np.interp(t, trajectory.t, x[:, j]) for j in range(6)] for x in (trajectory.q, trajectory.qd))
+            d.ctrl[self.arm_actuators] = np.add(q, LEAD * np.asarray(qd))  # the servo's damping would lag
             mujoco.mj_step(m, d)
             if watch and k % 10 == 0 and self.touching(self.robot_geoms, self.printer_geoms):
                 return False
-        self.start = d.time
         return True
 
     def wait(self, seconds: float) -> None:
         for _ in range(int(round(seconds / self.cell.model.opt.timestep))):
             mujoco.mj_step(self.cell.model, self.cell.data)
-        self.start = self.cell.data.time
 
 
-def run_demo(name: str = "vase", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,
+def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,
              progress=None) -> DemoResult:
     """The whole experiment for one object (see the module docstring); ``config`` defaults to the
     pipeline's with the printer bed as the collision plane."""
@@ -118,49 +145,75 @@ def run_demo(name: str = "vase", seed: int = 0, variant: str = "full", config: P
     centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
     executor = _Executor(cell)
     for offset in VIEW_OFFSETS:
-        T_world_camera = look_at(centre + offset, centre)
+        T_world_camera = look_at(centre + offset, centre) @ UPSIDE_DOWN
         T_base_flange = invert_rigid(T_world_base) @ T_world_camera @ invert_rigid(mount.T_flange_camera)
         q_all, ok = ur5.ik(T_base_flange, q_near=home)
         q_view, found, _ = map(np.asarray, ur5.closest(q_all, ok, home))
         if found:
             _set_arm(cell, q_view.astype(np.float64))
-            if not executor.touching(executor.robot_geoms, executor.printer_geoms):
+            if executor.clear_of_printer(VIEW_CLEARANCE):
                 break
     else:
-        raise RuntimeError(f"no viewing pose for {name} (seed {seed}) is reachable without touching the printer")
+        raise NoViewingPose(f"no viewing pose for {name} (seed {seed}) is reachable clear of the printer")
     q_view = q_view.astype(np.float64)
     frames = []
     rgbd = render(cell, T_world_camera, noise=True, rng=np.random.default_rng(seed))
     mask = rgbd.segmentation == 0
     observation = Observation(rgbd.rgb, rgbd.depth, rgbd.K.astype(np.float32), mask)
     bed_in_base = (0.0, 0.0, 1.0, -cell.printer.bed_top + float(T_world_base[2, 3]))
-    config = config or PipelineConfig(collision=CollisionConfig(plane=bed_in_base, plane_frame="base"))
-    plan = run(observation, config, RobotState(joints=q_view), progress=progress)
-    chosen = _choose(plan, variant)
-    if chosen is None:
+    config = config or PipelineConfig(collision=CollisionConfig(plane=bed_in_base, plane_frame="base"),
+                                      robot=RobotConfig(lift_height=LIFT_HEIGHT, entry_distance=ENTRY_DISTANCE))
+    fixtures = transform_points(invert_rigid(T_world_base), frame_points(cell))  # the printer's CAD, base frame
+    plan = run(observation, config, RobotState(joints=q_view), progress=progress, known_obstacles=fixtures)
+    ranking = _ranking(plan, variant)
+    if len(ranking) == 0:
         return DemoResult(name, variant, False, "no grasp survived", None, plan, observation, frames)
-    executor.start = cell.data.time  # the pipeline ran: the trajectory starts now
+    if variant == "full":
+        chosen, trajectory, marks = plan.chosen, plan.trajectory, plan.trajectory_marks
+    else:  # the ablation's variants pick their own grasp; its path is planned the same way
+        motion = MotionInputs(config, gripper, mount, None, plan.grasps.poses, plan.joints_grasp,
+                              plan.T_base_camera, q_view)  # no collision check: none in the paper's variants
+        chosen, trajectory, marks, _ = plan_motion(ranking, motion)
+    if chosen is None:
+        return DemoResult(name, variant, False, "no safe path", None, plan, observation, frames)
     observer = look_at(centre + np.array([-0.65, -0.25, 0.30]), centre)  # outside the open front
     frames.append(("before", render(cell, observer).rgb))
-    width = float(plan.grasps.widths[chosen])
     open_x = -cell.model.actuator_ctrlrange[executor.close][0]
+
+    def fail(reason):
+        frames.append((reason.replace(" ", "_"), render(cell, observer).rgb))
+        return DemoResult(name, variant, False, reason, chosen, plan, observation, frames)
+
+    if not executor.follow(trajectory, 0.0, marks["pregrasp"], watch=True):
+        return fail("robot hit the printer")
+    width = float(plan.grasps.widths[chosen])  # lined up: open to it (the 2F-140's pads move as they close)
     cell.data.ctrl[executor.close] = float(np.clip(width / 2 - open_x, -open_x, 0.0))
-    q_pre, q_grasp, q_lift = plan.joints_grasp[chosen]
-    r = config.robot
-    reach = quintic.plan(np.stack([q_view, q_pre, q_grasp]), r.max_velocity, r.max_acceleration, r.rate_hz)
-    if not executor.follow(reach, watch=True):
-        frames.append(("collision", render(cell, observer).rgb))
-        return DemoResult(name, variant, False, "robot hit the printer", chosen, plan, observation, frames)
+    executor.wait(0.3)
+    if not executor.follow(trajectory, marks["pregrasp"], marks["grasp"], watch=True):
+        return fail("robot hit the printer")
     frames.append(("grasp", render(cell, observer).rgb))
     cell.data.ctrl[executor.close] = -open_x
     executor.wait(0.6)
     z_before = float(cell.data.xipos[cell.object_bodies[0], 2])
-    lift = quintic.plan(np.stack([q_grasp, q_lift]), r.max_velocity, r.max_acceleration, r.rate_hz)
-    executor.follow(lift, watch=False)
-    executor.wait(0.5)
+    if not executor.follow(trajectory, marks["grasp"], marks["lift"], watch=True):
+        return fail("robot hit the printer")
     frames.append(("lifted", render(cell, observer).rgb))
-    lifted = float(cell.data.xipos[cell.object_bodies[0], 2]) - z_before
+    back = -(plan.T_base_camera @ plan.grasps.poses[chosen])[:3, 2] * [1.0, 1.0, 0.0]  # out of the front
+    T_out = np.asarray(ur5.fk(trajectory.q[-1]), np.float64)
+    T_out[:3, 3] += RETREAT_DISTANCE * back / max(np.linalg.norm(back), 1e-9)
+    waypoints = linear_waypoints(trajectory.q[-1], T_out)
+    if waypoints is None:
+        return fail("no safe path")
+    r = config.robot
+    retreat = quintic.plan(waypoints, r.max_velocity, r.max_acceleration, r.rate_hz)
+    if not executor.follow(retreat, 0.0, float(retreat.t[-1]), watch=True):
+        return fail("robot hit the printer")
+    executor.wait(0.5)
+    frames.append(("out", render(cell, observer).rgb))
+    position = cell.data.xipos[cell.object_bodies[0]]
     held = all(executor.touching([pad], executor.object_geoms) for pad in executor.pads)
-    success = held and lifted > 0.5 * r.lift_height
-    reason = "held" if success else ("dropped" if not held else "not lifted")
+    lifted = float(position[2]) - z_before > 0.5 * r.lift_height
+    outside = float(position[0]) < -cell.printer.frame[0] / 2
+    success = held and lifted and outside
+    reason = "held" if success else ("dropped" if not held else "not lifted out")
     return DemoResult(name, variant, success, reason, chosen, plan, observation, frames)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from scipy.cluster.vq import kmeans2
 
 OBJECTS = ("bar_clamp", "gearbox", "nozzle", "part1", "part3", "vase")
 PLA_DENSITY = 1240.0  # kg/m^3
@@ -47,6 +48,20 @@ def convex_parts(name: str) -> tuple[np.ndarray, ...]:
         raise FileNotFoundError(f"{path}: missing; build it with `python -m selgrasp.sim.objects {name}`")
     with np.load(path) as data:
         return tuple(data[f"part{k}"] for k in range(len(data.files)))
+
+
+@functools.cache
+def merged_parts(name: str, count: int) -> tuple[np.ndarray, ...]:
+    """At most ``count`` convex parts: the shipped ones grouped by k-means on their centres (seeded), each
+    group's convex hull (fills the concavities between grouped parts; for MJX, whose compile time and memory
+    grow with the number of mesh pairs)."""
+    parts = convex_parts(name)
+    if len(parts) <= count:
+        return parts
+    centres = np.stack([p.mean(axis=0) for p in parts])
+    _, labels = kmeans2(centres, count, seed=0, minit="++")
+    groups = [np.concatenate([p for p, k in zip(parts, labels, strict=True) if k == c]) for c in range(count)]
+    return tuple(trimesh.convex.convex_hull(g).vertices for g in groups if len(g))
 
 
 def object_mass(name: str) -> float:

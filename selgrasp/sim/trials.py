@@ -1,5 +1,6 @@
-"""Free-floating grasp trials in the cell (FACTS.md section 5 protocol), with MuJoCo on the CPU.
+"""Grasp trials in the cell, with MuJoCo on the CPU: free-floating (below) and full-cell (``cell_trial``).
 
+Free-floating (FACTS.md section 5 protocol):
 One trial, from the settled scene: the hand appears at the pre-grasp (``pregrasp_distance`` back along the
 approach) opened to the grasp's width; it approaches along +z, closes with the force-limited actuator, lifts
 ``lift_height`` straight up and shakes. Success: the object still touches both pads and moved less than
@@ -16,6 +17,7 @@ import numpy as np
 
 from ..robot.grippers import load_gripper
 from .cell import Cell, build_cell, object_poses, place_object, set_gripper_pose, settle
+from .demo import NoViewingPose, run_demo
 from .objects import object_mesh
 
 
@@ -220,3 +222,40 @@ class TrialPool:
 
     def __exit__(self, *exc):
         self.pool.shutdown()
+
+
+def cell_trial(name: str, seed: int, variant: str = "full") -> dict:
+    """One full-cell trial (``selgrasp.sim.demo.run_demo``: the UR5 follows the pipeline's trajectory inside
+    the printer) as a record: object, seed, variant, success, reason (``demo.OUTCOMES`` or "no viewing pose"),
+    the executed grasp (``T_base_grasp`` 4x4 m, width m, score; None when none was executed), the funnel
+    counts and the stage timings (ms)."""
+    try:
+        result = run_demo(name, seed=seed, variant=variant)
+    except NoViewingPose:
+        return dict(object=name, seed=seed, variant=variant, success=False, reason="no viewing pose", grasp=None,
+                    counts={}, timings_ms={})
+    plan, grasp = result.plan, None
+    if result.chosen is not None:
+        T = plan.T_base_camera @ plan.grasps.poses[result.chosen]
+        grasp = dict(T_base_grasp=np.round(T, 6).tolist(), width=float(plan.grasps.widths[result.chosen]),
+                     score=float(plan.grasps.scores[result.chosen]))
+    return dict(object=name, seed=seed, variant=variant, success=result.success, reason=result.reason,
+                grasp=grasp, counts=plan.counts, timings_ms={k: round(v, 2) for k, v in plan.timings_ms.items()})
+
+
+def _cell_trial(job):
+    return cell_trial(*job)
+
+
+def run_cell_trials(jobs, workers: int = 1):
+    """Yield the records of ``cell_trial(name, seed, variant)`` for every ``(name, seed, variant)`` of
+    ``jobs``, in order, run by ``workers`` processes (each builds its own cells)."""
+    jobs = [tuple(j) for j in jobs]
+    if workers <= 1:
+        yield from map(_cell_trial, jobs)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        yield from pool.map(_cell_trial, jobs)
