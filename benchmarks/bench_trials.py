@@ -6,7 +6,10 @@ Sanity: 100 hand-placed grasps straight down through the centre of each of the s
 bed's centre at a seeded yaw, closing axis within 0.5 rad of the printer's width so the hand clears the
 gantry), and the same 100 moved 2 cm past the object's edge along the closing axis. Throughput: the same 200
 trials, timed in one process and in ``--workers`` processes (cell building and settling excluded: they
-happen once per process). Prints a table; writes trials-<device>.json and .md. MJX (GPU) is not here yet.
+happen once per process). Prints a table; writes trials-<device>.json and .md.
+
+``--mjx``: the sanity grasps of ``--mjx-objects`` on the lean MJX cell, trial by trial with CPU MuJoCo and with
+MJX (agreement), then ``--mjx-batch`` MJX trials at once (throughput); writes trials-mjx-<device>.json/.md.
 """
 
 from __future__ import annotations
@@ -32,12 +35,13 @@ from selgrasp.sim.objects import OBJECTS  # noqa: E402
 from selgrasp.sim.trials import TrialPool, TrialRunner, topdown_grasp  # noqa: E402
 
 
-def sanity_grasps(name: str, count: int, seed: int):
-    """``count`` centred grasps and their 2 cm-off twins on ``name`` placed at the bed centre."""
+def sanity_grasps(name: str, count: int, seed: int, **cell_options):
+    """``count`` centred grasps and their 2 cm-off twins on ``name`` placed at the bed centre (``cell_options``
+    go to ``build_cell``)."""
     gripper = selgrasp.load_gripper()
     rng = np.random.default_rng(seed)
     yaw_object = float(rng.uniform(0, 2 * np.pi))
-    cell = build_cell([name], seed=seed, free_gripper=gripper)
+    cell = build_cell([name], seed=seed, free_gripper=gripper, **cell_options)
     place_object(cell, 0, (0.0, 0.0), yaw_object)
     settle(cell)
     runner = TrialRunner(cell)
@@ -52,13 +56,78 @@ def sanity_grasps(name: str, count: int, seed: int):
     return runner, np.array(centred), np.array(off), np.array(widths), yaw_object
 
 
+
+
+def mjx_benchmark(args, name: str, label: str) -> None:
+    """MJX against CPU MuJoCo on the same lean cells: the sanity grasps of ``--mjx-objects`` (the shared set)
+    trial by trial, then MJX throughput on ``--mjx-batch`` trials at once (compilation excluded)."""
+    from selgrasp.sim.mjx_trials import MjxTrials
+
+    objects = args.mjx_objects.split(",")
+    per = args.mjx_shared // (2 * len(objects))
+    records, rows, rates = [], [], []
+    for obj in objects:
+        seed = args.seed + OBJECTS.index(obj)
+        runner, centred, off, widths, _ = sanity_grasps(obj, per, seed, lean=True)
+        poses, both = np.concatenate([centred, off]), np.concatenate([widths, widths])
+        cpu = [runner.run(T, w) for T, w in zip(poses, both, strict=True)]
+        start = time.perf_counter()
+        trials = MjxTrials(runner.cell, batch=args.mjx_batch)
+        gpu = trials.run(poses, both)  # compiles
+        compile_s = time.perf_counter() - start
+        rng = np.random.default_rng(seed)
+        jitter = np.repeat(poses, -(-args.mjx_batch // len(poses)), axis=0)[: args.mjx_batch].copy()
+        jitter[:, :3, 3] += rng.normal(0.0, 0.003, (len(jitter), 3))  # 3 mm: a batch of distinct trials
+        wide = np.resize(both, len(jitter))
+        start = time.perf_counter()
+        batch = trials.run(jitter, wide)
+        seconds = time.perf_counter() - start
+        rates.append(len(jitter) / seconds * 60)
+        for k, (a, b) in enumerate(zip(cpu, gpu, strict=True)):
+            records.append(dict(object=obj, kind="centred" if k < per else "2 cm off", cpu=a.reason, mjx=b.reason,
+                                cpu_success=a.success, mjx_success=b.success, pose=poses[k].tolist(),
+                                width=float(both[k])))
+        agree = sum(a.success == b.success for a, b in zip(cpu, gpu, strict=True))
+        rows.append((obj, agree, len(cpu), sum(a.success for a in cpu), sum(b.success for b in gpu),
+                     sum(r.success for r in batch), len(batch), compile_s, seconds))
+        print(f"{obj}: agree {agree}/{len(cpu)}, compile {compile_s:.0f} s, {len(batch)} trials in {seconds:.1f} s",
+              flush=True)
+    shared = len(records)
+    agree = sum(r["cpu_success"] == r["mjx_success"] for r in records)
+    disagreements = Counter(f"cpu {r['cpu']} / mjx {r['mjx']}" for r in records if r["cpu_success"] != r["mjx_success"])
+    info = dict(device=name, date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), versions=package_versions(),
+                cell="lean", agreement=agree / shared, shared=shared, trials_per_minute=rates,
+                disagreements=dict(disagreements), rows=rows, records=records)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"trials-mjx-{label}.json").write_text(json.dumps(info, indent=1))
+    lines = [f"Device: {name}; {info['date']}; " + ", ".join(f"{k} {v}" for k, v in info["versions"].items()), "",
+             "| object | agree (CPU vs MJX) | CPU held | MJX held | MJX batch held | compile s | batch s | "
+             "trials / min |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for (obj, a, n, c, g, b, nb, cs, bs), rate in zip(rows, rates, strict=True):
+        lines.append(f"| {obj} | {a}/{n} | {c} | {g} | {b}/{nb} | {cs:.0f} | {bs:.1f} | {rate:.0f} |")
+    lines += ["", f"Agreement on the {shared} shared grasps: {100 * agree / shared:.1f} % (target >= 90 %); "
+              f"MJX throughput: {min(rates):.0f}-{max(rates):.0f} trials per minute (target >= 1 000)",
+              "Disagreements: " + (", ".join(f"{k}: {v}" for k, v in disagreements.most_common()) or "none")]
+    table = "\n".join(lines)
+    (out / f"trials-mjx-{label}.md").write_text(table + "\n")
+    print("\n" + table)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
     parser.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--mjx", action="store_true", help="MJX vs CPU MuJoCo and MJX throughput (for a GPU)")
+    parser.add_argument("--mjx-objects", default="gearbox,vase")
+    parser.add_argument("--mjx-shared", type=int, default=200, help="shared grasps, half centred, half off")
+    parser.add_argument("--mjx-batch", type=int, default=2048)
     args = parser.parse_args()
     name, label = device_label()
+    if args.mjx:
+        mjx_benchmark(args, name, label)
+        return
     counts = [17, 17, 17, 17, 16, 16]
     records, timings = [], {"1": 0.0, str(args.workers): 0.0}
     for obj, count in zip(OBJECTS, counts, strict=True):

@@ -47,3 +47,47 @@ def test_trials_are_reproducible(runner):
     trials, gripper = runner
     T, width = topdown_grasp(trials.cell, gripper, yaw=np.pi / 2 + 0.3)
     assert trials.run(T, width) == trials.run(T, width)
+
+
+@pytest.fixture(scope="module")
+def lean():
+    gripper = selgrasp.load_gripper()
+    cell = build_cell(["gearbox"], seed=0, free_gripper=gripper, lean=True)
+    place_object(cell, 0, (0.0, 0.0), 0.3)
+    assert settle(cell)
+    return cell, gripper
+
+
+def test_the_lean_cell_keeps_the_bed_merges_parts_and_boxes_the_hand(lean):
+    from selgrasp.sim.cell import LEAN_PARTS
+
+    cell, gripper = lean
+    m = cell.model
+    names = {m.geom(k).name for k in range(m.ngeom)}
+    assert "bed" in names and "gantry" not in names and "post0" not in names
+    object_parts = [n for n in names if n.startswith("object0_part")]
+    assert 1 <= len(object_parts) <= LEAN_PARTS
+    hand = [k for k in range(m.ngeom) if m.geom(k).name.startswith("gripper_")]
+    assert len(hand) == len(gripper.fixed_parts) + 2 * len(gripper.finger_parts)
+    assert all(m.geom_type[k] == 6 for k in hand)  # mjGEOM_BOX: the 2F-140's parts are boxes
+    runner = TrialRunner(cell)
+    T, width = topdown_grasp(cell, gripper, yaw=np.pi / 2)
+    assert runner.run(T, width).success
+    T[:3, 3] += (0.02 + width / 2) * T[:3, 0]
+    assert runner.run(T, width).reason == "nothing grasped"
+
+
+@pytest.mark.slow
+def test_mjx_trials_agree_with_cpu_mujoco(lean):
+    """MJX (compiles for minutes on a CPU: run on a GPU) reproduces the CPU outcomes of a good and a bad grasp."""
+    pytest.importorskip("mujoco.mjx", reason="needs mujoco-mjx")
+    from selgrasp.sim.mjx_trials import MjxTrials
+
+    cell, gripper = lean
+    T, width = topdown_grasp(cell, gripper, yaw=np.pi / 2)
+    off = T.copy()
+    off[:3, 3] += (0.02 + width / 2) * T[:3, 0]
+    cpu = [TrialRunner(cell).run(P, width) for P in (T, off)]
+    mjx = MjxTrials(cell, batch=2).run(np.stack([T, off]), np.array([width, width]))
+    assert [r.success for r in mjx] == [r.success for r in cpu] == [True, False]
+    assert mjx[1].reason == "nothing grasped"

@@ -45,6 +45,7 @@ from ..kernels.voxel import MAX_CELLS, voxel_downsample
 from ..models.antipodal import AntipodalGenerator
 from ..models.protocol import GraspGenerator
 from ..robot import ur5
+from ..robot.gripper import GripperModel
 from ..robot.grippers import load_gripper
 from ..robot.mount import HandEyeMount
 from ..robot.paths import joint_waypoints, linear_waypoints
@@ -101,6 +102,9 @@ class PlanResult:
     trajectory_marks: dict = dataclasses.field(default_factory=dict)
 
 
+MOTION_ATTEMPTS = 20  # stage 13 plans paths for at most this many survivors, best first
+
+
 @dataclasses.dataclass(frozen=True)
 class MotionInputs:
     """What stage 13 needs (``plan_motion``); camera frame unless named: scene_points (K, 3) the downsampled
@@ -108,7 +112,7 @@ class MotionInputs:
     (G, 3, 6) rad, T_base_camera (4, 4), q_current (6,) rad."""
 
     config: PipelineConfig
-    gripper: object
+    gripper: GripperModel
     mount: HandEyeMount
     scene_points: np.ndarray
     poses_camera: np.ndarray
@@ -345,18 +349,18 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
 
 
 def plan_motion(ranking, motion: MotionInputs):
-    """Stage 13: the first grasp of ``ranking`` (indices, best first) whose hand can move there and up in
-    straight lines (``robot.paths``; the first move in joint space where its line would cross a singularity)
-    without touching the scene: current joints -> entry
-    (``robot.entry_distance`` m out from the pre-grasp, level, away from the approach; only when > 0) ->
-    pre-grasp -> grasp -> lift; the open hand is checked against ``motion.scene_points`` (unless None) at
+    """Stage 13: the first of the best ``MOTION_ATTEMPTS`` grasps of ``ranking`` (indices, best first) whose
+    hand can move there and up in straight lines (``robot.paths``; the first move in joint space where its
+    line would cross a singularity) without touching the scene: current joints -> entry (``robot.
+    entry_distance`` m out from the pre-grasp, level, away from the approach; only when > 0) -> pre-grasp ->
+    grasp -> lift; the open hand is checked against ``motion.scene_points`` (unless None) at
     every waypoint up to the pre-grasp, with ``collision.path_margin`` (stage 11 checked the rest). Returns
     (chosen or None, Trajectory or None, marks: the time each pose is reached (s), joints (3, 6) at the
     pre-grasp, grasp and lift (rad), the trajectory's IK branch)."""
     m = motion
     r = m.config.robot
     camera_base = invert_rigid(m.T_base_camera)
-    for index in ranking:
+    for index in ranking[:MOTION_ATTEMPTS]:
         goals = {name: np.asarray(ur5.fk(q), np.float64) for name, q in zip(("pregrasp", "grasp", "lift"),
                                                                             m.joints_grasp[index], strict=True)}
         if r.entry_distance > 0:

@@ -27,6 +27,7 @@ from .gripper import add_free_gripper
 from .objects import convex_parts, merged_parts, object_mass, object_mesh
 
 VISUAL, COLLISION = 2, 3  # geom groups
+LEAN_PARTS, LEAN_HULL = 3, 16  # convex parts per object and vertices per part in the lean (MJX) cell
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,16 +125,15 @@ def default_robot_base() -> np.ndarray:
 
 def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: int = 0,
                free_gripper: GripperModel | None = None, arm_gripper: GripperModel | None = None,
-               T_world_base: np.ndarray | None = None, mount: HandEyeMount | None = None, frame: bool = True,
-               max_parts: int | None = None, hull_vertices: int = 64) -> Cell:
+               T_world_base: np.ndarray | None = None, mount: HandEyeMount | None = None, lean: bool = False) -> Cell:
     """Compile a cell with the named objects (``selgrasp.sim.objects.OBJECTS``), each resting above the bed
     at a random pose drawn from ``seed``; call ``settle`` to drop them. ``free_gripper``: also add that
     gripper free-floating (``selgrasp.sim.gripper``), parked above the printer. ``arm_gripper``: add the
     UR5 (``selgrasp.sim.arm``) at ``T_world_base`` (default ``default_robot_base()``) carrying that gripper
-    and the camera through ``mount`` (default ``HandEyeMount()``). For MJX (batched trials on a GPU):
-    ``frame=False`` leaves out the printer's frame and enclosure (the bed stays), ``max_parts`` merges each
-    object's convex parts into at most that many (``objects.merged_parts``), ``hull_vertices`` caps each
-    part's hull (FACTS.md: 64)."""
+    and the camera through ``mount`` (default ``HandEyeMount()``). ``lean``: the cell for MJX (which compiles
+    every possible contact pair into its step): no printer frame or enclosure (the bed stays), each object's
+    convex parts merged into ``LEAN_PARTS`` (``objects.merged_parts``) of at most ``LEAN_HULL`` vertices (else
+    64, FACTS.md), the hand's boxes as box geoms."""
     printer = printer or PrinterConfig()
     spec = mujoco.MjSpec()
     spec.modelname = "selgrasp_cell"
@@ -147,13 +147,13 @@ def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: in
     world.add_light(pos=[-0.3, 0.4, 0.9], dir=[0.3, -0.4, -1.0], diffuse=[0.4, 0.4, 0.4], castshadow=False)
     floor = world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, name="table", size=[2, 2, 0.1])
     floor.rgba = [0.55, 0.5, 0.45, 1]
-    _add_printer(world, printer, frame)
+    _add_printer(world, printer, frame=not lean)
     camera = world.add_camera(name="sensor")  # moved and given intrinsics by selgrasp.sim.camera.render
     camera.sensor_size, camera.resolution, camera.focal_length = [0.64, 0.48], [640, 480], [0.6164, 0.6162]
     for i, name in enumerate(objects):
-        _add_object(spec, world, name, i, max_parts, hull_vertices)
+        _add_object(spec, world, name, i, LEAN_PARTS if lean else None, LEAN_HULL if lean else 64)
     if free_gripper is not None:
-        add_free_gripper(spec, free_gripper)
+        add_free_gripper(spec, free_gripper, boxes=lean)
     if arm_gripper is not None:
         add_ur5(spec, default_robot_base() if T_world_base is None else T_world_base, arm_gripper,
                 mount or HandEyeMount())

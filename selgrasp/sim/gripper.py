@@ -22,10 +22,22 @@ PAD_TORSION = 0.03  # m: torsional friction of the soft pads (a rubber pad's con
 HAND_MASS = 1.0  # kg (FACTS.md section 2)
 
 
-def _add_part(spec, body, mesh: trimesh.Trimesh, name: str, rgba, friction=0.6, pad=False):
-    m = spec.add_mesh(name=f"{name}_mesh")
-    m.uservert = np.asarray(mesh.vertices, np.float32).reshape(-1).tolist()
-    g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=m.name, name=name, rgba=rgba)
+def _box(mesh: trimesh.Trimesh):
+    """(centre, half extents) when the mesh is an axis-aligned box, else None."""
+    low, high = mesh.bounds
+    corners = np.all(np.isclose(mesh.vertices, low, atol=1e-7) | np.isclose(mesh.vertices, high, atol=1e-7))
+    return ((low + high) / 2, (high - low) / 2) if len(mesh.vertices) == 8 and corners else None
+
+
+def _add_part(spec, body, mesh: trimesh.Trimesh, name: str, rgba, friction=0.6, pad=False, boxes=False):
+    box = _box(mesh) if boxes else None
+    if box is not None:
+        g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, pos=box[0].tolist(), size=box[1].tolist(), name=name,
+                          rgba=rgba)
+    else:
+        m = spec.add_mesh(name=f"{name}_mesh")
+        m.uservert = np.asarray(mesh.vertices, np.float32).reshape(-1).tolist()
+        g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=m.name, name=name, rgba=rgba)
     g.friction = [PAD_FRICTION if pad else friction, PAD_TORSION if pad else 0.005, 0.0001]
     if pad:
         g.condim, g.solref = 4, [0.01, 1.0]
@@ -33,13 +45,14 @@ def _add_part(spec, body, mesh: trimesh.Trimesh, name: str, rgba, friction=0.6, 
 
 
 def add_hand(spec: mujoco.MjSpec, parent, gripper: GripperModel, prefix: str = "gripper", pos=(0, 0, 0),
-             quat=(1, 0, 0, 0)):
+             quat=(1, 0, 0, 0), boxes: bool = False):
     """Add the hand body ``<prefix>`` (its frame = the grasp frame) under ``parent`` at ``pos``/``quat``
-    (wxyz), with finger joints, couplings and the closing actuator ``<prefix>_close``; returns the body."""
+    (wxyz), with finger joints, couplings and the closing actuator ``<prefix>_close``; returns the body.
+    ``boxes``: parts that are axis-aligned boxes become box geoms, not meshes (for MJX)."""
     hand = parent.add_body(name=prefix, pos=list(pos), quat=list(quat), gravcomp=1.0)  # held up by its carrier
     grey, pad_rgba = [0.3, 0.3, 0.32, 1], [0.15, 0.15, 0.15, 1]
     for k, part in enumerate(gripper.fixed_parts):
-        g = _add_part(spec, hand, part, f"{prefix}_body{k}", grey)
+        g = _add_part(spec, hand, part, f"{prefix}_body{k}", grey, boxes=boxes)
         g.density = HAND_MASS / sum(p.volume for p in gripper.fixed_parts)
     open_width = gripper.max_width
     offset = np.asarray(gripper.finger_offset(np.array([open_width])))[0]
@@ -59,7 +72,7 @@ def add_hand(spec: mujoco.MjSpec, parent, gripper: GripperModel, prefix: str = "
             if sign < 0:
                 mesh.vertices[:, 0] *= -1
                 mesh.invert()
-            g = _add_part(spec, finger, mesh, f"{prefix}_{side}_part{k}", pad_rgba, pad=k == 0)
+            g = _add_part(spec, finger, mesh, f"{prefix}_{side}_part{k}", pad_rgba, pad=k == 0, boxes=boxes)
             g.density = 1000.0
         spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1=f"{prefix}_{side}_z", name2=f"{prefix}_{side}_x",
                           data=[*coefficients, *[0.0] * 7], solref=[0.005, 1.0])
@@ -72,12 +85,13 @@ def add_hand(spec: mujoco.MjSpec, parent, gripper: GripperModel, prefix: str = "
     return hand
 
 
-def add_free_gripper(spec: mujoco.MjSpec, gripper: GripperModel, prefix: str = "gripper") -> None:
+def add_free_gripper(spec: mujoco.MjSpec, gripper: GripperModel, prefix: str = "gripper",
+                     boxes: bool = False) -> None:
     """Add the hand free-floating (gravity compensated), welded to the mocap body ``<prefix>_target``: move
     the mocap to move the hand."""
     target = spec.worldbody.add_body(name=f"{prefix}_target", mocap=True)
     target.add_site(name=f"{prefix}_target_site", size=[0.005, 0.005, 0.005])
-    hand = add_hand(spec, spec.worldbody, gripper, prefix)
+    hand = add_hand(spec, spec.worldbody, gripper, prefix, boxes=boxes)
     hand.add_freejoint(name=f"{prefix}_free")
     spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name1=prefix, name2=f"{prefix}_target",
                       objtype=mujoco.mjtObj.mjOBJ_BODY, solref=[0.01, 1.0])
