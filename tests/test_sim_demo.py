@@ -24,3 +24,17 @@ def test_demo_writes_its_report(tmp_path):
     assert 1000 < mask.sum() < mask.size / 2 and np.mean(depth[mask] > 0) > 0.9  # seen, with depth (edges: noise)
     for name in ("report.html", "grasps.npz", "summary.json", "camera_rgb.png", "execution_0_before.png"):
         assert (out / name).is_file()
+
+
+def test_a_full_cell_trial_is_a_record():
+    from selgrasp.sim.trials import cell_trial
+
+    record = cell_trial("gearbox", 0, "full")
+    assert set(record) == {"object", "seed", "variant", "success", "reason", "grasp", "counts", "timings_ms"}
+    assert record["reason"] in OUTCOMES and record["success"] == (record["reason"] == "held")
+    if record["grasp"] is not None:
+        T = np.asarray(record["grasp"]["T_base_grasp"])
+        np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-5)
+        assert 0 < record["grasp"]["width"] <= 0.14 and record["grasp"]["score"] > 0.8
+    assert record["counts"]["grasps_reachable"] <= record["counts"]["grasps_collision_free"]
+    json.dumps(record)  # records go to JSON files as they are
