@@ -2,7 +2,8 @@
 
 1. build the cell with the object at a random place on the bed (seeded) and let it settle;
 2. put the arm where the wrist camera looks into the printer at the object from the open front (IK, at least
-   ``VIEW_CLEARANCE`` from the printer);
+   ``VIEW_CLEARANCE`` from the printer); when the pipeline (step 4) finds nothing to pick from there, the
+   next of ``VIEW_OFFSETS`` (the arm is placed there: motion between views is not simulated);
 3. render RGB-D (D435 noise) and take the object's mask from the simulator (ground truth until a trained
    segmenter exists);
 4. run the pipeline (``selgrasp.pipeline.run``) with the arm's joints, the bed as the collision plane and the
@@ -144,28 +145,30 @@ def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config
     vertices = object_mesh(name).vertices @ T_obj[:3, :3].T + T_obj[:3, 3]
     centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
     executor = _Executor(cell)
-    for offset in VIEW_OFFSETS:
-        T_world_camera = look_at(centre + offset, centre) @ UPSIDE_DOWN
-        T_base_flange = invert_rigid(T_world_base) @ T_world_camera @ invert_rigid(mount.T_flange_camera)
-        q_all, ok = ur5.ik(T_base_flange, q_near=home)
-        q_view, found, _ = map(np.asarray, ur5.closest(q_all, ok, home))
-        if found:
-            _set_arm(cell, q_view.astype(np.float64))
-            if executor.clear_of_printer(VIEW_CLEARANCE):
-                break
-    else:
-        raise NoViewingPose(f"no viewing pose for {name} (seed {seed}) is reachable clear of the printer")
-    q_view = q_view.astype(np.float64)
-    frames = []
-    rgbd = render(cell, T_world_camera, noise=True, rng=np.random.default_rng(seed))
-    mask = rgbd.segmentation == 0
-    observation = Observation(rgbd.rgb, rgbd.depth, rgbd.K.astype(np.float32), mask)
     bed_in_base = (0.0, 0.0, 1.0, -cell.printer.bed_top + float(T_world_base[2, 3]))
     config = config or PipelineConfig(collision=CollisionConfig(plane=bed_in_base, plane_frame="base"),
                                       robot=RobotConfig(lift_height=LIFT_HEIGHT, entry_distance=ENTRY_DISTANCE))
     fixtures = transform_points(invert_rigid(T_world_base), frame_points(cell))  # the printer's CAD, base frame
-    plan = run(observation, config, RobotState(joints=q_view), progress=progress, known_obstacles=fixtures)
-    ranking = _ranking(plan, variant)
+    frames, rng, plan = [], np.random.default_rng(seed), None
+    for offset in VIEW_OFFSETS:  # the next view when the pipeline finds nothing to pick from this one
+        T_world_camera = look_at(centre + offset, centre) @ UPSIDE_DOWN
+        T_base_flange = invert_rigid(T_world_base) @ T_world_camera @ invert_rigid(mount.T_flange_camera)
+        q_all, ok = ur5.ik(T_base_flange, q_near=home)
+        q_view, found, _ = map(np.asarray, ur5.closest(q_all, ok, home))
+        if not found:
+            continue
+        q_view = q_view.astype(np.float64)
+        _set_arm(cell, q_view)
+        if not executor.clear_of_printer(VIEW_CLEARANCE):
+            continue
+        rgbd = render(cell, T_world_camera, noise=True, rng=rng)
+        observation = Observation(rgbd.rgb, rgbd.depth, rgbd.K.astype(np.float32), rgbd.segmentation == 0)
+        plan = run(observation, config, RobotState(joints=q_view), progress=progress, known_obstacles=fixtures)
+        ranking = _ranking(plan, variant)
+        if len(ranking) and (variant != "full" or plan.chosen is not None):
+            break
+    if plan is None:
+        raise NoViewingPose(f"no viewing pose for {name} (seed {seed}) is reachable clear of the printer")
     if len(ranking) == 0:
         return DemoResult(name, variant, False, "no grasp survived", None, plan, observation, frames)
     if variant == "full":
