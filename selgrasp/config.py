@@ -82,7 +82,9 @@ class RobotConfig:
     only a camera pose is given; velocity/acceleration limits per joint, rad/s and rad/s^2; pregrasp_distance:
     back-off along the approach, m; lift_height: straight up in the base frame, m; entry_distance: when > 0,
     the hand first turns to the grasp's orientation this far out from the pre-grasp, level (base frame) and
-    away from the approach, then moves in (how a hand enters a machine through its front), m; rate_hz:
+    away from the approach, then moves in (how a hand enters a machine through its front), m;
+    min_link_height: when set, the arm's joints from the shoulder on stay this high above the base's z = 0
+    plane all along the path (a table-mounted arm and its table; mind the links' radii), m; rate_hz:
     sampling."""
 
     T_flange_gripper: tuple | None = None
@@ -93,6 +95,7 @@ class RobotConfig:
     pregrasp_distance: float = 0.08
     lift_height: float = 0.15
     entry_distance: float = 0.0
+    min_link_height: float | None = None
     rate_hz: float = 125.0
 
 

@@ -160,3 +160,18 @@ def test_known_obstacles_and_the_approach_corridor_reject_grasps():
         run(observation, PipelineConfig(), state, known_obstacles=block[:, :2])
     with pytest.raises(ValueError, match="robot pose"):
         run(observation, PipelineConfig(), None, known_obstacles=block)
+
+
+def test_an_arm_that_must_stay_too_high_has_no_path():
+    import dataclasses
+
+    from selgrasp.config import PipelineConfig
+    from selgrasp.pipeline.pipeline import RobotState, run
+
+    observation, q = _example_observation()
+    config = PipelineConfig()
+    result = run(observation, config, RobotState(joints=q))
+    assert result.chosen is not None and len(result.ranking) > 0
+    high = dataclasses.replace(config, robot=dataclasses.replace(config.robot, min_link_height=5.0))
+    blocked = run(observation, high, RobotState(joints=q))
+    assert len(blocked.ranking) == len(result.ranking) and blocked.chosen is None and blocked.trajectory is None

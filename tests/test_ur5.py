@@ -84,3 +84,13 @@ def test_ik_rejects_bad_shapes():
         ur5.ik(np.eye(3))
     with pytest.raises(ValueError, match="q_near"):
         ur5.ik(np.eye(4), q_near=np.zeros(5))
+
+
+def test_joint_origins_end_at_the_flange_and_follow_the_dh_table():
+    q = np.array([0.3, -1.2, 1.4, -0.8, 1.1, 0.4])
+    origins = np.asarray(ur5.joint_origins(q), np.float64)
+    assert origins.shape == (7, 3)
+    np.testing.assert_allclose(origins[0], 0.0)
+    np.testing.assert_allclose(origins[1], [0.0, 0.0, ur5.DH_D[0]], atol=1e-7)
+    np.testing.assert_allclose(origins[-1], np.asarray(ur5.fk(q))[:3, 3], atol=1e-6)
+    assert np.asarray(ur5.joint_origins(np.stack([q, q]))).shape == (2, 7, 3)

@@ -354,7 +354,8 @@ def plan_motion(ranking, motion: MotionInputs):
     line would cross a singularity) without touching the scene: current joints -> entry (``robot.
     entry_distance`` m out from the pre-grasp, level, away from the approach; only when > 0) -> pre-grasp ->
     grasp -> lift; the open hand is checked against ``motion.scene_points`` (unless None) at
-    every waypoint up to the pre-grasp, with ``collision.path_margin`` (stage 11 checked the rest). Returns
+    every waypoint up to the pre-grasp, with ``collision.path_margin`` (stage 11 checked the rest), and the
+    arm's joints above ``robot.min_link_height`` at every waypoint. Returns
     (chosen or None, Trajectory or None, marks: the time each pose is reached (s), joints (3, 6) at the
     pre-grasp, grasp and lift (rad), the trajectory's IK branch)."""
     m = motion
@@ -382,6 +383,9 @@ def plan_motion(ranking, motion: MotionInputs):
             ends = np.cumsum([len(leg) for leg in legs]) - 1  # index of each leg's last waypoint
             to_pregrasp = waypoints[1: ends[list(goals).index("pregrasp")] + 1]
             hand = camera_base @ np.asarray(ur5.fk(to_pregrasp), np.float64) @ m.mount.T_flange_gripper
+            if r.min_link_height is not None and np.asarray(ur5.joint_origins(waypoints))[:, 2:, 2].min() < \
+                    r.min_link_height:
+                continue
             c = m.config.collision
             if m.scene_points is not None and np.any(check_collisions(
                     hand.astype(np.float32), m.scene_points, m.gripper, None, c.path_margin, c.backend)):

@@ -81,6 +81,19 @@ def _to_matrix(A, like):
 
 
 @jax.jit
+def joint_origins(q):
+    """``(..., 7, 3)`` origins of DH frames 0..6 in the base frame (the base, each joint, the flange), metres,
+    for ``q (..., 6)`` rad: the arm's links run between consecutive origins."""
+    q = jnp.asarray(q)
+    T, origins = None, [jnp.zeros(q.shape[:-1] + (3,), q.dtype)]
+    for i in range(6):
+        T = _dh(q[..., i], i) if T is None else _compose(T, _dh(q[..., i], i))
+        origins.append(jnp.stack([jnp.broadcast_to(jnp.asarray(T[k][3], q.dtype), q.shape[:-1]) for k in range(3)],
+                                 axis=-1))
+    return jnp.stack(origins, axis=-2)
+
+
+@jax.jit
 def fk(q):
     """``T_base_flange (..., 4, 4)`` for joint angles ``q (..., 6)`` in radians."""
     q = jnp.asarray(q)

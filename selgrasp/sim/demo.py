@@ -51,6 +51,8 @@ ENTRY_DISTANCE = 0.15  # m: the hand turns to the grasp's orientation this far o
 LIFT_HEIGHT = 0.05  # m: under the gantry (0.25 m above the bed), then out through the open front
 RETREAT_DISTANCE = 0.35  # m, horizontally back along the approach
 LEAD = SERVO_KV / SERVO_KP  # s: velocity feed-forward of the joint servos
+HAND_MARGIN = 0.002  # m: stage 11's clearance (the servoed hand strays a few mm from its trajectory)
+LINK_HEIGHT = 0.08  # m: the arm's joints stay this high above the table (links up to 0.06 m in radius)
 VIEW_CLEARANCE = 0.02  # m, between the robot at the viewing pose and the printer (the arm sags when servoed)
 
 
@@ -146,8 +148,9 @@ def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config
     centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
     executor = _Executor(cell)
     bed_in_base = (0.0, 0.0, 1.0, -cell.printer.bed_top + float(T_world_base[2, 3]))
-    config = config or PipelineConfig(collision=CollisionConfig(plane=bed_in_base, plane_frame="base"),
-                                      robot=RobotConfig(lift_height=LIFT_HEIGHT, entry_distance=ENTRY_DISTANCE))
+    config = config or PipelineConfig(
+        collision=CollisionConfig(plane=bed_in_base, plane_frame="base", margin=HAND_MARGIN),
+        robot=RobotConfig(lift_height=LIFT_HEIGHT, entry_distance=ENTRY_DISTANCE, min_link_height=LINK_HEIGHT))
     fixtures = transform_points(invert_rigid(T_world_base), frame_points(cell))  # the printer's CAD, base frame
     frames, rng, plan = [], np.random.default_rng(seed), None
     for offset in VIEW_OFFSETS:  # the next view when the pipeline finds nothing to pick from this one
