@@ -76,9 +76,10 @@ def mjx_benchmark(args, name: str, label: str) -> None:
         gpu = trials.run(poses, both)  # compiles
         compile_s = time.perf_counter() - start
         rng = np.random.default_rng(seed)
-        jitter = np.repeat(poses, -(-args.mjx_batch // len(poses)), axis=0)[: args.mjx_batch].copy()
+        repeats = -(-args.mjx_batch // len(poses))
+        jitter = np.repeat(poses, repeats, axis=0)[: args.mjx_batch].copy()
         jitter[:, :3, 3] += rng.normal(0.0, 0.003, (len(jitter), 3))  # 3 mm: a batch of distinct trials
-        wide = np.resize(both, len(jitter))
+        wide = np.repeat(both, repeats)[: args.mjx_batch]
         start = time.perf_counter()
         batch = trials.run(jitter, wide)
         seconds = time.perf_counter() - start

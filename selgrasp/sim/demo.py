@@ -135,7 +135,8 @@ class _Executor:
 def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,
              progress=None) -> DemoResult:
     """The whole experiment for one object (see the module docstring); ``config`` defaults to the
-    pipeline's with the printer bed as the collision plane."""
+    pipeline's with the printer bed as the collision plane, ``HAND_MARGIN``, and the robot's ``LIFT_HEIGHT``,
+    ``ENTRY_DISTANCE`` and ``LINK_HEIGHT``."""
     if variant not in VARIANTS:
         raise ValueError(f"variant: expected one of {list(VARIANTS)}, got {variant!r}")
     gripper, mount, T_world_base = load_gripper(), HandEyeMount(), default_robot_base()

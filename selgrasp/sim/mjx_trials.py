@@ -151,7 +151,7 @@ class MjxTrials:
         for start in range(0, len(poses), self.batch):
             chunk = slice(start, start + self.batch)
             n = len(poses[chunk])
-            pad = self.batch - n if len(poses) > self.batch else 0  # one compiled batch size
+            pad = self.batch - n  # every call runs the one compiled batch size
             args = [np.concatenate([a[chunk], np.repeat(a[chunk][:1], pad, axis=0)]) for a in (poses, quats, openings)]
             out = [np.asarray(x)[:n] for x in self._run(*(jnp.asarray(a, jnp.float32) for a in args))]
             results.extend(_outcome(self.config, *row) for row in zip(*out, strict=True))
