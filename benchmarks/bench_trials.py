@@ -106,9 +106,9 @@ def mjx_benchmark(args, name: str, label: str) -> None:
              "| object | agree (CPU vs MJX) | CPU held | MJX held | MJX batch held | compile s | batch s | "
              "trials / min |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
     for (obj, a, n, c, g, b, nb, cs, bs), rate in zip(rows, rates, strict=True):
-        lines.append(f"| {obj} | {a}/{n} | {c} | {g} | {b}/{nb} | {cs:.0f} | {bs:.1f} | {rate:.0f} |")
+        lines.append(f"| {obj} | {a}/{n} | {c} | {g} | {b}/{nb} | {cs:.0f} | {bs:.1f} | {rate:.3g} |")
     lines += ["", f"Agreement on the {shared} shared grasps: {100 * agree / shared:.1f} % (target >= 90 %); "
-              f"MJX throughput: {min(rates):.0f}-{max(rates):.0f} trials per minute (target >= 1 000)",
+              f"MJX throughput: {min(rates):.3g}-{max(rates):.3g} trials per minute (target >= 1 000)",
               "Disagreements: " + (", ".join(f"{k}: {v}" for k, v in disagreements.most_common()) or "none")]
     table = "\n".join(lines)
     (out / f"trials-mjx-{label}.md").write_text(table + "\n")
