@@ -380,19 +380,20 @@ def plan_motion(ranking, motion: MotionInputs):
             q = leg[-1]
         else:
             waypoints = np.concatenate(legs)
-            ends = np.cumsum([len(leg) for leg in legs]) - 1  # index of each leg's last waypoint
-            to_pregrasp = waypoints[1: ends[list(goals).index("pregrasp")] + 1]
-            hand = camera_base @ np.asarray(ur5.fk(to_pregrasp), np.float64) @ m.mount.T_flange_gripper
-            if r.min_link_height is not None and np.asarray(ur5.joint_origins(waypoints))[:, 2:, 2].min() < \
-                    r.min_link_height:
+            ends = dict(zip(goals, np.cumsum([len(leg) for leg in legs]) - 1, strict=True))  # last waypoint of each
+            if r.min_link_height is not None and \
+                    np.asarray(ur5.joint_origins(waypoints))[:, 2:, 2].min() < r.min_link_height:
                 continue
-            c = m.config.collision
-            if m.scene_points is not None and np.any(check_collisions(
-                    hand.astype(np.float32), m.scene_points, m.gripper, None, c.path_margin, c.backend)):
-                continue
+            if m.scene_points is not None:
+                to_pregrasp = waypoints[1: ends["pregrasp"] + 1]
+                hand = camera_base @ np.asarray(ur5.fk(to_pregrasp), np.float64) @ m.mount.T_flange_gripper
+                c = m.config.collision
+                if np.any(check_collisions(hand.astype(np.float32), m.scene_points, m.gripper, None, c.path_margin,
+                                           c.backend)):
+                    continue
             trajectory = quintic.plan(waypoints, r.max_velocity, r.max_acceleration, r.rate_hz)
-            marks = {name: float(trajectory.segment_ends[e - 1]) for name, e in zip(goals, ends, strict=True)}
-            joints = np.stack([waypoints[ends[list(goals).index(n)]] for n in ("pregrasp", "grasp", "lift")])
+            marks = {name: float(trajectory.segment_ends[e - 1]) for name, e in ends.items()}
+            joints = np.stack([waypoints[ends[name]] for name in ("pregrasp", "grasp", "lift")])
             return int(index), trajectory, marks, joints
     return None, None, {}, None
 

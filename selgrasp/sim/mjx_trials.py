@@ -23,7 +23,7 @@ from mujoco import mjx
 from scipy.spatial.transform import Rotation
 
 from .cell import Cell
-from .trials import TrialConfig, TrialResult, _geoms_of
+from .trials import TrialConfig, TrialResult, _geoms_of, verdict
 
 CHECK_EVERY = 10  # steps between contact checks while approaching, as TrialRunner
 
@@ -165,10 +165,5 @@ def _outcome(cfg: TrialConfig, blocked, hit, grasped, held, slip, tilt) -> Trial
         return TrialResult(False, "hit the printer")
     if not grasped:
         return TrialResult(False, "nothing grasped")
-    slip, tilt = float(slip), float(tilt)
-    if not held:
-        return TrialResult(False, "dropped", slip, tilt)
-    if slip > cfg.max_slip or tilt > cfg.max_tilt:
-        return TrialResult(False, "slipped", slip, tilt)
-    return TrialResult(True, "held", slip, tilt)
+    return verdict(cfg, bool(held), float(slip), float(tilt))
 

@@ -45,6 +45,16 @@ class TrialResult:
     tilt: float | None = None  # rad
 
 
+def verdict(cfg: TrialConfig, held: bool, slip: float, tilt: float) -> TrialResult:
+    """The end of a trial that lifted and shook: both pads still on the object (``held``), and how far it
+    moved in the hand (``slip`` m, ``tilt`` rad) against the config's limits."""
+    if not held:
+        return TrialResult(False, "dropped", slip, tilt)
+    if slip > cfg.max_slip or tilt > cfg.max_tilt:
+        return TrialResult(False, "slipped", slip, tilt)
+    return TrialResult(True, "held", slip, tilt)
+
+
 def _geoms_of(model, body_ids) -> np.ndarray:
     return np.flatnonzero(np.isin(model.geom_bodyid, body_ids))
 
@@ -143,11 +153,7 @@ class TrialRunner:
         slip = float(np.linalg.norm(after[:3, 3] - before[:3, 3]))
         tilt = float(np.arccos(np.clip((np.trace(before[:3, :3].T @ after[:3, :3]) - 1) / 2, -1, 1)))
         held = all(self._touching([pad], self.object_geoms) for pad in self.pad_geoms)
-        if not held:
-            return TrialResult(False, "dropped", slip, tilt)
-        if slip > cfg.max_slip or tilt > cfg.max_tilt:
-            return TrialResult(False, "slipped", slip, tilt)
-        return TrialResult(True, "held", slip, tilt)
+        return verdict(cfg, held, slip, tilt)
 
     def _object_in_hand(self) -> np.ndarray:
         d = self.cell.data
