@@ -7,6 +7,9 @@
     selgrasp example --out DIR                     write the bundled synthetic example scene
     selgrasp demo [--object gearbox] [--variant full]  the experiment in the simulated printer cell
     selgrasp make-dataset --per-object 150 --out DIR   synthetic segmentation data (COCO)
+    selgrasp make-grasp-data --objects 400 --out DIR   labelled grasps on procedural objects (npz shards)
+    selgrasp train-generator --data DIR                train the learned generator (resumable)
+    selgrasp eval-generator --trials 10 --out DIR      generators compared in simulated trials
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, available_backends, check_collisions, load_gripper
+from .config import GRASP_GENERATORS
 from .robot.grippers import GRIPPERS
 
 
@@ -73,7 +77,8 @@ def _plan(args) -> int:
         config = PipelineConfig.from_yaml(args.config) if args.config else PipelineConfig()
         collision = dataclasses.replace(config.collision, backend=args.backend or config.collision.backend)
         config = dataclasses.replace(config, seed=config.seed if args.seed is None else args.seed,
-                                     gripper=args.gripper or config.gripper, collision=collision)
+                                     gripper=args.gripper or config.gripper, collision=collision,
+                                     grasp_generator=args.generator or config.grasp_generator)
         observation = load_observation(args.rgb, args.depth, args.intrinsics, args.depth_scale, args.mask)
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"selgrasp: {err}") from None
@@ -121,7 +126,7 @@ def _demo(args) -> int:
         print(f"  stage {stage}", file=sys.stderr, flush=True)
 
     print(f"selgrasp demo: {args.object}, seed {args.seed}, variant {args.variant}", file=sys.stderr)
-    demo = run_demo(args.object, seed=args.seed, variant=args.variant, progress=progress)
+    demo = run_demo(args.object, seed=args.seed, variant=args.variant, progress=progress, generator=args.generator)
     written = write_demo_outputs(args.out, demo, load_gripper())
     funnel = " -> ".join(f"{name} {int(mask.sum())}" for name, mask in demo.plan.stage_masks.items())
     print(f"{demo.plan.counts['candidates']} candidates: {funnel}")
@@ -135,6 +140,68 @@ def _make_dataset(args) -> int:
     paths = write_dataset(args.out, per_object=args.per_object, seed=args.seed,
                           progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
     print(f"wrote {paths['train']} and {paths['val']} (COCO) and the images under {args.out}/images")
+    return 0
+
+
+def _make_grasp_data(args) -> int:
+    from .sim.grasp_data import GraspDataConfig, make_grasp_data
+
+    config = GraspDataConfig(views=args.views, grasps=args.grasps)
+    summary = make_grasp_data(args.out, args.objects, seed=args.seed, config=config, workers=args.workers,
+                              progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
+    print(f"{args.out}: {summary['objects']} objects, {summary['grasps']} grasps, {summary['successes']} held")
+    return 0
+
+
+def _train_generator(args) -> int:
+    import platform
+
+    import jax
+
+    from .models.graspnet import bundled_weights, save_weights
+    from .models.graspnet.train import TrainConfig, train
+
+    cfg = TrainConfig(steps=args.steps, clouds=args.clouds, learning_rate=args.learning_rate, seed=args.seed)
+
+    def show(row, val):
+        extra = f"; validation: evaluator {val['evaluator']:.3f} acc {val['accuracy']:.3f} cp " \
+                f"{val['control_points']:.3f}" if val else ""
+        print(f"  step {row['step']} ({row['seconds']:.0f} s): cp {row['control_points']:.3f} kl {row['kl']:.2f} "
+              f"width {row['width']:.3f} evaluator {row['evaluator']:.3f} acc {row['accuracy']:.3f}{extra}",
+              file=sys.stderr, flush=True)
+
+    model, log = train(args.data, load_gripper(), args.checkpoints, cfg, progress=show,
+                       max_seconds=None if args.max_minutes is None else 60 * args.max_minutes)
+    out = Path(args.out) if args.out else bundled_weights()
+    steps = log["train"][-1]["step"] if log["train"] else 0
+    card = dict(model="selgrasp GraspNet (PointNet++ encoder, conditional VAE, evaluator)", data=str(args.data),
+                train=dataclasses.asdict(cfg), steps_done=steps, device=str(jax.devices()[0].device_kind),
+                host=platform.node(), date=time.strftime("%Y-%m-%d"),
+                final_train=log["train"][-1] if log["train"] else None,
+                final_validation=log["validation"][-1] if log["validation"] else None)
+    save_weights(model, out, card)
+    Path(args.checkpoints, "log.json").write_text(json.dumps(log))
+    print(f"{steps}/{cfg.steps} steps; wrote {out} and {out.with_suffix('.json').name}")
+    return 0
+
+
+def _eval_generator(args) -> int:
+    from .sim.eval_generator import EvalConfig, eval_figures, evaluate_generators
+    from .sim.objects import OBJECTS, object_file
+
+    paths = args.objects or [object_file(name) for name in OBJECTS]
+    config = EvalConfig(scenes=args.trials, seed=args.seed)
+    summary, scenes = evaluate_generators(paths, args.generators.split(","), config, args.weights, args.workers,
+                                          progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "eval.json").write_text(json.dumps(summary, indent=1))
+    (out / "scenes.json").write_text(json.dumps(dict(config=dataclasses.asdict(config), scenes=scenes)))
+    eval_figures(summary, scenes, out)
+    for name, objects in summary.items():
+        rows = ", ".join(f"{o} {m['top1']:.2f}/{m['top10']:.2f}" for o, m in objects.items())
+        print(f"{name}: top-1/top-10 {rows}; mean top-1 {np.mean([m['top1'] for m in objects.values()]):.3f}")
+    print(f"wrote {out}/eval.json, scenes.json and PNGs")
     return 0
 
 
@@ -172,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     pose.add_argument("--joints", help='JSON current UR5 joints, rad (bare or under "q")')
     plan.add_argument("--gripper", choices=sorted(GRIPPERS), help="default: the config's (robotiq_2f140)")
     plan.add_argument("--backend", choices=["auto", "jax", "warp", "numpy"], help="collision backend")
+    plan.add_argument("--generator", choices=GRASP_GENERATORS, help="stage 9 (default: the config's, antipodal)")
     plan.add_argument("--config", help="YAML PipelineConfig (see selgrasp.config)")
     plan.set_defaults(run=_plan)
 
@@ -186,6 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--object", default="gearbox", choices=OBJECTS)
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--variant", default="full", choices=["full", "stages1-10", "stages1-6"])
+    demo.add_argument("--generator", default="antipodal", choices=GRASP_GENERATORS, help="stage 9")
     demo.add_argument("--out", default="results/demo", help="output folder")
     demo.set_defaults(run=_demo)
 
@@ -194,6 +263,36 @@ def main(argv: list[str] | None = None) -> int:
     dataset.add_argument("--out", required=True, help="output folder")
     dataset.add_argument("--seed", type=int, default=0)
     dataset.set_defaults(run=_make_dataset)
+
+    grasp_data = sub.add_parser("make-grasp-data", help="grasps on procedural objects labelled by simulated trials")
+    grasp_data.add_argument("--objects", type=int, default=400, help="objects (one shard each)")
+    grasp_data.add_argument("--views", type=int, default=4, help="observations per object")
+    grasp_data.add_argument("--grasps", type=int, default=160, help="labelled candidates per object")
+    grasp_data.add_argument("--out", required=True, help="output folder (existing shards are kept)")
+    grasp_data.add_argument("--seed", type=int, default=0, help="first object seed")
+    grasp_data.add_argument("--workers", type=int, default=1, help="processes")
+    grasp_data.set_defaults(run=_make_grasp_data)
+
+    trainer = sub.add_parser("train-generator", help="train the learned grasp generator on make-grasp-data shards")
+    trainer.add_argument("--data", required=True, help="folder of object_*.npz shards")
+    trainer.add_argument("--steps", type=int, default=20000)
+    trainer.add_argument("--clouds", type=int, default=32, help="observations per step")
+    trainer.add_argument("--learning-rate", type=float, default=1e-3)
+    trainer.add_argument("--seed", type=int, default=0)
+    trainer.add_argument("--checkpoints", default="checkpoints/graspnet", help="resumable state (git-ignored)")
+    trainer.add_argument("--max-minutes", type=float, help="stop (and checkpoint) after this long")
+    trainer.add_argument("--out", help="weights file (default: the bundled selgrasp/assets/models/graspnet.eqx)")
+    trainer.set_defaults(run=_train_generator)
+
+    evaluation = sub.add_parser("eval-generator", help="grasp generators compared in simulated trials (sim extra)")
+    evaluation.add_argument("--objects", nargs="+", help="mesh files (OBJ/STL, metres); default: the six paper objects")
+    evaluation.add_argument("--trials", type=int, default=10, help="held-out scenes per object")
+    evaluation.add_argument("--generators", default="graspnet,graspnet_refined,antipodal")
+    evaluation.add_argument("--weights", help="learned generator's weights (default: the bundled ones)")
+    evaluation.add_argument("--seed", type=int, default=900_000, help="first scene seed")
+    evaluation.add_argument("--workers", type=int, default=1, help="processes")
+    evaluation.add_argument("--out", required=True, help="output folder")
+    evaluation.set_defaults(run=_eval_generator)
     args = parser.parse_args(argv)
     logging.basicConfig(format="selgrasp: %(message)s", level=logging.WARNING)
     return args.run(args)

@@ -48,6 +48,27 @@ class AntipodalConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class GraspNetConfig:
+    """Stage 9, the learned generator (``selgrasp.models.graspnet``). num_candidates: K latent samples;
+    refine_steps: gradient steps on each pose raising the evaluator's log-probability of success less
+    ``collision_weight`` x the engine's penetration cost (m^2) against the scene (0: the paper's variant, no
+    refinement); step_size: gradient step; max_translation (m) and max_rotation (rad): the cap on each step;
+    collision_margin: clearance the penetration cost asks for, m; refine_points: the refinement sees this many
+    scene points, those nearest the object (stage 11 still checks all); weights: a weights file (default: the
+    bundled ones)."""
+
+    num_candidates: int = 1000
+    refine_steps: int = 5
+    step_size: float = 0.02
+    max_translation: float = 0.005
+    max_rotation: float = math.radians(5.0)
+    collision_weight: float = 1.0e4
+    collision_margin: float = 0.003
+    refine_points: int = 1024
+    weights: str | None = None
+
+
+@dataclasses.dataclass(frozen=True)
 class FilterConfig:
     """Stage 10. Keep score > min_score and orientation within the limits of the current gripper orientation:
     the angle between approach axes and the geodesic angle of the rotation (180-degree twin counted), rad;
@@ -99,15 +120,28 @@ class RobotConfig:
     rate_hz: float = 125.0
 
 
+GRASP_GENERATORS = ("antipodal", "graspnet")
+
+
 @dataclasses.dataclass(frozen=True)
 class PipelineConfig:
+    """grasp_generator: stage 9's generator, "antipodal" (settings in ``generator``) or "graspnet" (the
+    learned one, settings in ``graspnet``)."""
+
     gripper: str = "robotiq_2f140"
     seed: int = 0
     perception: PerceptionConfig = PerceptionConfig()
+    grasp_generator: str = "antipodal"
     generator: AntipodalConfig = AntipodalConfig()
+    graspnet: GraspNetConfig = GraspNetConfig()
     filters: FilterConfig = FilterConfig()
     collision: CollisionConfig = CollisionConfig()
     robot: RobotConfig = RobotConfig()
+
+    def __post_init__(self):
+        if self.grasp_generator not in GRASP_GENERATORS:
+            raise ValueError(f"config.grasp_generator: expected one of {list(GRASP_GENERATORS)}, "
+                             f"got {self.grasp_generator!r}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -25,6 +25,7 @@ orientation, then smaller IK cost (max joint move from the current joints; only 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable
 
@@ -42,7 +43,7 @@ from ..kernels.outliers import statistical_inliers
 from ..kernels.plane import plane_collisions
 from ..kernels.sdf_grid import gripper_distance
 from ..kernels.voxel import MAX_CELLS, voxel_downsample
-from ..models.antipodal import AntipodalGenerator
+from ..models import make_generator
 from ..models.protocol import GraspGenerator
 from ..robot import ur5
 from ..robot.gripper import GripperModel
@@ -179,6 +180,19 @@ def _object_normals(points, inliers, contour, on_contour, config: PipelineConfig
     return jnp.where(on_contour[:, None], contour, pca)
 
 
+def object_cloud(observation: Observation, config: PipelineConfig | None = None):
+    """Stages 4-6 alone, as ``run`` does them (the same key): the target's cloud as the grasp generator gets
+    it. Returns ``points (N, 3)`` camera frame m (N = ``perception.max_object_points``), ``inliers (N,)`` bool
+    and ``normals (N, 3)`` unit (exact at the occluding contour, PCA facing the camera elsewhere)."""
+    config = config or PipelineConfig()
+    _check_observation(observation)
+    p = config.perception
+    points, valid, contour, on_contour = _object_cloud(jax.random.split(jax.random.key(config.seed))[0],
+                                                       observation, config)
+    inliers = statistical_inliers(points, valid, p.nb_neighbors, p.std_ratio)
+    return points, inliers, _object_normals(points, inliers, contour, on_contour, config)
+
+
 def _scene_cloud(obs: Observation, config: PipelineConfig):
     p = config.perception
     return backproject(obs.depth, obs.K, None, p.min_depth, p.max_depth)
@@ -269,15 +283,16 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     """Plan a grasp of the masked object; see the module docstring for the stages and the ranking.
 
     observation: an ``Observation`` with the target's mask; config: default ``PipelineConfig()``;
-    robot_state: joints or camera pose (without one, stages 12-13 are skipped); generator: default the
-    antipodal sampler; progress: called with each stage's name as it starts; known_obstacles: ``(M, 3)``
-    points in the robot's base frame, metres, on fixtures the camera may not see (sampled from a CAD model of
-    the workcell), joined to the scene cloud for stage 11 (needs a robot pose).
+    robot_state: joints or camera pose (without one, stages 12-13 are skipped); generator: default the one
+    ``config.grasp_generator`` names (``models.make_generator``; a generator with ``wants_scene`` also gets
+    the stage-8 scene cloud as ``scene_points``); progress: called with each stage's name as it starts;
+    known_obstacles: ``(M, 3)`` points in the robot's base frame, metres, on fixtures the camera may not see
+    (sampled from a CAD model of the workcell), joined to the scene cloud for stage 11 (needs a robot pose).
     """
     config = config or PipelineConfig()
     _check_observation(observation)
     gripper = load_gripper(config.gripper)
-    generator = generator or AntipodalGenerator(gripper, config.generator)
+    generator = generator or make_generator(config, gripper)
     mount = _mount(config)
     p, f, c = config.perception, config.filters, config.collision
     key_points, key_grasps = jax.random.split(jax.random.key(config.seed))
@@ -298,6 +313,8 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     plane = None if c.plane is None else _plane_in_camera(np.asarray(c.plane, np.float64), c.plane_frame,
                                                           T_base_camera)
     support = None if plane is None else plane[:3]
+    if getattr(generator, "wants_scene", False):  # the learned generator refines against the scene cloud
+        generator = functools.partial(generator, scene_points=scene_points)
     grasps = stage("9 grasp generation", generator, key_grasps, points, inliers, normals, support)
     grasps = Grasps(*(np.asarray(a) for a in grasps))
     R_current = mount.T_camera_gripper[:3, :3]

@@ -24,7 +24,7 @@ from ..robot.gripper import GripperModel
 from ..robot.mount import HandEyeMount
 from .arm import add_ur5
 from .gripper import add_free_gripper
-from .objects import convex_parts, merged_parts, object_mass, object_mesh
+from .objects import SimObject, as_sim_object
 
 VISUAL, COLLISION = 2, 3  # geom groups
 LEAN_PARTS, LEAN_HULL = 3, 16  # convex parts per object and vertices per part in the lean (MJX) cell
@@ -48,8 +48,8 @@ class PrinterConfig:
 
 @dataclasses.dataclass
 class Cell:
-    """A compiled cell. objects: names in body order; object_bodies: their body ids; rng: the placement
-    generator (from the seed)."""
+    """A compiled cell. objects: names in body order; sim_objects: the objects themselves; object_bodies:
+    their body ids; rng: the placement generator (from the seed)."""
 
     spec: mujoco.MjSpec
     model: mujoco.MjModel
@@ -58,6 +58,7 @@ class Cell:
     object_bodies: np.ndarray
     printer: PrinterConfig
     rng: np.random.Generator
+    sim_objects: list[SimObject]
 
 
 def _box(body, name, centre, half, rgba, friction=0.8):
@@ -91,13 +92,13 @@ def _add_printer(world, p: PrinterConfig, frame: bool = True) -> None:
     _box(world, "wall_top", (0, 0, ez + t), (ex / 2 + 2 * t, ey / 2 + 2 * t, t), wall)
 
 
-def _add_object(spec, world, name: str, index: int, max_parts: int | None, hull_vertices: int) -> None:
-    parts = convex_parts(name) if max_parts is None else merged_parts(name, max_parts)
+def _add_object(spec, world, obj: SimObject, index: int, hull_vertices: int) -> None:
+    name, parts = obj.name, obj.parts
     volumes = [max(trimesh.convex.convex_hull(p).volume, 1e-9) for p in parts]
-    density = object_mass(name) / sum(volumes)
+    density = obj.mass / sum(volumes)
     body = world.add_body(name=f"object{index}_{name}")
     body.add_freejoint(name=f"object{index}_free")
-    mesh = object_mesh(name)
+    mesh = obj.mesh
     visual = spec.add_mesh(name=f"{name}_visual{index}")
     visual.uservert = mesh.vertices.astype(np.float32).reshape(-1).tolist()
     visual.userface = mesh.faces.astype(np.int32).reshape(-1).tolist()
@@ -125,15 +126,18 @@ def default_robot_base() -> np.ndarray:
 
 def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: int = 0,
                free_gripper: GripperModel | None = None, arm_gripper: GripperModel | None = None,
-               T_world_base: np.ndarray | None = None, mount: HandEyeMount | None = None, lean: bool = False) -> Cell:
-    """Compile a cell with the named objects (``selgrasp.sim.objects.OBJECTS``), each resting above the bed
-    at a random pose drawn from ``seed``; call ``settle`` to drop them. ``free_gripper``: also add that
-    gripper free-floating (``selgrasp.sim.gripper``), parked above the printer. ``arm_gripper``: add the
-    UR5 (``selgrasp.sim.arm``) at ``T_world_base`` (default ``default_robot_base()``) carrying that gripper
-    and the camera through ``mount`` (default ``HandEyeMount()``). ``lean``: the cell for MJX (which compiles
-    every possible contact pair into its step): no printer frame or enclosure (the bed stays), each object's
-    convex parts merged into ``LEAN_PARTS`` (``objects.merged_parts``) of at most ``LEAN_HULL`` vertices (else
-    64, FACTS.md), the hand's boxes as box geoms."""
+               T_world_base: np.ndarray | None = None, mount: HandEyeMount | None = None, lean: bool = False,
+               frame: bool = True) -> Cell:
+    """Compile a cell with ``objects`` (names of ``selgrasp.sim.objects.OBJECTS`` or ``SimObject``), each
+    resting above the bed at a random pose drawn from ``seed``; call ``settle`` to drop them.
+    ``free_gripper``: also add that gripper free-floating (``selgrasp.sim.gripper``), parked above the
+    printer. ``arm_gripper``: add the UR5 (``selgrasp.sim.arm``) at ``T_world_base`` (default
+    ``default_robot_base()``) carrying that gripper and the camera through ``mount`` (default
+    ``HandEyeMount()``). ``lean``: the cell for MJX (which compiles every possible contact pair into its
+    step): no printer frame or enclosure (the bed stays), each object's convex parts merged into
+    ``LEAN_PARTS`` (``SimObject.merged``) of at most ``LEAN_HULL`` vertices (else 64, FACTS.md), the hand's
+    boxes as box geoms. ``frame``: False leaves out the printer's frame and enclosure (bed only; the
+    training-data cell, seen from every side)."""
     printer = printer or PrinterConfig()
     spec = mujoco.MjSpec()
     spec.modelname = "selgrasp_cell"
@@ -147,11 +151,12 @@ def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: in
     world.add_light(pos=[-0.3, 0.4, 0.9], dir=[0.3, -0.4, -1.0], diffuse=[0.4, 0.4, 0.4], castshadow=False)
     floor = world.add_geom(type=mujoco.mjtGeom.mjGEOM_PLANE, name="table", size=[2, 2, 0.1])
     floor.rgba = [0.55, 0.5, 0.45, 1]
-    _add_printer(world, printer, frame=not lean)
+    _add_printer(world, printer, frame=frame and not lean)
     camera = world.add_camera(name="sensor")  # moved and given intrinsics by selgrasp.sim.camera.render
     camera.sensor_size, camera.resolution, camera.focal_length = [0.64, 0.48], [640, 480], [0.6164, 0.6162]
-    for i, name in enumerate(objects):
-        _add_object(spec, world, name, i, LEAN_PARTS if lean else None, LEAN_HULL if lean else 64)
+    items = [as_sim_object(o) for o in objects]
+    for i, obj in enumerate(items):
+        _add_object(spec, world, obj.merged(LEAN_PARTS) if lean else obj, i, LEAN_HULL if lean else 64)
     if free_gripper is not None:
         add_free_gripper(spec, free_gripper, boxes=lean)
     if arm_gripper is not None:
@@ -159,8 +164,8 @@ def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: in
                 mount or HandEyeMount())
     model = spec.compile()
     data = mujoco.MjData(model)
-    bodies = np.array([model.body(f"object{i}_{n}").id for i, n in enumerate(objects)])
-    cell = Cell(spec, model, data, list(objects), bodies, printer, np.random.default_rng(seed))
+    bodies = np.array([model.body(f"object{i}_{o.name}").id for i, o in enumerate(items)])
+    cell = Cell(spec, model, data, [o.name for o in items], bodies, printer, np.random.default_rng(seed), items)
     if free_gripper is not None:
         park = np.eye(4)
         park[:3, 3] = (-0.6, 0.0, 1.0)
@@ -188,7 +193,7 @@ def place_object(cell: Cell, index: int, xy, yaw: float, base: float | None = No
     m, d = cell.model, cell.data
     adr = m.jnt_qposadr[m.body_jntadr[cell.object_bodies[index]]]
     R = Rotation.from_euler("z", yaw)
-    v = object_mesh(cell.objects[index]).vertices @ R.as_matrix().T
+    v = cell.sim_objects[index].mesh.vertices @ R.as_matrix().T
     low, high = v.min(axis=0), v.max(axis=0)
     base = cell.printer.bed_top if base is None else base
     d.qpos[adr:adr + 3] = (*(np.asarray(xy) - (low[:2] + high[:2]) / 2), base + 0.005 - low[2])
@@ -204,9 +209,9 @@ def _place_randomly(cell: Cell, margin: float = 0.01, tries: int = 200) -> None:
     p = cell.printer
     taken: list[np.ndarray] = []  # (2, 2) footprint boxes
     stack = p.bed_top
-    for index, name in enumerate(cell.objects):
+    for index, obj in enumerate(cell.sim_objects):
         yaw = cell.rng.uniform(0, 2 * np.pi)
-        v = object_mesh(name).vertices @ Rotation.from_euler("z", yaw).as_matrix().T
+        v = obj.mesh.vertices @ Rotation.from_euler("z", yaw).as_matrix().T
         size = np.ptp(v[:, :2], axis=0)
         room = np.maximum(p.bed_side / 2 - margin - size / 2, 0.0)
         for _ in range(tries):

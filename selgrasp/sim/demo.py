@@ -133,10 +133,10 @@ class _Executor:
 
 
 def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,
-             progress=None) -> DemoResult:
+             progress=None, generator: str = "antipodal") -> DemoResult:
     """The whole experiment for one object (see the module docstring); ``config`` defaults to the
-    pipeline's with the printer bed as the collision plane, ``HAND_MARGIN``, and the robot's ``LIFT_HEIGHT``,
-    ``ENTRY_DISTANCE`` and ``LINK_HEIGHT``."""
+    pipeline's with the printer bed as the collision plane, ``HAND_MARGIN``, the robot's ``LIFT_HEIGHT``,
+    ``ENTRY_DISTANCE`` and ``LINK_HEIGHT``, and stage 9's ``generator`` ("antipodal" or "graspnet")."""
     if variant not in VARIANTS:
         raise ValueError(f"variant: expected one of {list(VARIANTS)}, got {variant!r}")
     gripper, mount, T_world_base = load_gripper(), HandEyeMount(), default_robot_base()
@@ -150,6 +150,7 @@ def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config
     executor = _Executor(cell)
     bed_in_base = (0.0, 0.0, 1.0, -cell.printer.bed_top + float(T_world_base[2, 3]))
     config = config or PipelineConfig(
+        grasp_generator=generator,
         collision=CollisionConfig(plane=bed_in_base, plane_frame="base", margin=HAND_MARGIN),
         robot=RobotConfig(lift_height=LIFT_HEIGHT, entry_distance=ENTRY_DISTANCE, min_link_height=LINK_HEIGHT))
     fixtures = transform_points(invert_rigid(T_world_base), frame_points(cell))  # the printer's CAD, base frame

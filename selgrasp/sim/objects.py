@@ -1,4 +1,5 @@
-"""The six Dex-Net 2.0 "adversarial" test objects of the paper, as meshes and as convex parts for MuJoCo.
+"""Objects for the cell: the six Dex-Net 2.0 "adversarial" test objects of the paper, or any ``SimObject``
+(a mesh with its convex parts and mass; ``selgrasp.sim.procedural`` makes training objects).
 
 Meshes (metres, z up, resting on z = 0) are copied from the project's shared data into
 ``selgrasp/assets/objects``. MuJoCo collides a mesh as its convex hull, so each object is decomposed into
@@ -9,6 +10,7 @@ convex parts with CoACD (threshold 0.08, at most 32 parts; FACTS.md section 5). 
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from importlib import resources
 from pathlib import Path
@@ -24,6 +26,29 @@ COACD_THRESHOLD = 0.08
 MAX_PARTS = 32
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class SimObject:
+    """A rigid object for the cell. name: label (the bundled names, or any other); mesh: metres, in the frame
+    the object is placed "as printed" (resting on z = 0, placed turned about z only); parts: convex parts that
+    collide, one ``(V_k, 3)`` array of vertices each (their hulls are used); mass: kg."""
+
+    name: str
+    mesh: trimesh.Trimesh
+    parts: tuple[np.ndarray, ...]
+    mass: float
+
+    def __post_init__(self):
+        if not self.parts or any(np.ndim(p) != 2 or np.shape(p)[1] != 3 or len(p) < 4 for p in self.parts):
+            raise ValueError(f"parts: expected (V_k >= 4, 3) vertex arrays, got shapes "
+                             f"{[np.shape(p) for p in self.parts]}")
+        if not self.mass > 0:
+            raise ValueError(f"mass: expected > 0 kg, got {self.mass}")
+
+    def merged(self, count: int) -> SimObject:
+        """The same object with at most ``count`` convex parts (``merge_parts``)."""
+        return dataclasses.replace(self, parts=merge_parts(self.parts, count))
+
+
 def _assets() -> Path:
     return Path(str(resources.files("selgrasp") / "assets" / "objects"))
 
@@ -32,6 +57,11 @@ def _check(name: str) -> str:
     if name not in OBJECTS:
         raise ValueError(f"name: expected one of {list(OBJECTS)}, got {name!r}")
     return name
+
+
+def object_file(name: str) -> Path:
+    """The bundled mesh file of one of ``OBJECTS``."""
+    return _assets() / f"{_check(name)}.obj"
 
 
 @functools.cache
@@ -51,17 +81,48 @@ def convex_parts(name: str) -> tuple[np.ndarray, ...]:
 
 
 @functools.cache
-def merged_parts(name: str, count: int) -> tuple[np.ndarray, ...]:
-    """At most ``count`` convex parts: the shipped ones grouped by k-means on their centres (seeded), each
-    group's convex hull (fills the concavities between grouped parts; for MJX, whose compile time and memory
-    grow with the number of mesh pairs)."""
-    parts = convex_parts(name)
+def bundled_object(name: str) -> SimObject:
+    """One of the six paper objects (``OBJECTS``) with its shipped convex parts and PLA mass."""
+    return SimObject(name, object_mesh(name), convex_parts(name), object_mass(name))
+
+
+def as_sim_object(item: str | SimObject) -> SimObject:
+    """A bundled object's name or a ``SimObject``, as a ``SimObject``."""
+    return item if isinstance(item, SimObject) else bundled_object(item)
+
+
+def merge_parts(parts: tuple[np.ndarray, ...], count: int) -> tuple[np.ndarray, ...]:
+    """At most ``count`` convex parts: ``parts`` grouped by k-means on their centres (seeded), each group's
+    convex hull (fills the concavities between grouped parts; for MJX, whose compile time and memory grow
+    with the number of mesh pairs)."""
     if len(parts) <= count:
         return parts
     centres = np.stack([p.mean(axis=0) for p in parts])
     _, labels = kmeans2(centres, count, seed=0, minit="++")
     groups = [np.concatenate([p for p, k in zip(parts, labels, strict=True) if k == c]) for c in range(count)]
     return tuple(trimesh.convex.convex_hull(g).vertices for g in groups if len(g))
+
+
+def load_object(path) -> SimObject:
+    """A ``SimObject`` from any mesh file trimesh reads (OBJ, STL, PLY; metres, z up, as printed), named by
+    the file's stem: one of the bundled files gives the bundled object; any other is moved to rest on z = 0
+    centred on the z axis and decomposed with CoACD (slow), its mass PLA x fill of its volume."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"objects: {path} is not a file")
+    if path.stem in OBJECTS and path.resolve() == (_assets() / f"{path.stem}.obj").resolve():
+        return bundled_object(path.stem)
+    mesh = trimesh.load(path, force="mesh")
+    if len(mesh.faces) == 0:
+        raise ValueError(f"objects: {path} holds no triangles")
+    extent = float(np.ptp(mesh.vertices, axis=0).max())
+    if not 0.005 <= extent <= 0.5:
+        raise ValueError(f"objects: {path} is {extent:.4g} units across; expected metres (an object 5 mm-50 cm)")
+    low, high = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    mesh.apply_translation([-(low[0] + high[0]) / 2, -(low[1] + high[1]) / 2, -low[2]])
+    parts = tuple(decompose_mesh(mesh))
+    volume = mesh.volume if mesh.is_watertight else sum(trimesh.convex.convex_hull(p).volume for p in parts)
+    return SimObject(path.stem, mesh, parts, float(abs(volume) * PLA_DENSITY * FILL_FRACTION))
 
 
 def object_mass(name: str) -> float:
@@ -73,11 +134,15 @@ def object_mass(name: str) -> float:
 
 
 def decompose(name: str, seed: int = 0) -> list[np.ndarray]:
-    """Run CoACD on the object's mesh; returns the hull vertices of each part (slow: seconds to a minute)."""
+    """Run CoACD on the bundled object's mesh (``decompose_mesh``)."""
+    return decompose_mesh(object_mesh(name), seed)
+
+
+def decompose_mesh(mesh: trimesh.Trimesh, seed: int = 0) -> list[np.ndarray]:
+    """Run CoACD on ``mesh``; returns the hull vertices of each part (slow: seconds to a minute)."""
     import coacd
 
     coacd.set_log_level("error")
-    mesh = object_mesh(name)
     parts = coacd.run_coacd(coacd.Mesh(mesh.vertices, mesh.faces), threshold=COACD_THRESHOLD,
                             max_convex_hull=MAX_PARTS, seed=seed)
     return [np.asarray(trimesh.convex.convex_hull(v).vertices, np.float32) for v, _ in parts]

@@ -18,7 +18,6 @@ import numpy as np
 from ..robot.grippers import load_gripper
 from .cell import Cell, build_cell, object_poses, place_object, set_gripper_pose, settle
 from .demo import NoViewingPose, run_demo
-from .objects import object_mesh
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,7 +169,7 @@ def topdown_grasp(cell: Cell, gripper, index: int = 0, yaw: float = 0.0, offset:
     pads' centre (where they are at that opening) 3 cm below the top, fingertips at least ``bed_gap`` above
     the bed. Returns ``(T_world_grasp (4, 4), width)``."""
     T_obj = object_poses(cell)[index]
-    V = object_mesh(cell.objects[index]).vertices @ T_obj[:3, :3].T + T_obj[:3, 3]
+    V = cell.sim_objects[index].mesh.vertices @ T_obj[:3, :3].T + T_obj[:3, 3]
     x = np.array([np.cos(yaw), np.sin(yaw), 0.0])
     z = np.array([0.0, 0.0, -1.0])
     y = np.cross(z, x)

@@ -1,0 +1,146 @@
+"""The learned generator as a ``GraspGenerator``: sample K grasps from the VAE, score them with the evaluator
+and optionally refine them against the scene, in one jit-compiled function.
+
+    generator = GraspNetGenerator(gripper)                       # the bundled weights
+    grasps = generator(key, points, valid, support_normal=up)    # Grasps, T_camera_grasp
+    grasps = generator(key, points, valid, support_normal=up, scene_points=S, scene_valid=V)   # refined
+"""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ...config import GraspNetConfig
+from ...kernels import _collision_jax
+from ...kernels.collision import _jax_sdf
+from ...robot.gripper import GripperModel
+from ...types import Grasps
+from .frames import canonical_frame
+from .model import SCALE, GraspNet
+from .weights import load_weights
+
+
+def _rotation(w):
+    """Rodrigues: the rotation matrix of the rotation vector ``w (3,)`` (smooth at 0)."""
+    angle2 = jnp.sum(w * w)
+    angle = jnp.sqrt(angle2 + 1e-12)
+    K = jnp.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    a = jnp.where(angle2 > 1e-8, jnp.sin(angle) / angle, 1.0 - angle2 / 6)
+    b = jnp.where(angle2 > 1e-8, (1 - jnp.cos(angle)) / (angle2 + 1e-12), 0.5 - angle2 / 24)
+    return jnp.eye(3) + a * K + b * K @ K
+
+
+def _cap(step, limit):
+    norm = jnp.linalg.norm(step, axis=-1, keepdims=True)
+    return step * jnp.minimum(1.0, limit / jnp.maximum(norm, 1e-12))
+
+
+def _to_camera(T_camera_canon, R, t, w, max_width):
+    pose = jnp.zeros((R.shape[0], 4, 4)).at[:, :3, :3].set(R).at[:, :3, 3].set(t * SCALE).at[:, 3, 3].set(1.0)
+    return T_camera_canon @ pose, w * max_width
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def sample_grasps(model: GraspNet, key, points, valid, support_normal, max_width, config: GraspNetConfig,
+                  sdf=None, scene_points=None, scene_valid=None):
+    """The jit-compiled core: ``Grasps`` (K = ``config.num_candidates``, camera frame) for the cloud
+    ``points (N, 3)`` / ``valid (N,)`` (camera frame, m) resting on the support with up-normal
+    ``support_normal (3,)``; refined against ``scene_points (M, 3)`` / ``scene_valid (M,)`` when given (and
+    ``config.refine_steps`` > 0), ``sdf``: the gripper's ``GripperSDF``."""
+    k_points, k_latent = jax.random.split(key)
+    T_canon_camera = canonical_frame(points, valid, support_normal)
+    T_camera_canon = jnp.linalg.inv(T_canon_camera)
+    p = valid.astype(jnp.float32)
+    pick = jax.random.choice(k_points, points.shape[0], (model.config.points,), p=p / jnp.maximum(p.sum(), 1.0))
+    cloud = (points[pick] @ T_canon_camera[:3, :3].T + T_canon_camera[:3, 3]) / SCALE
+    features = model.encode(cloud)
+    latent = jax.random.normal(k_latent, (config.num_candidates, model.config.latent))
+    R, t, w = jax.vmap(model.decode, in_axes=(None, 0))(features, latent)
+    evaluate = jax.vmap(model.evaluate, in_axes=(None, 0, 0, 0))
+
+    if scene_points is not None and config.refine_steps > 0:
+        def objective(turn, shift):
+            R1 = jax.vmap(_rotation)(turn) @ R
+            t1 = t + shift
+            success = jax.nn.log_sigmoid(evaluate(features, R1, t1, w))
+            poses, widths = _to_camera(T_camera_canon, R1, t1, w, max_width)
+            cost = _collision_jax.penetration_cost(sdf, poses, widths, scene_points, config.collision_margin,
+                                                   point_valid=scene_valid)
+            return jnp.sum(success - config.collision_weight * cost)
+
+        grad = jax.grad(objective, argnums=(0, 1))
+
+        def step(_, state):
+            turn, shift = state
+            g_turn, g_shift = grad(turn, shift)
+            turn = turn + _cap(config.step_size * g_turn, config.max_rotation)
+            shift = shift + _cap(config.step_size * g_shift, config.max_translation / SCALE)
+            return turn, shift
+
+        turn, shift = jax.lax.fori_loop(0, config.refine_steps, step, (jnp.zeros_like(t), jnp.zeros_like(t)))
+        R, t = jax.vmap(_rotation)(turn) @ R, t + shift
+    scores = jax.nn.sigmoid(evaluate(features, R, t, w))
+    poses, widths = _to_camera(T_camera_canon, R, t, w, max_width)
+    enough = jnp.sum(valid) >= 32
+    return Grasps(poses, widths, scores, jnp.full(config.num_candidates, enough))
+
+
+class GraspNetGenerator:
+    """``GraspNetGenerator(gripper, config, model)(key, points (N, 3), valid (N,), normals=None,
+    support_normal (3,), scene_points=None, scene_valid=None) -> Grasps``.
+
+    A ``GraspGenerator`` (camera frame, m): K grasps sampled from the VAE, scored by the evaluator (score =
+    its probability of success), refined against the scene cloud when one is given and
+    ``config.refine_steps`` > 0. ``normals`` are ignored; ``support_normal`` (the up-normal of what the object
+    rests on, camera frame) is required: it fixes the canonical frame. ``model``: default the weights of
+    ``config.weights`` or the bundled ones. All grasps are valid when the cloud has at least 32 valid points.
+    """
+
+    def __init__(self, gripper: GripperModel, config: GraspNetConfig | None = None, model: GraspNet | None = None):
+        self.gripper, self.config = gripper, config or GraspNetConfig()
+        self.model = model if model is not None else load_weights(self.config.weights)
+
+    @property
+    def wants_scene(self) -> bool:
+        """True when it refines (the pipeline then passes the downsampled scene as ``scene_points``)."""
+        return self.config.refine_steps > 0
+
+    def __call__(self, key, points, valid, normals=None, support_normal=None, scene_points=None,
+                 scene_valid=None) -> Grasps:
+        points, valid = jnp.asarray(points, jnp.float32), jnp.asarray(valid, bool)
+        if points.ndim != 2 or points.shape[1] != 3 or valid.shape != points.shape[:1]:
+            raise ValueError(f"points, valid: expected (N, 3) and (N,), got {points.shape} and {valid.shape}")
+        if support_normal is None:
+            raise ValueError("support_normal: the learned generator needs the up-normal of the surface the object "
+                             "rests on (camera frame; the pipeline passes collision.plane's normal)")
+        support_normal = jnp.asarray(support_normal, jnp.float32)
+        if support_normal.shape != (3,) or not np.isclose(float(jnp.linalg.norm(support_normal)), 1.0, atol=1e-4):
+            raise ValueError(f"support_normal: expected a (3,) unit vector, got {np.asarray(support_normal)}")
+        sdf = None
+        if scene_points is not None:
+            scene_points, scene_valid = self._near_scene(points, valid, scene_points, scene_valid)
+            sdf = _jax_sdf(self.gripper)
+        return sample_grasps(self.model, key, points, valid, support_normal, float(self.gripper.max_width),
+                             self.config, sdf, scene_points, scene_valid)
+
+    def _near_scene(self, points, valid, scene_points, scene_valid):
+        """The ``config.refine_points`` valid scene points nearest the object's centroid (padded, fixed
+        size: one compilation for every scene)."""
+        scene = np.asarray(scene_points, np.float32)
+        if scene.ndim != 2 or scene.shape[1] != 3:
+            raise ValueError(f"scene_points: expected (M, 3), got {scene.shape}")
+        keep = np.ones(len(scene), bool) if scene_valid is None else np.asarray(scene_valid, bool)
+        if keep.shape != scene.shape[:1]:
+            raise ValueError(f"scene_valid: expected ({len(scene)},), got {keep.shape}")
+        scene = scene[keep]
+        centre = np.asarray(points)[np.asarray(valid)].mean(axis=0) if bool(np.any(valid)) else np.zeros(3)
+        count = self.config.refine_points
+        if len(scene) > count:
+            scene = scene[np.argpartition(np.linalg.norm(scene - centre, axis=1), count)[:count]]
+        out = np.zeros((count, 3), np.float32)
+        out[:len(scene)] = scene
+        return jnp.asarray(out), jnp.asarray(np.arange(count) < len(scene))

@@ -1,0 +1,229 @@
+"""Training on the shards of ``selgrasp make-grasp-data`` (``selgrasp.sim.grasp_data``): arrays only.
+
+Each step draws ``clouds`` observations; for each, ``positives`` of its object's held grasps train the VAE
+(symmetric control-point loss of the reconstruction + ``kl_weight`` x KL divergence) and ``evaluated`` of
+its grasps, half held and half not where it has both, train the evaluator (binary cross-entropy). Grasps go
+to the observation's canonical frame (``frames.canonical_frame``, support up-normal = world +z). Clouds are
+shuffled (a random FPS start) and jittered by 1 mm. Adam with a cosine schedule. Checkpoints (model and
+optimiser state) go to ``checkpoints`` every ``checkpoint_every`` steps and a run resumes from the latest.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from ...robot.gripper import GripperModel
+from .frames import canonical_frame, control_point_distance, control_points
+from .model import SCALE, GraspNet, ModelConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    steps: int = 20000
+    clouds: int = 32
+    positives: int = 8
+    evaluated: int = 16
+    learning_rate: float = 1e-3
+    kl_weight: float = 0.01
+    width_weight: float = 0.5
+    validation: float = 0.05  # fraction of objects held out
+    checkpoint_every: int = 500
+    seed: int = 0
+
+
+@dataclasses.dataclass
+class GraspDataset:
+    """Observations and grasps, host arrays. clouds (C, P, 3) canonical units; cloud_object (C,) index of
+    its object; T_canon_world (C, 4, 4) (m); grasps (O, G, 4, 4) T_world_grasp; widths (O, G) m; success
+    (O, G) bool; grasp_valid (O, G) bool (padding False); objects: shard names."""
+
+    clouds: np.ndarray
+    cloud_object: np.ndarray
+    T_canon_world: np.ndarray
+    grasps: np.ndarray
+    widths: np.ndarray
+    success: np.ndarray
+    grasp_valid: np.ndarray
+    objects: list
+
+    def subset(self, objects: np.ndarray) -> GraspDataset:
+        keep = np.isin(self.cloud_object, objects)
+        remap = np.full(len(self.objects), -1)
+        remap[objects] = np.arange(len(objects))
+        return GraspDataset(self.clouds[keep], remap[self.cloud_object[keep]], self.T_canon_world[keep],
+                            self.grasps[objects], self.widths[objects], self.success[objects],
+                            self.grasp_valid[objects], [self.objects[k] for k in objects])
+
+
+def load_dataset(folder) -> GraspDataset:
+    """Every ``object_*.npz`` shard under ``folder``."""
+    paths = sorted(Path(folder).glob("object_*.npz"))
+    if not paths:
+        raise FileNotFoundError(f"data: no object_*.npz shards in {folder} (make them with selgrasp make-grasp-data)")
+    shards = [dict(np.load(p)) for p in paths]
+    G = max(len(s["success"]) for s in shards)
+    clouds, owner, frames = [], [], []
+    grasps = np.tile(np.eye(4, dtype=np.float32), (len(shards), G, 1, 1))
+    widths, success, valid = np.zeros((len(shards), G), np.float32), np.zeros((len(shards), G), bool), \
+        np.zeros((len(shards), G), bool)
+    up = np.array([0.0, 0.0, 1.0])
+    for o, s in enumerate(shards):
+        n = len(s["success"])
+        grasps[o, :n], widths[o, :n], success[o, :n], valid[o, :n] = (s["T_world_grasp"], s["widths"], s["success"],
+                                                                     True)
+        for points, T_wc in zip(s["points"].astype(np.float64), s["T_world_camera"].astype(np.float64), strict=True):
+            T_canon_camera = canonical_frame(points, np.ones(len(points), bool), T_wc[:3, :3].T @ up)
+            clouds.append((points @ T_canon_camera[:3, :3].T + T_canon_camera[:3, 3]) / SCALE)
+            frames.append(T_canon_camera @ np.linalg.inv(T_wc))
+            owner.append(o)
+    return GraspDataset(np.stack(clouds).astype(np.float32), np.array(owner), np.stack(frames).astype(np.float32),
+                        grasps, widths, success, valid, [p.stem for p in paths])
+
+
+def _draw(rng, data: GraspDataset, cfg: TrainConfig):
+    """Host-side indices of one batch: clouds, their VAE grasps and evaluator grasps (with masks)."""
+    clouds = rng.integers(len(data.clouds), size=cfg.clouds)
+    objects = data.cloud_object[clouds]
+    good = data.success[objects] & data.grasp_valid[objects]  # (B, G)
+    bad = ~data.success[objects] & data.grasp_valid[objects]
+
+    def pick(mask, count):
+        weights = mask + 1e-12 * data.grasp_valid[objects]
+        u = rng.random((len(clouds), count, 1))
+        cdf = np.cumsum(weights, axis=1) / weights.sum(axis=1, keepdims=True)
+        return np.minimum((u > cdf[:, None, :]).sum(-1), mask.shape[1] - 1)
+
+    vae = pick(good, cfg.positives)
+    half = cfg.evaluated // 2
+    has_both = good.any(1) & bad.any(1)
+    positive = np.where(has_both[:, None], pick(good, half), pick(data.grasp_valid[objects], half))
+    evaluated = np.concatenate([positive, pick(np.where(has_both[:, None], bad, data.grasp_valid[objects]), half)], 1)
+    order = np.stack([rng.permutation(data.clouds.shape[1]) for _ in clouds])
+    return dict(cloud=clouds, order=order, vae=vae, vae_mask=good.any(1), evaluated=evaluated)
+
+
+def _batch(data: GraspDataset, draw: dict, rng, max_width: float):
+    """Arrays of one batch, in canonical frames."""
+    c, o = draw["cloud"], data.cloud_object[draw["cloud"]]
+    points = np.take_along_axis(data.clouds[c], draw["order"][:, :, None], 1)
+    points = points + rng.normal(0, 0.001 / SCALE, points.shape).astype(np.float32)
+
+    def grasps(index):
+        T = np.einsum("bij,bgjk->bgik", data.T_canon_world[c], data.grasps[o[:, None], index])
+        return (T[..., :3, :3], T[..., :3, 3] / SCALE, data.widths[o[:, None], index] / max_width,
+                data.success[o[:, None], index])
+
+    R, t, w, _ = grasps(draw["vae"])
+    Re, te, we, label = grasps(draw["evaluated"])
+    return dict(points=points, R=R, t=t, w=w, vae_mask=draw["vae_mask"].astype(np.float32), Re=Re, te=te, we=we,
+                label=label.astype(np.float32))
+
+
+def losses(model: GraspNet, batch: dict, key, control: jax.Array, cfg: TrainConfig):
+    """``(total, parts)``: the VAE's control-point, width and KL terms and the evaluator's cross-entropy,
+    means over the batch (control points in canonical units)."""
+    def one(points, R, t, w, mask, Re, te, we, label, key):
+        features = model.encode(points)
+        mean, log_var = jax.vmap(model.posterior, in_axes=(None, 0, 0, 0))(features, R, t, w)
+        latent = mean + jnp.exp(0.5 * log_var) * jax.random.normal(key, mean.shape)
+        R1, t1, w1 = jax.vmap(model.decode, in_axes=(None, 0))(features, latent)
+        cp = control / SCALE
+        points_true = jnp.einsum("gij,kj->gki", R, cp) + t[:, None, :]
+        points_pred = jnp.einsum("gij,kj->gki", R1, cp) + t1[:, None, :]
+        reconstruction = jnp.mean(jax.vmap(control_point_distance)(points_pred, points_true)) * mask
+        width = jnp.mean(jnp.abs(w1 - w)) * mask
+        kl = jnp.mean(-0.5 * jnp.sum(1 + log_var - mean ** 2 - jnp.exp(log_var), axis=-1)) * mask
+        logits = jax.vmap(model.evaluate, in_axes=(None, 0, 0, 0))(features, Re, te, we)
+        bce = jnp.mean(optax.sigmoid_binary_cross_entropy(logits, label))
+        accuracy = jnp.mean((logits > 0) == (label > 0.5))
+        return reconstruction, width, kl, bce, accuracy
+
+    keys = jax.random.split(key, batch["points"].shape[0])
+    rec, width, kl, bce, accuracy = jax.vmap(one)(batch["points"], batch["R"], batch["t"], batch["w"],
+                                                  batch["vae_mask"], batch["Re"], batch["te"], batch["we"],
+                                                  batch["label"], keys)
+    n = jnp.maximum(jnp.sum(batch["vae_mask"]), 1.0)
+    parts = dict(control_points=jnp.sum(rec) / n, width=jnp.sum(width) / n, kl=jnp.sum(kl) / n,
+                 evaluator=jnp.mean(bce), accuracy=jnp.mean(accuracy))
+    total = parts["control_points"] + cfg.width_weight * parts["width"] + cfg.kl_weight * parts["kl"] \
+        + parts["evaluator"]
+    return total, parts
+
+
+def _optimizer(cfg: TrainConfig):
+    schedule = optax.warmup_cosine_decay_schedule(0.0, cfg.learning_rate, min(500, cfg.steps // 10 + 1), cfg.steps)
+    return optax.chain(optax.clip_by_global_norm(1.0), optax.adam(schedule))
+
+
+def train(data_folder, gripper: GripperModel, checkpoints, cfg: TrainConfig | None = None,
+          model_config: ModelConfig | None = None, progress=None, max_seconds: float | None = None):
+    """Fit a ``GraspNet`` to the shards in ``data_folder``; resumes from the latest checkpoint under
+    ``checkpoints``. Stops after ``cfg.steps`` steps or ``max_seconds`` (then checkpoints). Returns
+    ``(model, log)``: log = {"train": [rows], "validation": [rows]} (step, seconds and the loss parts)."""
+    cfg = cfg or TrainConfig()
+    model_config = model_config or ModelConfig()
+    data = load_dataset(data_folder)
+    rng = np.random.default_rng(cfg.seed)
+    order = rng.permutation(len(data.objects))
+    held = max(1, int(round(cfg.validation * len(order)))) if len(order) > 1 else 0
+    val, fit = data.subset(np.sort(order[:held])), data.subset(np.sort(order[held:]))
+    optimizer = _optimizer(cfg)
+    model = GraspNet(model_config, jax.random.key(cfg.seed))
+    state = optimizer.init(eqx.filter(model, eqx.is_inexact_array))
+    checkpoints = Path(checkpoints)
+    checkpoints.mkdir(parents=True, exist_ok=True)
+    step, log = 0, {"train": [], "validation": []}
+    latest = checkpoints / "latest.eqx"
+    if latest.is_file():
+        meta = json.loads((checkpoints / "latest.json").read_text())
+        model, state = eqx.tree_deserialise_leaves(latest, (model, state))
+        step, log = meta["step"], meta["log"]
+        rng = np.random.default_rng([cfg.seed, step])
+    control = jnp.asarray(control_points(gripper))
+
+    @eqx.filter_jit
+    def update(model, state, batch, key):
+        (_, parts), grads = eqx.filter_value_and_grad(losses, has_aux=True)(model, batch, key, control, cfg)
+        updates, state = optimizer.update(grads, state, eqx.filter(model, eqx.is_inexact_array))
+        return eqx.apply_updates(model, updates), state, parts
+
+    evaluate = eqx.filter_jit(lambda model, batch, key: losses(model, batch, key, control, cfg)[1])
+
+    def save():
+        eqx.tree_serialise_leaves(latest, (model, state))
+        (checkpoints / "latest.json").write_text(json.dumps(dict(step=step, log=log)))
+
+    start, sums, count = time.perf_counter(), {}, 0
+    while step < cfg.steps:
+        batch = _batch(fit, _draw(rng, fit, cfg), rng, gripper.max_width)
+        model, state, parts = update(model, state, batch, jax.random.key(step))
+        step += 1
+        for k, v in parts.items():
+            sums[k] = sums.get(k, 0.0) + float(v)
+        count += 1
+        if step % 100 == 0 or step == cfg.steps:
+            seconds = round(time.perf_counter() - start, 1)
+            log["train"].append(dict(step=step, seconds=seconds, **{k: v / count for k, v in sums.items()}))
+            sums, count = {}, 0
+            if len(val.objects):
+                vrng = np.random.default_rng(12345)
+                rows = [evaluate(model, _batch(val, _draw(vrng, val, cfg), vrng, gripper.max_width),
+                                 jax.random.key(k)) for k in range(4)]
+                log["validation"].append(dict(step=step, **{k: float(np.mean([r[k] for r in rows])) for k in rows[0]}))
+            if progress:
+                progress(log["train"][-1], log["validation"][-1] if log["validation"] else None)
+        if step % cfg.checkpoint_every == 0:
+            save()
+        if max_seconds is not None and time.perf_counter() - start > max_seconds:
+            break
+    save()
+    return model, log

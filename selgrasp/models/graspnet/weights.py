@@ -1,0 +1,46 @@
+"""Weights on disk: ``NAME.eqx`` (the model's arrays, float16) beside ``NAME.json`` (its ``ModelConfig`` and
+the model card). The bundled weights are ``selgrasp/assets/models/graspnet.eqx``."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from importlib import resources
+from pathlib import Path
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .model import GraspNet, ModelConfig
+
+
+def bundled_weights() -> Path:
+    return Path(str(resources.files("selgrasp") / "assets" / "models" / "graspnet.eqx"))
+
+
+def _cast(model, dtype):
+    return jax.tree_util.tree_map(lambda a: a.astype(dtype) if eqx.is_inexact_array(a) else a, model)
+
+
+def save_weights(model: GraspNet, path, card: dict) -> Path:
+    """Write ``path`` (``.eqx``, float16) and its ``.json`` (``{"config": ModelConfig, "card": card}``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    eqx.tree_serialise_leaves(path, _cast(model, jnp.float16))
+    path.with_suffix(".json").write_text(json.dumps(
+        {"config": dataclasses.asdict(model.config), "card": card}, indent=1))
+    return path
+
+
+def load_weights(path=None) -> GraspNet:
+    """The model saved at ``path`` (default: the bundled weights), as float32."""
+    path = Path(path) if path is not None else bundled_weights()
+    meta_path = path.with_suffix(".json")
+    if not path.is_file() or not meta_path.is_file():
+        raise FileNotFoundError(f"weights: {path} and {meta_path.name} are needed; train them with "
+                                "`selgrasp train-generator` (or use the antipodal generator)")
+    meta = json.loads(meta_path.read_text())
+    config = ModelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in meta["config"].items()})
+    like = _cast(GraspNet(config, jax.random.key(0)), jnp.float16)
+    return _cast(eqx.tree_deserialise_leaves(path, like), jnp.float32)

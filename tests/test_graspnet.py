@@ -1,0 +1,209 @@
+"""The learned generator: canonical frame, PointNet++ pieces, symmetric loss, sampling, refinement, training
+and weights on disk (tiny networks on CPU)."""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+import selgrasp
+from selgrasp.config import GraspNetConfig
+from selgrasp.kernels.collision import penetration_cost
+from selgrasp.models.graspnet import GraspNet, GraspNetGenerator, ModelConfig, load_weights, save_weights
+from selgrasp.models.graspnet.frames import SWAPPED, canonical_frame, control_point_distance, control_points
+from selgrasp.models.graspnet.pointnet2 import ball_query, farthest_point_sample
+from selgrasp.models.graspnet.train import TrainConfig, train
+
+TINY = ModelConfig(points=128, centres=(32, 8), neighbours=(8, 8), features=(16, 32, 64), latent=2, hidden=64,
+                   evaluator=16)
+
+
+@pytest.fixture(scope="module")
+def gripper():
+    return selgrasp.load_gripper()
+
+
+def _cloud(rng, n=400):
+    return rng.normal(0, 0.02, (n, 3)) * [1.0, 0.6, 1.2]
+
+
+def test_the_canonical_cloud_does_not_depend_on_the_camera_roll():
+    rng = np.random.default_rng(0)
+    world = _cloud(rng) + [0.0, 0.0, 0.05]
+    eye = np.array([-0.3, 0.1, 0.3])
+    clouds = []
+    for roll in (0.0, 1.0, 2.5):
+        z = -eye / np.linalg.norm(eye)
+        x = np.cross(z, [0, 0, 1.0])
+        x /= np.linalg.norm(x)
+        R_wc = np.column_stack([x, np.cross(z, x), z]) @ Rotation.from_euler("z", roll).as_matrix()
+        camera = (world - eye) @ R_wc
+        T = canonical_frame(camera, np.ones(len(camera), bool), R_wc.T @ [0, 0, 1.0])
+        clouds.append(camera @ T[:3, :3].T + T[:3, 3])
+        assert np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-9)
+    np.testing.assert_allclose(clouds[0], clouds[1], atol=1e-9)
+    np.testing.assert_allclose(clouds[0], clouds[2], atol=1e-9)
+    np.testing.assert_allclose(clouds[0].mean(axis=0), 0.0, atol=1e-9)
+
+
+def test_farthest_point_sampling_and_ball_query():
+    points = jnp.asarray(np.random.default_rng(1).uniform(-1, 1, (500, 3)), jnp.float32)
+    chosen = np.asarray(farthest_point_sample(points, 20))
+    assert len(set(chosen.tolist())) == 20
+    spread = np.linalg.norm(np.asarray(points)[chosen][:, None] - np.asarray(points)[chosen][None], axis=-1)
+    assert spread[~np.eye(20, dtype=bool)].min() > 0.3  # well spread, not clustered
+    group = np.asarray(ball_query(points, points[chosen], 0.3, 16))
+    d = np.linalg.norm(np.asarray(points)[group] - np.asarray(points)[chosen][:, None], axis=-1)
+    assert np.all(d <= 0.3 + 1e-6)
+
+
+def test_the_control_point_distance_does_not_tell_the_fingers_apart(gripper):
+    cp = jnp.asarray(control_points(gripper))
+    turned = cp @ jnp.diag(jnp.array([-1.0, -1.0, 1.0]))  # the same grasp turned by pi about its approach
+    assert float(control_point_distance(turned, cp)) < 1e-7
+    assert np.array_equal(np.asarray(turned), np.asarray(cp)[SWAPPED])
+    assert float(control_point_distance(cp + jnp.array([0.01, 0, 0]), cp)) == pytest.approx(0.01, rel=1e-5)
+
+
+def test_sampling_is_deterministic_valid_and_in_the_camera_frame(gripper):
+    model = GraspNet(TINY, jax.random.key(0))
+    generator = GraspNetGenerator(gripper, GraspNetConfig(num_candidates=64), model)
+    rng = np.random.default_rng(2)
+    points = _cloud(rng) + [0.0, 0.0, 0.4]
+    up = np.array([0.0, -1.0, 0.0])
+    a = generator(jax.random.key(3), points, np.ones(len(points), bool), support_normal=up)
+    b = generator(jax.random.key(3), points, np.ones(len(points), bool), support_normal=up)
+    np.testing.assert_array_equal(np.asarray(a.poses), np.asarray(b.poses))
+    R = np.asarray(a.poses)[:, :3, :3]
+    np.testing.assert_allclose(R @ R.transpose(0, 2, 1), np.broadcast_to(np.eye(3), R.shape), atol=1e-5)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-5)
+    assert np.all(np.asarray(a.valid)) and a.poses.shape == (64, 4, 4)
+    assert np.all((np.asarray(a.scores) > 0) & (np.asarray(a.scores) < 1))
+    assert np.all((np.asarray(a.widths) > 0) & (np.asarray(a.widths) < gripper.max_width))
+    # grasps come out near the cloud (an untrained decoder is near the canonical origin = the centroid)
+    assert np.median(np.linalg.norm(np.asarray(a.poses)[:, :3, 3] - points.mean(0), axis=1)) < 0.3
+
+
+def test_bad_inputs_are_named(gripper):
+    generator = GraspNetGenerator(gripper, GraspNetConfig(num_candidates=8), GraspNet(TINY, jax.random.key(0)))
+    points = np.zeros((10, 3))
+    with pytest.raises(ValueError, match="support_normal"):
+        generator(jax.random.key(0), points, np.ones(10, bool))
+    with pytest.raises(ValueError, match="support_normal"):
+        generator(jax.random.key(0), points, np.ones(10, bool), support_normal=np.array([0, 2.0, 0]))
+    with pytest.raises(ValueError, match="points, valid"):
+        generator(jax.random.key(0), points, np.ones(9, bool), support_normal=np.array([0, 1.0, 0]))
+    with pytest.raises(ValueError, match="scene_points"):
+        generator(jax.random.key(0), points, np.ones(10, bool), support_normal=np.array([0, 1.0, 0]),
+                  scene_points=np.zeros((5, 2)))
+    with pytest.raises(FileNotFoundError, match="train-generator"):
+        load_weights("/nonexistent/graspnet.eqx")
+
+
+def test_refinement_lowers_the_penetration_of_grasps_into_the_scene(gripper):
+    model = GraspNet(TINY, jax.random.key(0))
+    rng = np.random.default_rng(4)
+    points = _cloud(rng) + [0.0, 0.0, 0.4]
+    scene = np.concatenate([points, rng.uniform(-0.15, 0.15, (1500, 3)) * [1, 1, 0.05] + [0, 0.05, 0.4]])
+    up = np.array([0.0, -1.0, 0.0])
+    costs = []
+    for steps in (0, 8):
+        config = GraspNetConfig(num_candidates=64, refine_steps=steps, refine_points=512)
+        g = GraspNetGenerator(gripper, config, model)(jax.random.key(5), points, np.ones(len(points), bool),
+                                                      support_normal=up, scene_points=scene)
+        costs.append(np.asarray(penetration_cost(g.poses, jnp.asarray(scene, jnp.float32), gripper, g.widths,
+                                                 margin=0.003)))
+    hit = costs[0] > 0
+    assert hit.sum() > 10
+    assert np.mean(costs[1][hit] < costs[0][hit]) > 0.8
+    assert costs[1].sum() < 0.5 * costs[0].sum()
+
+
+def _toy_shards(folder, objects=6):
+    """Shards shaped as make-grasp-data's: a box-like cloud per object and grasps around it whose success is
+    'approach from above' (learnable)."""
+    rng = np.random.default_rng(6)
+    for o in range(objects):
+        world = rng.normal(0, 0.02, (256, 3)) + [0, 0, 0.1]
+        T_wc = np.eye(4)
+        T_wc[:3, :3] = Rotation.from_euler("x", np.pi - 0.7).as_matrix()
+        T_wc[:3, 3] = [0.0, 0.3, 0.4]
+        camera = (world - T_wc[:3, 3]) @ T_wc[:3, :3]
+        R = Rotation.random(60, random_state=rng).as_matrix()
+        T = np.tile(np.eye(4), (60, 1, 1))
+        T[:, :3, :3] = R
+        T[:, :3, 3] = world.mean(0) - 0.15 * R[:, :, 2]
+        success = R[:, 2, 2] < -0.5  # approach pointing down
+        np.savez(folder / f"object_{o:06d}.npz", points=camera[None].astype(np.float16),
+                 T_world_camera=T_wc[None].astype(np.float32), T_world_grasp=T.astype(np.float32),
+                 widths=np.full(60, 0.06, np.float32), source=np.zeros(60, np.int8), success=success,
+                 reason=np.where(success, 0, 3).astype(np.int8), kind=np.array("box"), size=np.float32(0.08),
+                 seed=np.int64(o))
+
+
+def test_training_lowers_the_losses_resumes_and_the_weights_round_trip(tmp_path, gripper):
+    _toy_shards(tmp_path)
+    cfg = TrainConfig(steps=60, clouds=4, positives=4, evaluated=8, learning_rate=3e-3, checkpoint_every=30)
+    model, log = train(tmp_path, gripper, tmp_path / "ckpt", cfg, TINY)
+    first, last = log["train"][0], log["train"][-1]
+    assert last["step"] == 60
+    cfg2 = TrainConfig(steps=200, clouds=4, positives=4, evaluated=8, learning_rate=3e-3, checkpoint_every=30)
+    model, log = train(tmp_path, gripper, tmp_path / "ckpt", cfg2, TINY)  # resumes at step 60
+    assert [r["step"] for r in log["train"]] == [60, 100, 200]
+    last = log["train"][-1]
+    assert last["control_points"] < first["control_points"]
+    assert last["evaluator"] < first["evaluator"] and last["accuracy"] > 0.75
+    path = save_weights(model, tmp_path / "w" / "graspnet.eqx", dict(note="test"))
+    loaded = load_weights(path)
+    for a, b in zip(jax.tree_util.tree_leaves(eqx.filter(model, eqx.is_array)),
+                    jax.tree_util.tree_leaves(eqx.filter(loaded, eqx.is_array)), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=2e-3, atol=2e-4)
+    assert loaded.config == TINY
+
+
+def test_the_pipeline_runs_the_learned_generator_and_hands_it_the_scene(gripper):
+    import dataclasses
+    from importlib import resources
+    from pathlib import Path
+
+    from selgrasp.config import PipelineConfig
+    from selgrasp.pipeline import RobotState, load_observation, run
+
+    example = Path(str(resources.files("selgrasp") / "assets" / "example"))
+    obs = load_observation(example / "rgb.png", example / "depth.png", example / "intrinsics.json", 1000.0,
+                           example / "mask.png")
+    config = dataclasses.replace(PipelineConfig.from_yaml(example / "config.yaml"), grasp_generator="graspnet")
+    seen = {}
+
+    class Recording(GraspNetGenerator):
+        def __call__(self, *args, **kwargs):
+            seen.update(kwargs)
+            return super().__call__(*args, **kwargs)
+
+    generator = Recording(gripper, GraspNetConfig(num_candidates=32, refine_steps=1, refine_points=128),
+                          GraspNet(TINY, jax.random.key(0)))
+    result = run(obs, config, RobotState(joints=np.asarray([0.0, -1.5, 1.1, -0.7, -np.pi / 2, 0.0])),
+                 generator=generator)
+    assert result.counts["candidates"] == 32 and result.grasps.poses.shape == (32, 4, 4)
+    assert seen["scene_points"].shape[1] == 3 and len(seen["scene_points"]) > 100
+    with pytest.raises(FileNotFoundError, match="train-generator"):
+        run(obs, dataclasses.replace(config, graspnet=GraspNetConfig(weights="/nonexistent.eqx")))
+
+
+def test_wilson_interval_coverage_and_curve_area():
+    from selgrasp.sim.eval_generator import coverage, curve_area, wilson
+
+    lo, hi = wilson(5, 10)
+    assert lo == pytest.approx(0.2366, abs=1e-4) and hi == pytest.approx(0.7634, abs=1e-4)
+    assert wilson(0, 10)[0] == 0.0 and wilson(0, 10)[1] == pytest.approx(0.2775, abs=1e-4)
+    T = np.tile(np.eye(4), (3, 1, 1))
+    T[1, :3, 3] = [0.1, 0, 0]
+    T[2, :3, :3] = Rotation.from_euler("z", np.pi / 2).as_matrix()  # 90 degrees about the approach
+    flipped = T[:1].copy()
+    flipped[0, :3, :3] = np.diag([-1.0, -1.0, 1.0])  # the same grasp, fingers swapped
+    np.testing.assert_allclose(coverage(T, flipped, 0.02, np.radians(30), 0.2), [1 / 3])
+    np.testing.assert_allclose(coverage(T, T, 0.02, np.radians(30), 0.2), [1 / 3, 2 / 3, 1.0])
+    assert curve_area([True, True, True], [1 / 3, 2 / 3, 1.0]) == pytest.approx(1.0)
+    assert curve_area([True, False], [0.5, 0.5]) == pytest.approx(0.5)

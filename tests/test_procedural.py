@@ -1,0 +1,70 @@
+"""Procedural training objects: every kind builds, sizes follow the range, parts are convex and the cell
+drops and settles them; grasp data shards have the documented shapes and labels."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from selgrasp.sim.objects import OBJECTS, SimObject
+from selgrasp.sim.procedural import KINDS, random_object
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_every_kind_is_a_union_of_convex_parts_in_the_size_range(kind):
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        obj = random_object(rng, kind, size_range=(0.03, 0.12))
+        assert obj.name == kind and obj.name not in OBJECTS
+        # the size is the largest side of the box as built; turned, the largest side is within sqrt(3) of it
+        extent = np.ptp(obj.mesh.vertices, axis=0).max()
+        assert 0.03 / np.sqrt(3) <= extent <= np.sqrt(3) * 0.12
+        assert abs(obj.mesh.vertices[:, 2].min()) < 1e-9  # rests on z = 0
+        for part in obj.parts:
+            hull = trimesh.convex.convex_hull(part)
+            assert hull.volume > 0
+        assert 1e-4 < obj.mass < 1.0  # kg
+
+
+def test_objects_are_reproducible_from_the_generator_state():
+    a, b = random_object(np.random.default_rng(5)), random_object(np.random.default_rng(5))
+    assert a.name == b.name
+    np.testing.assert_array_equal(a.mesh.vertices, b.mesh.vertices)
+
+
+def test_bad_arguments_are_named():
+    with pytest.raises(ValueError, match="kind"):
+        random_object(np.random.default_rng(0), "teapot")
+    with pytest.raises(ValueError, match="size_range"):
+        random_object(np.random.default_rng(0), size_range=(0.1, 0.05))
+    with pytest.raises(ValueError, match="mass"):
+        SimObject("x", trimesh.creation.box(), (np.eye(4, 3),), 0.0)
+
+
+def test_a_procedural_object_settles_on_the_bed():
+    pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    from selgrasp.sim.cell import build_cell, object_poses, settle
+
+    obj = random_object(np.random.default_rng(11), "bracket")
+    cell = build_cell([obj], seed=0, frame=False)
+    assert settle(cell, max_seconds=6.0)
+    T = object_poses(cell)[0]
+    low = (obj.mesh.vertices @ T[:3, :3].T + T[:3, 3])[:, 2].min()
+    assert abs(low - cell.printer.bed_top) < 0.003
+    assert "post0" not in [cell.model.geom(i).name for i in range(cell.model.ngeom)]
+
+
+def test_grasp_data_shard_shapes_and_labels(tmp_path):
+    pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    from selgrasp.sim.grasp_data import POINTS, REASONS, GraspDataConfig, make_grasp_data
+
+    summary = make_grasp_data(tmp_path, 1, seed=4, config=GraspDataConfig(views=2, grasps=12))
+    data = np.load(tmp_path / "object_000004.npz")
+    assert summary == dict(objects=1, grasps=12, successes=int(data["success"].sum()))
+    assert data["points"].shape == (2, POINTS, 3) and data["T_world_camera"].shape == (2, 4, 4)
+    assert data["T_world_grasp"].shape == (12, 4, 4) and data["widths"].shape == (12,)
+    assert set(np.unique(data["source"])) <= {0, 1, 2} and data["reason"].max() < len(REASONS)
+    assert np.array_equal(data["success"], data["reason"] == REASONS.index("held"))
+    # the views' points lie in front of their cameras, at 0.2-0.6 m
+    assert np.all((data["points"][..., 2] > 0.2) & (data["points"][..., 2] < 0.6))
+    R = data["T_world_grasp"][:, :3, :3].astype(np.float64)
+    np.testing.assert_allclose(R @ R.transpose(0, 2, 1), np.broadcast_to(np.eye(3), R.shape), atol=1e-5)
