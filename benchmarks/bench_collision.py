@@ -47,10 +47,17 @@ def warp_cuda() -> bool:
 
 
 def device_label() -> tuple[str, str]:
+    """(name, file label) of the GPU Warp or JAX runs on, else of the CPU."""
+    import jax
+
+    name = None
     if warp_cuda():
         import warp as wp
 
         name = wp.get_device("cuda:0").name
+    elif jax.default_backend() == "gpu":
+        name = jax.devices()[0].device_kind
+    if name:
         return name, "".join(c if c.isalnum() else "-" for c in name.lower()).strip("-")
     model = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")),
                  platform.processor())

@@ -4,7 +4,8 @@
 # optax and their small dependencies) and, for training, data/grasps (selgrasp make-grasp-data). $1 names:
 #   mjx          benchmarks/bench_trials.py --mjx on the gearbox (agreement on 200 grasps, 2048-trial batch)
 #   train MIN    selgrasp train-generator for MIN minutes (resumes from checkpoints/graspnet), weights to $OUT
-#   both MIN     train in the background while mjx runs (MJX's throughput is then a lower bound)
+#   both MIN     train in the background while mjx runs (MJX's throughput is then a lower bound), then time
+#                the trained generator (benchmarks/bench_generator.py)
 set -uo pipefail
 if [ ! -d /tmp/site/equinox ]; then
   mkdir -p /tmp/site
@@ -25,5 +26,7 @@ case "${1:-mjx}" in
     mjx
     wait
     tail -5 "$OUT/train.log"
+    mkdir -p selgrasp/assets/models && cp "$OUT"/graspnet.eqx "$OUT"/graspnet.json selgrasp/assets/models/
+    python3 benchmarks/bench_generator.py --out "$OUT"
     ;;
 esac
