@@ -190,7 +190,7 @@ def _eval_generator(args) -> int:
     from .sim.objects import OBJECTS, object_file
 
     paths = args.objects or [object_file(name) for name in OBJECTS]
-    config = EvalConfig(scenes=args.trials, seed=args.seed)
+    config = EvalConfig(scenes=args.trials, seed=args.seed, tested=args.tested, known_grasps=args.known_grasps)
     summary, scenes = evaluate_generators(paths, args.generators.split(","), config, args.weights, args.workers,
                                           progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
     out = Path(args.out)
@@ -290,6 +290,8 @@ def main(argv: list[str] | None = None) -> int:
     evaluation.add_argument("--generators", default="graspnet,graspnet_refined,antipodal")
     evaluation.add_argument("--weights", help="learned generator's weights (default: the bundled ones)")
     evaluation.add_argument("--seed", type=int, default=900_000, help="first scene seed")
+    evaluation.add_argument("--tested", type=int, default=20, help="best grasps tried per scene and generator")
+    evaluation.add_argument("--known-grasps", type=int, default=400, help="labelled to find the known-good ones")
     evaluation.add_argument("--workers", type=int, default=1, help="processes")
     evaluation.add_argument("--out", required=True, help="output folder")
     evaluation.set_defaults(run=_eval_generator)

@@ -207,3 +207,24 @@ def test_wilson_interval_coverage_and_curve_area():
     np.testing.assert_allclose(coverage(T, T, 0.02, np.radians(30), 0.2), [1 / 3, 2 / 3, 1.0])
     assert curve_area([True, True, True], [1 / 3, 2 / 3, 1.0]) == pytest.approx(1.0)
     assert curve_area([True, False], [0.5, 0.5]) == pytest.approx(0.5)
+
+
+@pytest.mark.slow
+def test_eval_generator_writes_the_documented_json(tmp_path, gripper):
+    pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    import json
+
+    from selgrasp.cli import main
+    from selgrasp.sim.objects import object_file
+
+    weights = save_weights(GraspNet(TINY, jax.random.key(0)), tmp_path / "w.eqx", dict(note="untrained"))
+    out = tmp_path / "eval"
+    assert main(["eval-generator", "--objects", str(object_file("vase")), "--trials", "1", "--tested", "3",
+                 "--known-grasps", "40", "--weights", str(weights), "--out", str(out)]) == 0
+    summary = json.loads((out / "eval.json").read_text())
+    assert set(summary) == {"graspnet", "graspnet_refined", "antipodal"}
+    for per_object in summary.values():
+        m = per_object["vase"]
+        assert {"top1", "top10", "coverage_auc", "trials"} <= set(m) and 0 <= m["top1"] <= 1
+        assert m["trials"] <= 3
+    assert (out / "top1.png").is_file() and (out / "success_coverage.png").is_file()
