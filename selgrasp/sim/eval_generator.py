@@ -2,11 +2,13 @@
 
 For every object and held-out scene seed: the object dropped on the bed of the full printer cell, one view
 from in front of the printer (20-40 degrees above the bed, 0.3-0.4 m; D435 noise; the simulator's mask),
-stages 4-8 of the pipeline (object cloud, outlier removal, scene cloud, 5 mm voxels). Every generator gets
-the same observation and key and proposes ``candidates`` grasps; the same filter keeps those whose gripper,
-at the grasp and at the pre-grasp 8 cm back, holds no scene point (stage 11; the scene includes the printer),
-ranked by the generator's score. The best ``tested`` of them are tried free-floating (``TrialRunner``: hitting
-the printer fails). Per generator and object:
+stages 4-8 of the pipeline (object cloud, outlier removal, scene cloud, 5 mm voxels) and, as the demo gives
+the pipeline, the printer frame's CAD points (the gantry and posts the camera does not see). Every generator
+gets the same observation and key and proposes ``candidates`` grasps; the same filter keeps those whose gripper,
+at the grasp and along the approach from the pre-grasp 8 cm back (``collision.approach_checks`` more poses),
+holds no scene point and stays above the bed's plane (stage 11), ranked by the generator's score. The best
+``tested`` of them are tried free-floating (``TrialRunner``: hitting the printer fails). Per generator and
+object:
   top1       fraction of scenes whose best grasp held; top10: fraction of the best-10 grasps that held
   coverage   fraction of the object's known-good grasps within ``coverage_distance`` m and
              ``coverage_angle`` rad (either finger assignment) of a tested grasp, positions compared between
@@ -30,13 +32,14 @@ import numpy as np
 from ..config import AntipodalConfig, GraspNetConfig, PipelineConfig
 from ..kernels.backproject import backproject
 from ..kernels.collision import check_collisions
+from ..kernels.plane import plane_collisions
 from ..kernels.voxel import voxel_downsample
 from ..models.antipodal import AntipodalGenerator
 from ..pipeline import object_cloud
 from ..robot.grippers import load_gripper
 from ..types import Observation
 from .camera import look_at, render
-from .cell import build_cell, object_poses, settle
+from .cell import build_cell, frame_points, object_poses, settle
 from .grasp_data import GraspDataConfig, label_object
 from .objects import load_object
 from .trials import TrialConfig, TrialRunner
@@ -47,13 +50,17 @@ GENERATORS = ("graspnet", "graspnet_refined", "antipodal")
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
     """scenes: held-out scene seeds per object, from ``seed``; candidates: grasps each generator proposes;
-    tested: best collision-free ones tried per scene; coverage_distance m, coverage_angle rad; known_views
-    and known_grasps: the labelling that finds the object's known-good grasps."""
+    tested: best collision-free ones tried per scene; margin: the filter's clearance, m (at rest the simulated
+    fingers match the pipeline's gripper model to about 1 mm, but while the hand moves in they sag a few mm:
+    with 3 mm, fingertips still touched the bed); coverage_distance m,
+    coverage_angle rad; known_views and known_grasps: the labelling that finds the object's known-good
+    grasps."""
 
     scenes: int = 10
     seed: int = 900_000
     candidates: int = 1000
     tested: int = 20
+    margin: float = 0.006
     coverage_distance: float = 0.02
     coverage_angle: float = math.radians(30.0)
     known_views: int = 8
@@ -137,8 +144,11 @@ def evaluate_scene(path, scene_seed: int, known: np.ndarray, names, config: Eval
     p = pipeline.perception
     scene, scene_valid = backproject(rgbd.depth, rgbd.K, None, p.min_depth, p.max_depth)
     centroids, cell_valid, _, _ = voxel_downsample(scene, scene_valid, p.voxel_size)
-    scene_points = np.asarray(centroids)[np.asarray(cell_valid)]
+    fixtures = (frame_points(cell) - T_wc[:3, 3]) @ T_wc[:3, :3]  # the printer's CAD, camera frame
+    scene_points = np.concatenate([np.asarray(centroids)[np.asarray(cell_valid)], fixtures])
     up = T_wc[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+    bed = np.array([*up, T_wc[2, 3] - cell.printer.bed_top])  # camera frame: n . p + d > 0 above the bed
+    hull = gripper.hull_vertices()
     runner = TrialRunner(cell, config=TrialConfig())
     known_world = T_world_object @ known
     depth = float(np.asarray(gripper.finger_offset(np.array([gripper.max_width])))[0, 2])
@@ -148,11 +158,13 @@ def evaluate_scene(path, scene_seed: int, known: np.ndarray, names, config: Eval
         grasps = generator(jax.random.key(scene_seed), points, inliers, normals, up, **kwargs)
         poses, widths = np.asarray(grasps.poses, np.float64), np.asarray(grasps.widths, np.float64)
         valid = np.asarray(grasps.valid) & bool(mask.sum() >= 50)
-        pre = poses.copy()
-        pre[:, :3, 3] -= runner.config.pregrasp_distance * poses[:, :3, 2]
         free = valid.copy()
-        for P in (poses, pre):
-            free[free] &= ~check_collisions(P[free], scene_points, gripper, widths[free], backend="jax")
+        for back in np.linspace(0.0, runner.config.pregrasp_distance, pipeline.collision.approach_checks + 1):
+            P = poses.copy()
+            P[:, :3, 3] -= back * poses[:, :3, 2]
+            free[free] &= ~check_collisions(P[free], scene_points, gripper, widths[free], config.margin, "jax")
+            free[free] &= ~np.asarray(plane_collisions(P[free], widths[free], *hull, gripper.sdf(), bed,
+                                                       config.margin))
         order = np.flatnonzero(free)[np.argsort(-np.asarray(grasps.scores)[free], kind="stable")][: config.tested]
         T_world = T_wc @ poses[order]
         results = [runner.run(T, w) for T, w in zip(T_world, widths[order], strict=True)]
