@@ -77,6 +77,14 @@ def look_at(eye, target) -> np.ndarray:
     return T
 
 
+def orbit(target, azimuth: float, elevation: float, distance: float) -> np.ndarray:
+    """``look_at`` from ``distance`` m away at ``azimuth`` rad (about world z, from +x) and ``elevation`` rad
+    (above the horizontal) around ``target``."""
+    direction = np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
+                          np.sin(elevation)])
+    return look_at(np.asarray(target) + distance * direction, target)
+
+
 def render(cell: Cell, T_world_camera, intrinsics: Intrinsics | None = None, noise: bool = False,
            rng: np.random.Generator | None = None) -> RGBD:
     """Render colour, depth and segmentation from ``T_world_camera (4, 4)`` (optical frame, metres)."""

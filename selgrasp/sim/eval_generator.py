@@ -38,7 +38,7 @@ from ..models.antipodal import AntipodalGenerator
 from ..pipeline import object_cloud
 from ..robot.grippers import load_gripper
 from ..types import Observation
-from .camera import look_at, render
+from .camera import orbit, render
 from .cell import build_cell, frame_points, object_poses, settle
 from .grasp_data import GraspDataConfig, label_object
 from .objects import load_object
@@ -79,10 +79,8 @@ def wilson(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
 
 def _front_camera(rng, target) -> np.ndarray:
     azimuth = np.pi + rng.uniform(-0.5, 0.5)
-    elevation, distance = np.radians(rng.uniform(20, 40)), rng.uniform(0.3, 0.4)
-    eye = target + distance * np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
-                                        np.sin(elevation)])
-    return look_at(eye, target)
+    elevation = np.radians(rng.uniform(20, 40))
+    return orbit(target, azimuth, elevation, rng.uniform(0.3, 0.4))
 
 
 def known_good_grasps(obj, seed: int, config: EvalConfig) -> np.ndarray:

@@ -33,7 +33,7 @@ from ..models.antipodal import AntipodalGenerator
 from ..pipeline import object_cloud
 from ..robot.grippers import load_gripper
 from ..types import Observation
-from .camera import look_at, render
+from .camera import orbit, render
 from .cell import build_cell, object_poses, settle
 from .objects import SimObject
 from .procedural import random_object
@@ -58,10 +58,7 @@ class GraspDataConfig:
 
 def _camera_pose(rng: np.random.Generator, target: np.ndarray) -> np.ndarray:
     azimuth, elevation = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(25, 65))
-    distance = rng.uniform(0.3, 0.5)
-    eye = target + distance * np.array([np.cos(elevation) * np.cos(azimuth),
-                                        np.cos(elevation) * np.sin(azimuth), np.sin(elevation)])
-    T = look_at(eye, target)
+    T = orbit(target, azimuth, elevation, rng.uniform(0.3, 0.5))
     roll = np.eye(4)
     roll[:3, :3] = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi)).as_matrix()
     return T @ roll
