@@ -70,11 +70,14 @@ def mjx_benchmark(args, name: str, label: str) -> None:
         seed = args.seed + OBJECTS.index(obj)
         runner, centred, off, widths, _ = sanity_grasps(obj, per, seed, lean=True)
         poses, both = np.concatenate([centred, off]), np.concatenate([widths, widths])
+        start = time.perf_counter()
         cpu = [runner.run(T, w) for T, w in zip(poses, both, strict=True)]
+        print(f"{obj}: {len(cpu)} CPU MuJoCo trials in {time.perf_counter() - start:.1f} s", flush=True)
         start = time.perf_counter()
         trials = MjxTrials(runner.cell, batch=args.mjx_batch)
         gpu = trials.run(poses, both)  # compiles
         compile_s = time.perf_counter() - start
+        print(f"{obj}: MJX compile + first batch {compile_s:.1f} s", flush=True)
         rng = np.random.default_rng(seed)
         repeats = -(-args.mjx_batch // len(poses))
         jitter = np.repeat(poses, repeats, axis=0)[: args.mjx_batch].copy()
