@@ -25,11 +25,9 @@ from bench_collision import device_label  # noqa: E402
 import selgrasp  # noqa: E402
 from selgrasp.backend import package_versions  # noqa: E402
 from selgrasp.config import AntipodalConfig, GraspNetConfig, PipelineConfig  # noqa: E402
-from selgrasp.kernels.backproject import backproject  # noqa: E402
-from selgrasp.kernels.voxel import voxel_downsample  # noqa: E402
 from selgrasp.models import AntipodalGenerator  # noqa: E402
 from selgrasp.models.graspnet import GraspNet, GraspNetGenerator, ModelConfig, bundled_weights, load_weights  # noqa: E402
-from selgrasp.pipeline import load_observation, object_cloud  # noqa: E402
+from selgrasp.pipeline import load_observation, object_cloud, scene_cloud  # noqa: E402
 
 
 def _time(fn, repeats: int) -> float:
@@ -53,10 +51,7 @@ def main() -> None:
                            example / "mask.png")
     config = PipelineConfig.from_yaml(example / "config.yaml")
     points, inliers, normals = object_cloud(obs, config)
-    p = config.perception
-    scene, valid = backproject(obs.depth, obs.K, None, p.min_depth, p.max_depth)
-    centroids, cell_valid, _, _ = voxel_downsample(scene, valid, p.voxel_size)
-    scene_points = np.asarray(centroids)[np.asarray(cell_valid)]
+    scene_points = scene_cloud(obs, config)
     up = np.array([0.0, -np.sin(0.7), np.cos(0.7)])  # roughly the table's normal; timings do not depend on it
     up /= np.linalg.norm(up)
     gripper = selgrasp.load_gripper()

@@ -198,15 +198,28 @@ def _scene_cloud(obs: Observation, config: PipelineConfig):
     return backproject(obs.depth, obs.K, None, p.min_depth, p.max_depth)
 
 
-def _downsample(scene, scene_valid, config: PipelineConfig, gripper, T_camera_gripper):
-    """Voxel means of the scene (compacted, on the host), less the wrist-mounted gripper's own fingers and
-    body where the camera sees them: voxels within ``perception.self_filter_margin`` of the open gripper."""
+def _voxels(scene, scene_valid, config: PipelineConfig) -> np.ndarray:
+    """Voxel means of the scene, compacted on the host: ``(K_d, 3)``."""
     p = config.perception
     centroids, valid, _, overflow = voxel_downsample(scene, scene_valid, p.voxel_size)
     if bool(overflow):
         raise ValueError(f"perception.voxel_size: the scene spans more than {MAX_CELLS} voxels of "
                          f"{p.voxel_size} m on an axis; lower perception.max_depth or use larger voxels")
-    points = np.asarray(centroids)[np.asarray(valid)]
+    return np.asarray(centroids)[np.asarray(valid)]
+
+
+def scene_cloud(observation: Observation, config: PipelineConfig | None = None) -> np.ndarray:
+    """Stages 7-8 alone for a camera that is not on the wrist (no self-filter): the voxel-downsampled scene,
+    ``(K_d, 3)`` camera frame, metres."""
+    config = config or PipelineConfig()
+    return _voxels(*_scene_cloud(observation, config), config)
+
+
+def _downsample(scene, scene_valid, config: PipelineConfig, gripper, T_camera_gripper):
+    """Voxel means of the scene (compacted, on the host), less the wrist-mounted gripper's own fingers and
+    body where the camera sees them: voxels within ``perception.self_filter_margin`` of the open gripper."""
+    p = config.perception
+    points = _voxels(scene, scene_valid, config)
     in_gripper = (points - T_camera_gripper[:3, 3]) @ T_camera_gripper[:3, :3]  # camera -> gripper frame
     near = np.flatnonzero(np.linalg.norm(in_gripper, axis=1) < _reach(gripper.sdf()) + p.self_filter_margin)
     own = gripper_distance(np, gripper.sdf(), in_gripper[near], np.asarray(gripper.max_width), np.float32)

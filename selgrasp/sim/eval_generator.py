@@ -30,12 +30,10 @@ import jax
 import numpy as np
 
 from ..config import AntipodalConfig, GraspNetConfig, PipelineConfig
-from ..kernels.backproject import backproject
 from ..kernels.collision import check_collisions
 from ..kernels.plane import plane_collisions
-from ..kernels.voxel import voxel_downsample
 from ..models.antipodal import AntipodalGenerator
-from ..pipeline import object_cloud
+from ..pipeline import object_cloud, scene_cloud
 from ..robot.grippers import load_gripper
 from ..types import Observation
 from .camera import orbit, render
@@ -123,11 +121,10 @@ def _generators(gripper, names, candidates: int, weights):
     return out
 
 
-def evaluate_scene(path, scene_seed: int, known: np.ndarray, names, config: EvalConfig, weights=None) -> dict:
-    """One scene of one object for every generator of ``names``: {name: record} with the tested grasps'
-    outcomes, the coverage curve, the candidate counts."""
+def evaluate_scene(obj, scene_seed: int, known: np.ndarray, names, config: EvalConfig, weights=None) -> dict:
+    """One scene of the ``SimObject`` ``obj`` for every generator of ``names``: {name: record} with the
+    tested grasps' outcomes, the coverage curve, the candidate counts."""
     gripper = load_gripper()
-    obj = load_object(path)
     pipeline = PipelineConfig(seed=scene_seed)
     cell = build_cell([obj], seed=scene_seed, free_gripper=gripper)
     settle(cell)
@@ -139,11 +136,8 @@ def evaluate_scene(path, scene_seed: int, known: np.ndarray, names, config: Eval
     mask = rgbd.segmentation == 0
     obs = Observation(rgbd.rgb, rgbd.depth, rgbd.K, mask)
     points, inliers, normals = object_cloud(obs, pipeline)
-    p = pipeline.perception
-    scene, scene_valid = backproject(rgbd.depth, rgbd.K, None, p.min_depth, p.max_depth)
-    centroids, cell_valid, _, _ = voxel_downsample(scene, scene_valid, p.voxel_size)
     fixtures = (frame_points(cell) - T_wc[:3, 3]) @ T_wc[:3, :3]  # the printer's CAD, camera frame
-    scene_points = np.concatenate([np.asarray(centroids)[np.asarray(cell_valid)], fixtures])
+    scene_points = np.concatenate([scene_cloud(obs, pipeline), fixtures])
     up = T_wc[:3, :3].T @ np.array([0.0, 0.0, 1.0])
     bed = np.array([*up, T_wc[2, 3] - cell.printer.bed_top])  # camera frame: n . p + d > 0 above the bed
     hull = gripper.hull_vertices()
@@ -210,8 +204,8 @@ def _scene_job(job):
 
 
 def _known_job(job):
-    path, seed, config = job
-    return str(path), known_good_grasps(load_object(path), seed, config)
+    obj, seed, config = job
+    return known_good_grasps(obj, seed, config)
 
 
 def evaluate_generators(paths, names=GENERATORS, config: EvalConfig | None = None, weights=None,
@@ -223,7 +217,7 @@ def evaluate_generators(paths, names=GENERATORS, config: EvalConfig | None = Non
     stems = [p.stem for p in paths]
     if len(set(stems)) != len(stems):
         raise ValueError(f"objects: file stems name the objects and must differ, got {stems}")
-    jobs_known = [(p, config.seed - 1 - k, config) for k, p in enumerate(paths)]
+    objects = [load_object(p) for p in paths]  # once each: a mesh that is not bundled is decomposed (slow)
     pool = None
     if workers > 1:
         import multiprocessing
@@ -231,11 +225,11 @@ def evaluate_generators(paths, names=GENERATORS, config: EvalConfig | None = Non
 
         pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
     run = pool.map if pool else map
-    known = dict(run(_known_job, jobs_known))
+    known = list(run(_known_job, [(obj, config.seed - 1 - k, config) for k, obj in enumerate(objects)]))
     if progress:
-        progress("known-good grasps: " + ", ".join(f"{Path(k).stem} {len(v)}" for k, v in known.items()))
-    jobs = [(p.stem, str(p), config.seed + s, known[str(p)], tuple(names), config, weights)
-            for p in paths for s in range(config.scenes)]
+        progress("known-good grasps: " + ", ".join(f"{s} {len(v)}" for s, v in zip(stems, known, strict=True)))
+    jobs = [(stem, obj, config.seed + s, good, tuple(names), config, weights)
+            for stem, obj, good in zip(stems, objects, known, strict=True) for s in range(config.scenes)]
     scenes: dict = {}
     for k, (stem, records) in enumerate(run(_scene_job, jobs), start=1):
         scenes.setdefault(stem, []).append(records)

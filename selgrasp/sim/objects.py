@@ -121,16 +121,18 @@ def load_object(path) -> SimObject:
     low, high = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
     mesh.apply_translation([-(low[0] + high[0]) / 2, -(low[1] + high[1]) / 2, -low[2]])
     parts = tuple(decompose_mesh(mesh))
-    volume = mesh.volume if mesh.is_watertight else sum(trimesh.convex.convex_hull(p).volume for p in parts)
-    return SimObject(path.stem, mesh, parts, float(abs(volume) * PLA_DENSITY * FILL_FRACTION))
+    return SimObject(path.stem, mesh, parts, _printed_mass(mesh, parts))
 
 
 def object_mass(name: str) -> float:
-    """kg: the volume of the convex parts (their union's volume for a non-watertight mesh) x PLA x fill."""
-    mesh = object_mesh(name)
-    volume = mesh.volume if mesh.is_watertight else sum(trimesh.convex.convex_hull(p).volume
-                                                        for p in convex_parts(name))
-    return float(volume * PLA_DENSITY * FILL_FRACTION)
+    """kg: the bundled object's printed mass (``_printed_mass``)."""
+    return _printed_mass(object_mesh(name), convex_parts(name))
+
+
+def _printed_mass(mesh: trimesh.Trimesh, parts) -> float:
+    """kg: the mesh's volume (the convex parts' summed volume where it is not watertight) x PLA x fill."""
+    volume = mesh.volume if mesh.is_watertight else sum(trimesh.convex.convex_hull(p).volume for p in parts)
+    return float(abs(volume) * PLA_DENSITY * FILL_FRACTION)
 
 
 def decompose(name: str, seed: int = 0) -> list[np.ndarray]:
