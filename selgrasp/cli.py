@@ -149,7 +149,8 @@ def _make_grasp_data(args) -> int:
     config = GraspDataConfig(views=args.views, grasps=args.grasps)
     summary = make_grasp_data(args.out, args.objects, seed=args.seed, config=config, workers=args.workers,
                               progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
-    print(f"{args.out}: {summary['objects']} objects, {summary['grasps']} grasps, {summary['successes']} held")
+    print(f"{args.out}: {summary['objects']} objects, {summary['grasps']} grasps labelled "
+          f"({summary['trials']} by trials), {summary['successes']} held")
     return 0
 
 

@@ -55,15 +55,30 @@ def test_a_procedural_object_settles_on_the_bed():
 
 def test_grasp_data_shard_shapes_and_labels(tmp_path):
     pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    import selgrasp
+    from selgrasp.kernels.plane import plane_collisions
+    from selgrasp.sim.cell import PrinterConfig
     from selgrasp.sim.grasp_data import POINTS, REASONS, GraspDataConfig, make_grasp_data
+    from selgrasp.sim.trials import TrialConfig
 
     summary = make_grasp_data(tmp_path, 1, seed=4, config=GraspDataConfig(views=2, grasps=12))
     data = np.load(tmp_path / "object_000004.npz")
-    assert summary == dict(objects=1, grasps=12, successes=int(data["success"].sum()))
+    G, screened = len(data["success"]), data["screened"]
+    assert summary == dict(objects=1, grasps=G, trials=int((~screened).sum()), successes=int(data["success"].sum()))
+    assert summary["trials"] == 12 and G <= 24
     assert data["points"].shape == (2, POINTS, 3) and data["T_world_camera"].shape == (2, 4, 4)
-    assert data["T_world_grasp"].shape == (12, 4, 4) and data["widths"].shape == (12,)
+    assert data["T_world_grasp"].shape == (G, 4, 4) and data["widths"].shape == (G,)
     assert set(np.unique(data["source"])) <= {0, 1, 2} and data["reason"].max() < len(REASONS)
     assert np.array_equal(data["success"], data["reason"] == REASONS.index("held"))
+    # screened grasps are those whose open hand reaches below the bed, at the grasp or at the pre-grasp
+    gripper = selgrasp.load_gripper()
+    bed = np.array([0.0, 0.0, 1.0, -PrinterConfig().bed_top])
+    poses, widths = data["T_world_grasp"].astype(np.float64), data["widths"].astype(np.float64)
+    pre = poses.copy()
+    pre[:, :3, 3] -= TrialConfig().pregrasp_distance * poses[:, :3, 2]
+    below = [np.asarray(plane_collisions(P, widths, *gripper.hull_vertices(), gripper.sdf(), bed)) for P in (poses, pre)]
+    assert np.array_equal(screened, below[0] | below[1])
+    assert np.all(data["reason"][screened] == REASONS.index("hit the printer"))
     # the views' points lie in front of their cameras, at 0.2-0.6 m
     assert np.all((data["points"][..., 2] > 0.2) & (data["points"][..., 2] < 0.6))
     R = data["T_world_grasp"][:, :3, :3].astype(np.float64)

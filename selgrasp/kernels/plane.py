@@ -13,8 +13,8 @@ from .sdf_grid import finger_offset
 
 
 @jax.jit
-def plane_collisions(poses, widths, fixed_vertices, finger_vertices, sdf, plane, margin: float = 0.0):
-    """``(G,)`` bool: some gripper point lies below ``plane`` (or within ``margin`` m above it).
+def plane_clearance(poses, widths, fixed_vertices, finger_vertices, sdf, plane):
+    """``(G,)`` metres: height of each gripper's lowest point above ``plane`` (negative: below it).
 
     poses:           ``(G, 4, 4)`` T_frame_grasp; widths ``(G,)`` metres
     fixed_vertices:  ``(F, 3)`` hull vertices of the fixed parts, grasp frame
@@ -35,4 +35,11 @@ def plane_collisions(poses, widths, fixed_vertices, finger_vertices, sdf, plane,
         minus = plus * jnp.array([-1.0, 1.0, 1.0])
         fingers = jnp.concatenate([plus, minus], axis=1)
         lowest = jnp.minimum(lowest, jnp.min(jnp.einsum("gvi,gi->gv", fingers, n_grasp, precision="highest"), axis=1))
-    return height0 + lowest < margin
+    return height0 + lowest
+
+
+@jax.jit
+def plane_collisions(poses, widths, fixed_vertices, finger_vertices, sdf, plane, margin: float = 0.0):
+    """``(G,)`` bool: some gripper point lies below ``plane`` (or within ``margin`` m above it); arguments as
+    ``plane_clearance``."""
+    return plane_clearance(poses, widths, fixed_vertices, finger_vertices, sdf, plane) < margin

@@ -4,9 +4,12 @@ For each object (``selgrasp.sim.procedural``, drawn from the object's seed): a c
 gripper (no printer frame: the object is seen and grasped from every side), the object dropped and settled;
 ``views`` single-view observations as the pipeline sees them (camera at 0.3-0.5 m, 25-65 degrees above the
 bed, any azimuth, any roll about the optical axis; D435 noise; the simulator's mask; stages 4-6 of the
-pipeline: back-projection, outlier removal) kept as ``points`` of ``POINTS`` inliers; candidate grasps from
-the antipodal sampler on every view (the pipeline's stage 9), copies of them perturbed by ~1 cm / 10 degrees,
-and random grasps aimed at the object; every candidate labelled by a free-floating trial (``TrialRunner``).
+pipeline: back-projection, outlier removal) kept as ``points`` of ``POINTS`` inliers. Candidate grasps: the
+antipodal sampler's on every view (the pipeline's stage 9) and random ones aimed at the object, then hard
+examples: copies of the grasps that held perturbed by ~1 cm / 10 degrees about the pads' centre (near misses and near hits). Each is
+first screened against the bed plane (``kernels.plane``; a grasp into the bed is first made up to 2 cm
+shallower): hits are labelled "hit the printer" without a trial; the rest, ``grasps`` per object, by
+free-floating trials (``TrialRunner``).
 
 One shard per object, ``DIR/object_<seed>.npz``:
   points          (V, POINTS, 3) float16, camera frame of each view, m
@@ -15,6 +18,7 @@ One shard per object, ``DIR/object_<seed>.npz``:
   T_world_object  (4, 4) float32, the settled object's mesh frame
   widths          (G,) float32 m;  source (G,) int8: 0 antipodal, 1 perturbed, 2 random
   success         (G,) bool;       reason (G,) int8, index into ``REASONS``
+  screened        (G,) bool: labelled by the bed-plane screen, not by a trial
   kind, size, seed                 the object's kind, largest extent (m) and seed
 """
 
@@ -29,6 +33,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..config import PipelineConfig
+from ..kernels.plane import plane_clearance
 from ..models.antipodal import AntipodalGenerator
 from ..pipeline import object_cloud
 from ..robot.grippers import load_gripper
@@ -40,18 +45,19 @@ from .procedural import random_object
 from .trials import TrialRunner
 
 POINTS = 1024
+LIFT_GAP, MAX_LIFT = 0.003, 0.02  # m: grasps into the bed are moved back along the approach (see _Labeller)
 REASONS = ("held", "collision at pre-grasp", "hit the printer", "nothing grasped", "dropped", "slipped")
 
 
 @dataclasses.dataclass(frozen=True)
 class GraspDataConfig:
-    """views: observations per object; grasps: labelled candidates per object, of which ``perturbed`` and
-    ``random`` are fractions; position_noise m and angle_noise rad of the perturbed copies."""
+    """views: observations per object; grasps: trials per object, of which ``perturbed`` and ``random`` are
+    fractions (the rest antipodal); position_noise m and angle_noise rad of the perturbed copies."""
 
     views: int = 4
     grasps: int = 160
-    perturbed: float = 0.2
-    random: float = 0.1
+    perturbed: float = 0.35
+    random: float = 0.15
     position_noise: float = 0.01
     angle_noise: float = np.radians(10.0)
 
@@ -65,8 +71,10 @@ def _camera_pose(rng: np.random.Generator, target: np.ndarray) -> np.ndarray:
 
 
 def _random_grasps(rng, surface: np.ndarray, count: int, pad_depth: float) -> np.ndarray:
-    """Grasps whose pads' centre sits on a random surface point with random approach and closing axes."""
+    """Grasps whose pads' centre sits on a random surface point with random approach and closing axes, the
+    approach pointing down (from below, the hand would be in the bed)."""
     R = Rotation.random(count, random_state=rng).as_matrix()
+    R[R[:, 2, 2] > 0] *= np.array([-1.0, 1.0, -1.0])  # turned half about the grasp's y axis
     T = np.tile(np.eye(4), (count, 1, 1))
     T[:, :3, :3] = R
     centre = surface[rng.integers(len(surface), size=count)] + rng.normal(0, 0.005, (count, 3))
@@ -74,11 +82,13 @@ def _random_grasps(rng, surface: np.ndarray, count: int, pad_depth: float) -> np
     return T
 
 
-def _perturb(rng, T: np.ndarray, cfg: GraspDataConfig) -> np.ndarray:
+def _perturb(rng, T: np.ndarray, cfg: GraspDataConfig, pad_depth: float) -> np.ndarray:
+    """``T`` turned about the point between the pads (``pad_depth`` m along the approach) and shifted."""
     out = T.copy()
     turn = Rotation.from_rotvec(rng.normal(0, cfg.angle_noise, (len(T), 3))).as_matrix()
+    centre = T[:, :3, 3] + pad_depth * T[:, :3, 2]
     out[:, :3, :3] = turn @ T[:, :3, :3]
-    out[:, :3, 3] += rng.normal(0, cfg.position_noise, (len(T), 3))
+    out[:, :3, 3] = centre - pad_depth * out[:, :3, 2] + rng.normal(0, cfg.position_noise, (len(T), 3))
     return out
 
 
@@ -125,28 +135,86 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
         candidates.append((poses, np.asarray(grasps.widths)[ok], np.asarray(grasps.scores)[ok]))
     if not views:
         raise RuntimeError(f"seed {seed}: the object was seen from none of {cfg.views * 3} camera poses")
-    n_random = int(round(cfg.random * cfg.grasps))
-    n_perturbed = int(round(cfg.perturbed * cfg.grasps))
-    poses = np.concatenate([c[0] for c in candidates]) if candidates else np.zeros((0, 4, 4))
-    widths = np.concatenate([c[1] for c in candidates]) if candidates else np.zeros(0)
-    n_antipodal = min(len(poses), cfg.grasps - n_random - n_perturbed)
-    pick = rng.choice(len(poses), n_antipodal, replace=False) if n_antipodal else np.zeros(0, int)
-    parents = rng.choice(pick, n_perturbed) if n_antipodal else np.zeros(0, int)
-    n_random = cfg.grasps - n_antipodal - len(parents)
+    antipodal = (np.concatenate([c[0] for c in candidates]), np.concatenate([c[1] for c in candidates]))
+    labeller = _Labeller(TrialRunner(cell), gripper, cell.printer.bed_top)
     pad_depth = float(np.asarray(gripper.finger_offset(np.array([gripper.max_width])))[0, 2])
-    T_world_grasp = np.concatenate([poses[pick], _perturb(rng, poses[parents], cfg),
-                                    _random_grasps(rng, surface, n_random, pad_depth)])
-    grasp_widths = np.concatenate([widths[pick], widths[parents], np.full(n_random, gripper.max_width)])
-    source = np.repeat(np.arange(3, dtype=np.int8), [len(pick), len(parents), n_random])
-    runner = TrialRunner(cell)
-    results = [runner.run(T, w) for T, w in zip(T_world_grasp, grasp_widths, strict=True)]
+    n_perturbed = int(round(cfg.perturbed * cfg.grasps))
+    n_random = int(round(cfg.random * cfg.grasps))
+    n_antipodal = cfg.grasps - n_perturbed - n_random
+    order = rng.permutation(len(antipodal[0]))
+    labeller.add(antipodal[0][order], antipodal[1][order], 0, n_antipodal)
+    random_poses = _random_grasps(rng, surface, 4 * n_random, pad_depth)
+    labeller.add(random_poses, np.full(len(random_poses), gripper.max_width), 2, n_random)
+    parents = labeller.held() if labeller.held().size else labeller.tried()
+    budget = cfg.grasps - labeller.trials  # n_perturbed, or more where too few others were tried
+    if parents.size and budget > 0:  # hard examples: near misses and near hits of the grasps that held
+        pick = rng.choice(parents, 2 * budget)
+        poses, widths = np.stack(labeller.poses)[pick], np.array(labeller.widths)[pick]
+        labeller.add(_perturb(rng, poses, cfg, pad_depth), widths, 1, budget)
+    shard = labeller.arrays()
     return dict(points=np.stack(views).astype(np.float16), T_world_camera=np.stack(cameras).astype(np.float32),
-                T_world_grasp=T_world_grasp.astype(np.float32), T_world_object=T_obj.astype(np.float32),
-                widths=grasp_widths.astype(np.float32),
-                source=source, success=np.array([r.success for r in results]),
-                reason=np.array([REASONS.index(r.reason) for r in results], np.int8),
-                kind=np.array(obj.name), size=np.float32(np.ptp(surface, 0).max()),
-                seed=np.int64(seed))
+                T_world_object=T_obj.astype(np.float32), **shard,
+                kind=np.array(obj.name), size=np.float32(np.ptp(surface, 0).max()), seed=np.int64(seed))
+
+
+class _Labeller:
+    """Collects labelled grasps. Each batch is first screened against the bed plane: a grasp whose open hand
+    reaches into the bed is moved back along its approach, by at most ``MAX_LIFT``, to ``LIFT_GAP`` above it
+    (the shallower grasp of a flat object); one still in the bed at the grasp or at the pre-grasp (the approach
+    is a straight line: its lowest point is at one end) is labelled "hit the printer" without a trial. Trials
+    label the rest, up to a budget per batch. Screened grasps are kept, as many as were tried, as cheap
+    negatives."""
+
+    def __init__(self, runner: TrialRunner, gripper, bed_top: float):
+        self.runner, self.gripper = runner, gripper
+        self.hull, self.bed = gripper.hull_vertices(), np.array([0.0, 0.0, 1.0, -bed_top])
+        self.poses, self.widths, self.source, self.screened, self.reason = [], [], [], [], []
+        self.trials = 0
+
+    def _clearance(self, poses, widths) -> np.ndarray:
+        return np.asarray(plane_clearance(poses, widths, *self.hull, self.gripper.sdf(), self.bed))
+
+    def _screen(self, poses, widths) -> tuple[np.ndarray, np.ndarray]:
+        """``(poses, below)``: the poses, those too deep lifted, and whether each is still in the bed."""
+        poses = poses.copy()
+        down = -poses[:, 2, 2]  # how much the approach points down
+        lift = (LIFT_GAP - self._clearance(poses, widths)) / np.maximum(down, 1e-9)
+        lifted = (lift > 0) & (lift <= MAX_LIFT) & (down > 0.3)
+        poses[lifted, :3, 3] -= lift[lifted, None] * poses[lifted, :3, 2]
+        pre = poses.copy()
+        pre[:, :3, 3] -= self.runner.config.pregrasp_distance * poses[:, :3, 2]
+        return poses, (self._clearance(poses, widths) < 0) | (self._clearance(pre, widths) < 0)
+
+    def add(self, poses: np.ndarray, widths: np.ndarray, source: int, budget: int) -> None:
+        if not len(poses) or budget <= 0:
+            return
+        poses, below = self._screen(poses, widths)
+        tried = np.flatnonzero(~below)[:budget]
+        screened = np.flatnonzero(below)[: max(len(tried), 1)]
+        for k in tried:
+            self._append(poses[k], widths[k], source, False, self.runner.run(poses[k], widths[k]).reason)
+        for k in screened:
+            self._append(poses[k], widths[k], source, True, "hit the printer")
+        self.trials += len(tried)
+
+    def _append(self, pose, width, source, screened, reason) -> None:
+        self.poses.append(pose)
+        self.widths.append(width)
+        self.source.append(source)
+        self.screened.append(screened)
+        self.reason.append(REASONS.index(reason))
+
+    def held(self) -> np.ndarray:
+        return np.flatnonzero(np.array(self.reason) == REASONS.index("held"))
+
+    def tried(self) -> np.ndarray:
+        return np.flatnonzero(~np.array(self.screened, bool))
+
+    def arrays(self) -> dict:
+        reason = np.array(self.reason, np.int8)
+        return dict(T_world_grasp=np.stack(self.poses).astype(np.float32),
+                    widths=np.array(self.widths, np.float32), source=np.array(self.source, np.int8),
+                    screened=np.array(self.screened, bool), success=reason == REASONS.index("held"), reason=reason)
 
 
 def _write_shard(job) -> tuple[int, int, int]:
@@ -160,7 +228,8 @@ def make_grasp_data(out, objects: int, seed: int = 0, config: GraspDataConfig | 
                     progress=None) -> dict:
     """Write the shards of ``objects`` objects (seeds ``seed`` .. ``seed + objects - 1``) under ``out``, by
     ``workers`` processes; shards already there are kept (a run can be resumed). Returns the summary also
-    written to ``out/summary.json``: objects, grasps, successes."""
+    written to ``out/summary.json``: objects, grasps (labelled), trials (of them, the ones not screened),
+    successes."""
     if objects < 1:
         raise ValueError(f"objects: expected >= 1, got {objects}")
     out = Path(out)
@@ -181,7 +250,7 @@ def make_grasp_data(out, objects: int, seed: int = 0, config: GraspDataConfig | 
     if workers > 1:
         pool.shutdown()
     shards = map(np.load, sorted(out.glob("object_*.npz")))
-    totals = np.array([(int(d["success"].sum()), len(d["success"])) for d in shards])
-    summary = dict(objects=len(totals), grasps=int(totals[:, 1].sum()), successes=int(totals[:, 0].sum()))
+    totals = np.array([(len(d["success"]), int((~d["screened"]).sum()), int(d["success"].sum())) for d in shards])
+    summary = dict(objects=len(totals), **dict(zip(("grasps", "trials", "successes"), map(int, totals.sum(0)))))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     return summary

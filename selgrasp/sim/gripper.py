@@ -74,7 +74,8 @@ def add_hand(spec: mujoco.MjSpec, parent, gripper: GripperModel, prefix: str = "
                 mesh.invert()
             g = _add_part(spec, finger, mesh, f"{prefix}_{side}_part{k}", pad_rgba, pad=k == 0, boxes=boxes)
             g.density = 1000.0
-        spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1=f"{prefix}_{side}_z", name2=f"{prefix}_{side}_x",
+        spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name=f"{prefix}_{side}_coupling", name1=f"{prefix}_{side}_z",
+                          name2=f"{prefix}_{side}_x",
                           data=[*coefficients, *[0.0] * 7], solref=[0.005, 1.0])
     spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name1=f"{prefix}_minus_x", name2=f"{prefix}_plus_x",
                       data=[0, 1, *[0.0] * 10], solref=[0.005, 1.0])
@@ -93,5 +94,20 @@ def add_free_gripper(spec: mujoco.MjSpec, gripper: GripperModel, prefix: str = "
     target.add_site(name=f"{prefix}_target_site", size=[0.005, 0.005, 0.005])
     hand = add_hand(spec, spec.worldbody, gripper, prefix, boxes=boxes)
     hand.add_freejoint(name=f"{prefix}_free")
+    # stiff as an arm's position control: the hand follows a trial's moves within 2 mm (solref 0.01 s let it
+    # lag 17 mm and overshoot 10 mm along the approach, into the bed)
     spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name1=prefix, name2=f"{prefix}_target",
-                      objtype=mujoco.mjtObj.mjOBJ_BODY, solref=[0.01, 1.0])
+                      objtype=mujoco.mjtObj.mjOBJ_BODY, solref=[0.004, 1.0], solimp=[0.99, 0.999, 0.001, 0.5, 2.0])
+
+
+def finger_joints(model: mujoco.MjModel, prefix: str = "gripper") -> tuple[list[int], list[int], np.ndarray]:
+    """The fingers' qpos addresses and coupling: (x addresses [+x, -x], z addresses [+x, -x], quartic
+    coefficients c (5,), lowest power first). A finger at x travel q (m, <= 0 from open) sits at
+    z = sum_k c_k q^k: set both to pose the open hand in one state (the equality acts only while stepping)."""
+    def address(name):
+        return int(model.joint(f"{prefix}_{name}").qposadr[0])
+
+    x = [address(f"{side}_x") for side in ("plus", "minus")]
+    z = [address(f"{side}_z") for side in ("plus", "minus")]
+    coefficients = np.array(model.equality(f"{prefix}_plus_coupling").data[:5], dtype=np.float64)
+    return x, z, coefficients

@@ -23,6 +23,7 @@ from mujoco import mjx
 from scipy.spatial.transform import Rotation
 
 from .cell import Cell
+from .gripper import finger_joints
 from .trials import TrialConfig, TrialResult, _geoms_of, verdict
 
 CHECK_EVERY = 10  # steps between contact checks while approaching, as TrialRunner
@@ -46,7 +47,8 @@ class MjxTrials:
         self.hand_body, self.object_body = hand, int(cell.object_bodies[object_index])
         self.free_qpos = int(m.jnt_qposadr[m.body_jntadr[hand]])
         self.free_dof = int(m.jnt_dofadr[m.body_jntadr[hand]])
-        self.fingers = [int(m.joint(f"gripper_{s}_x").qposadr[0]) for s in ("plus", "minus")]
+        self.finger_x, self.finger_z, coupling = finger_joints(m)
+        self.coupling = jnp.asarray(coupling[::-1], jnp.float32)  # highest power first, for jnp.polyval
         self.mocap = int(m.body_mocapid[m.body("gripper_target").id])
         self.actuator = m.actuator("gripper_close").id
         self.open_x = float(-m.actuator_ctrlrange[self.actuator][0])
@@ -108,7 +110,8 @@ class MjxTrials:
         ends = jnp.stack([grasp, grasp, top] + [left, right, top] * cfg.shake_cycles)
         d = self.settled
         qpos = d.qpos.at[self.free_qpos:self.free_qpos + 3].set(pre).at[self.free_qpos + 3:self.free_qpos + 7].set(quat)
-        qpos = qpos.at[self.fingers[0]].set(opening).at[self.fingers[1]].set(opening)
+        qpos = qpos.at[jnp.array(self.finger_x)].set(opening)
+        qpos = qpos.at[jnp.array(self.finger_z)].set(jnp.polyval(self.coupling, opening))
         d = d.replace(qpos=qpos, qvel=d.qvel.at[self.free_dof:self.free_dof + 6].set(0.0),
                       mocap_pos=d.mocap_pos.at[self.mocap].set(pre), mocap_quat=d.mocap_quat.at[self.mocap].set(quat),
                       ctrl=d.ctrl.at[self.actuator].set(opening))

@@ -2,7 +2,8 @@
 
 Each step draws ``clouds`` observations; for each, ``positives`` of its object's held grasps train the VAE
 (symmetric control-point loss of the reconstruction + ``kl_weight`` x KL divergence) and ``evaluated`` of
-its grasps, half held and half not where it has both, train the evaluator (binary cross-entropy). Grasps go
+its grasps, half held and half not where it has both, train the evaluator (binary cross-entropy; a failure
+screened out by the bed plane is drawn ``screened_weight`` times as often as one a trial found). Grasps go
 to the observation's canonical frame (``frames.canonical_frame``, support up-normal = world +z). Clouds are
 shuffled (a random FPS start) and jittered by 1 mm. Adam with a cosine schedule. Checkpoints (model and
 optimiser state) go to ``checkpoints`` every ``checkpoint_every`` steps and a run resumes from the latest.
@@ -35,6 +36,7 @@ class TrainConfig:
     learning_rate: float = 1e-3
     kl_weight: float = 0.01
     width_weight: float = 0.5
+    screened_weight: float = 0.2
     validation: float = 0.05  # fraction of objects held out
     checkpoint_every: int = 500
     seed: int = 0
@@ -44,7 +46,8 @@ class TrainConfig:
 class GraspDataset:
     """Observations and grasps, host arrays. clouds (C, P, 3) canonical units; cloud_object (C,) index of
     its object; T_canon_world (C, 4, 4) (m); grasps (O, G, 4, 4) T_world_grasp; widths (O, G) m; success
-    (O, G) bool; grasp_valid (O, G) bool (padding False); objects: shard names."""
+    (O, G) bool; grasp_valid (O, G) bool (padding False); screened (O, G) bool (labelled by the bed-plane
+    screen, no trial); objects: shard names."""
 
     clouds: np.ndarray
     cloud_object: np.ndarray
@@ -53,6 +56,7 @@ class GraspDataset:
     widths: np.ndarray
     success: np.ndarray
     grasp_valid: np.ndarray
+    screened: np.ndarray
     objects: list
 
     def subset(self, objects: np.ndarray) -> GraspDataset:
@@ -61,7 +65,7 @@ class GraspDataset:
         remap[objects] = np.arange(len(objects))
         return GraspDataset(self.clouds[keep], remap[self.cloud_object[keep]], self.T_canon_world[keep],
                             self.grasps[objects], self.widths[objects], self.success[objects],
-                            self.grasp_valid[objects], [self.objects[k] for k in objects])
+                            self.grasp_valid[objects], self.screened[objects], [self.objects[k] for k in objects])
 
 
 def load_dataset(folder) -> GraspDataset:
@@ -73,20 +77,21 @@ def load_dataset(folder) -> GraspDataset:
     G = max(len(s["success"]) for s in shards)
     clouds, owner, frames = [], [], []
     grasps = np.tile(np.eye(4, dtype=np.float32), (len(shards), G, 1, 1))
-    widths, success, valid = np.zeros((len(shards), G), np.float32), np.zeros((len(shards), G), bool), \
-        np.zeros((len(shards), G), bool)
+    widths = np.zeros((len(shards), G), np.float32)
+    success, valid, screened = (np.zeros((len(shards), G), bool) for _ in range(3))
     up = np.array([0.0, 0.0, 1.0])
     for o, s in enumerate(shards):
         n = len(s["success"])
         grasps[o, :n], widths[o, :n], success[o, :n], valid[o, :n] = (s["T_world_grasp"], s["widths"], s["success"],
                                                                      True)
+        screened[o, :n] = s.get("screened", False)  # shards made before the screen have none
         for points, T_wc in zip(s["points"].astype(np.float64), s["T_world_camera"].astype(np.float64), strict=True):
             T_canon_camera = canonical_frame(points, np.ones(len(points), bool), T_wc[:3, :3].T @ up)
             clouds.append((points @ T_canon_camera[:3, :3].T + T_canon_camera[:3, 3]) / SCALE)
             frames.append(T_canon_camera @ np.linalg.inv(T_wc))
             owner.append(o)
     return GraspDataset(np.stack(clouds).astype(np.float32), np.array(owner), np.stack(frames).astype(np.float32),
-                        grasps, widths, success, valid, [p.stem for p in paths])
+                        grasps, widths, success, valid, screened, [p.stem for p in paths])
 
 
 def _draw(rng, data: GraspDataset, cfg: TrainConfig):
@@ -96,17 +101,19 @@ def _draw(rng, data: GraspDataset, cfg: TrainConfig):
     good = data.success[objects] & data.grasp_valid[objects]  # (B, G)
     bad = ~data.success[objects] & data.grasp_valid[objects]
 
-    def pick(mask, count):
-        weights = mask + 1e-12 * data.grasp_valid[objects]
+    def pick(weights, count):
+        weights = weights + 1e-12 * data.grasp_valid[objects]
         u = rng.random((len(clouds), count, 1))
         cdf = np.cumsum(weights, axis=1) / weights.sum(axis=1, keepdims=True)
-        return np.minimum((u > cdf[:, None, :]).sum(-1), mask.shape[1] - 1)
+        return np.minimum((u > cdf[:, None, :]).sum(-1), weights.shape[1] - 1)
 
     vae = pick(good, cfg.positives)
     half = cfg.evaluated // 2
     has_both = good.any(1) & bad.any(1)
     positive = np.where(has_both[:, None], pick(good, half), pick(data.grasp_valid[objects], half))
-    evaluated = np.concatenate([positive, pick(np.where(has_both[:, None], bad, data.grasp_valid[objects]), half)], 1)
+    failures = bad * np.where(data.screened[objects], cfg.screened_weight, 1.0)
+    negative = pick(np.where(has_both[:, None], failures, data.grasp_valid[objects]), half)
+    evaluated = np.concatenate([positive, negative], 1)
     order = np.stack([rng.permutation(data.clouds.shape[1]) for _ in clouds])
     return dict(cloud=clouds, order=order, vae=vae, vae_mask=good.any(1), evaluated=evaluated)
 
