@@ -64,7 +64,7 @@ class GraspNetConfig:
     max_rotation: float = math.radians(5.0)
     collision_weight: float = 1.0e4
     collision_margin: float = 0.003
-    refine_points: int = 1024
+    refine_points: int = 512
     weights: str | None = None
 
 

@@ -76,7 +76,8 @@ def test_grasp_data_shard_shapes_and_labels(tmp_path):
     poses, widths = data["T_world_grasp"].astype(np.float64), data["widths"].astype(np.float64)
     pre = poses.copy()
     pre[:, :3, 3] -= TrialConfig().pregrasp_distance * poses[:, :3, 2]
-    below = [np.asarray(plane_collisions(P, widths, *gripper.hull_vertices(), gripper.sdf(), bed)) for P in (poses, pre)]
+    hull = gripper.hull_vertices()
+    below = [np.asarray(plane_collisions(P, widths, *hull, gripper.sdf(), bed)) for P in (poses, pre)]
     assert np.array_equal(screened, below[0] | below[1])
     assert np.all(data["reason"][screened] == REASONS.index("hit the printer"))
     # the views' points lie in front of their cameras, at 0.2-0.6 m

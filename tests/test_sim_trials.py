@@ -6,6 +6,7 @@ import pytest
 pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
 
 import mujoco  # noqa: E402
+
 import selgrasp  # noqa: E402
 from selgrasp.sim.cell import build_cell, object_poses, place_object, set_gripper_pose, settle  # noqa: E402
 from selgrasp.sim.gripper import finger_joints  # noqa: E402

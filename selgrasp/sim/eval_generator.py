@@ -48,9 +48,9 @@ GENERATORS = ("graspnet", "graspnet_refined", "antipodal")
 @dataclasses.dataclass(frozen=True)
 class EvalConfig:
     """scenes: held-out scene seeds per object, from ``seed``; candidates: grasps each generator proposes;
-    tested: best collision-free ones tried per scene; margin: the filter's clearance, m (at rest the simulated
-    fingers match the pipeline's gripper model to about 1 mm, but while the hand moves in they sag a few mm:
-    with 3 mm, fingertips still touched the bed); coverage_distance m,
+    tested: best collision-free ones tried per scene; margin: the filter's clearance, m (the simulated fingers
+    match the pipeline's gripper model to about 1 mm at rest and the hand follows its moves within 2 mm; 6 mm
+    was chosen when a compliant weld let it overshoot 10 mm); coverage_distance m,
     coverage_angle rad; known_views and known_grasps: the labelling that finds the object's known-good
     grasps."""
 

@@ -6,10 +6,10 @@ gripper (no printer frame: the object is seen and grasped from every side), the 
 bed, any azimuth, any roll about the optical axis; D435 noise; the simulator's mask; stages 4-6 of the
 pipeline: back-projection, outlier removal) kept as ``points`` of ``POINTS`` inliers. Candidate grasps: the
 antipodal sampler's on every view (the pipeline's stage 9) and random ones aimed at the object, then hard
-examples: copies of the grasps that held perturbed by ~1 cm / 10 degrees about the pads' centre (near misses and near hits). Each is
-first screened against the bed plane (``kernels.plane``; a grasp into the bed is first made up to 2 cm
-shallower): hits are labelled "hit the printer" without a trial; the rest, ``grasps`` per object, by
-free-floating trials (``TrialRunner``).
+examples: copies of the grasps that held, turned ~10 degrees about the pads' centre and shifted ~1 cm (near
+misses and near hits). Each is first screened against the bed plane (``kernels.plane``; a grasp into the bed
+is first made up to 2 cm shallower): hits are labelled "hit the printer" without a trial; the rest,
+``grasps`` per object, by free-floating trials (``TrialRunner``).
 
 One shard per object, ``DIR/object_<seed>.npz``:
   points          (V, POINTS, 3) float16, camera frame of each view, m
@@ -250,7 +250,9 @@ def make_grasp_data(out, objects: int, seed: int = 0, config: GraspDataConfig | 
     if workers > 1:
         pool.shutdown()
     shards = map(np.load, sorted(out.glob("object_*.npz")))
-    totals = np.array([(len(d["success"]), int((~d["screened"]).sum()), int(d["success"].sum())) for d in shards])
-    summary = dict(objects=len(totals), **dict(zip(("grasps", "trials", "successes"), map(int, totals.sum(0)))))
+    grasps, trials, successes = np.sum([(len(d["success"]), (~d["screened"]).sum(), d["success"].sum())
+                                        for d in shards], axis=0)
+    count = len(list(out.glob("object_*.npz")))
+    summary = dict(objects=count, grasps=int(grasps), trials=int(trials), successes=int(successes))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     return summary
