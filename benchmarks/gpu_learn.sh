@@ -8,7 +8,6 @@
 #   bench        benchmarks/bench_generator.py (stage 9 timings; the bundled weights when present)
 #   data N MIN   selgrasp make-grasp-data for N objects (seeds 1000..) on the CPUs for at most MIN minutes
 #                (resumable), then data/grasps back to $OUT in 15 MB parts (cat grasps.tar.* | tar x)
-#   mjxdata N MIN  data in the background while mjx runs
 #   train MIN    selgrasp train-generator for MIN minutes (resumes from checkpoints/graspnet), weights to $OUT
 #   all N MIN1 MIN2  data (N, MIN1) with mjx beside it, then train MIN2 minutes; the small outputs (MJX
 #                tables, logs, weights, the training checkpoint) in $OUT/results.tar
@@ -36,11 +35,6 @@ case "${1:-mjx}" in
   mjx) mjx ;;
   bench) python3 benchmarks/bench_generator.py --out "$OUT" ;;
   data) data "${2:-600}" "${3:-8}" ;;
-  mjxdata)
-    data "${2:-600}" "${3:-8}" &
-    mjx
-    wait
-    ;;
   train) train "${2:-8}" 2>&1 | tee "$OUT/train.log" | awk 'NR % 10 == 1' ;;
   all)
     data "${2:-600}" "${3:-5}" &

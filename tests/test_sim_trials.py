@@ -9,7 +9,7 @@ import mujoco  # noqa: E402
 
 import selgrasp  # noqa: E402
 from selgrasp.sim.cell import build_cell, object_poses, place_object, set_gripper_pose, settle  # noqa: E402
-from selgrasp.sim.gripper import finger_joints  # noqa: E402
+from selgrasp.sim.gripper import set_finger_opening  # noqa: E402
 from selgrasp.sim.trials import TrialRunner, topdown_grasp  # noqa: E402
 
 
@@ -47,17 +47,16 @@ def test_the_gantry_blocks_a_grasp_that_reaches_over_it(runner):
 
 
 def test_the_open_hand_is_posed_with_its_fingers_coupled(runner):
-    """Setting x and z of the fingers (finger_joints) puts them where the pipeline's gripper model has them,
+    """Setting x and z of the fingers (set_finger_opening) puts them where the pipeline's gripper model has them,
     before any step: the pre-grasp contact check sees the fingers as deep as they will be."""
     trials, gripper = runner
     m, d = trials.cell.model, trials.cell.data
-    x, z, coupling = finger_joints(m)
     T = np.eye(4)
     T[:3, 3] = (0.3, 0.2, 0.4)
     for width in (gripper.max_width, 0.05, 0.01):
         set_gripper_pose(trials.cell, T)
         opening = width / 2 - trials.open_x
-        d.qpos[x], d.qpos[z] = opening, np.polynomial.polynomial.polyval(opening, coupling)
+        set_finger_opening(m, d.qpos, opening)
         mujoco.mj_forward(m, d)
         expected = (T @ gripper.finger_transforms(width)[0])[:3, 3]
         np.testing.assert_allclose(d.xpos[m.body("gripper_finger_plus").id], expected, atol=5e-4)

@@ -145,7 +145,8 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     labeller.add(antipodal[0][order], antipodal[1][order], 0, n_antipodal)
     random_poses = _random_grasps(rng, surface, 4 * n_random, pad_depth)
     labeller.add(random_poses, np.full(len(random_poses), gripper.max_width), 2, n_random)
-    parents = labeller.held() if labeller.held().size else labeller.tried()
+    held = labeller.held()
+    parents = held if held.size else labeller.tried()
     budget = cfg.grasps - labeller.trials  # n_perturbed, or more where too few others were tried
     if parents.size and budget > 0:  # hard examples: near misses and near hits of the grasps that held
         pick = rng.choice(parents, 2 * budget)
@@ -249,10 +250,9 @@ def make_grasp_data(out, objects: int, seed: int = 0, config: GraspDataConfig | 
             progress(f"object {s}: {good}/{total} held ({k}/{len(jobs)})")
     if workers > 1:
         pool.shutdown()
-    shards = map(np.load, sorted(out.glob("object_*.npz")))
+    shards = [np.load(path) for path in sorted(out.glob("object_*.npz"))]
     grasps, trials, successes = np.sum([(len(d["success"]), (~d["screened"]).sum(), d["success"].sum())
                                         for d in shards], axis=0)
-    count = len(list(out.glob("object_*.npz")))
-    summary = dict(objects=count, grasps=int(grasps), trials=int(trials), successes=int(successes))
+    summary = dict(objects=len(shards), grasps=int(grasps), trials=int(trials), successes=int(successes))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     return summary

@@ -111,3 +111,11 @@ def finger_joints(model: mujoco.MjModel, prefix: str = "gripper") -> tuple[list[
     z = [address(f"{side}_z") for side in ("plus", "minus")]
     coefficients = np.array(model.equality(f"{prefix}_plus_coupling").data[:5], dtype=np.float64)
     return x, z, coefficients
+
+
+def set_finger_opening(model: mujoco.MjModel, qpos: np.ndarray, opening: float, prefix: str = "gripper") -> None:
+    """Pose both fingers at x travel ``opening`` (m, <= 0 from open) in ``qpos`` (in place), z from the
+    coupling (``finger_joints``): the open hand in one state, before any step."""
+    x, z, coefficients = finger_joints(model, prefix)
+    qpos[x] = opening
+    qpos[z] = np.polynomial.polynomial.polyval(opening, coefficients)

@@ -18,7 +18,7 @@ import numpy as np
 from ..robot.grippers import load_gripper
 from .cell import Cell, build_cell, object_poses, place_object, set_gripper_pose, settle
 from .demo import NoViewingPose, run_demo
-from .gripper import finger_joints
+from .gripper import set_finger_opening
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,7 +77,6 @@ class TrialRunner:
         self.hand, self.mocap = hand, m.body_mocapid[m.body("gripper_target").id]
         self.actuator = m.actuator("gripper_close").id
         self.open_x = -m.actuator_ctrlrange[self.actuator][0]  # the +x finger's travel, fully open = 0
-        self.finger_x, self.finger_z, self.coupling = finger_joints(m)
 
     def _contacts(self, group_a, group_b) -> set[tuple[int, int]]:
         d = self.cell.data
@@ -125,8 +124,7 @@ class TrialRunner:
         pre[:3, 3] -= cfg.pregrasp_distance * approach
         set_gripper_pose(self.cell, pre)
         opening = float(np.clip(width / 2 - self.open_x, -self.open_x, 0.0))
-        d.qpos[self.finger_x] = opening
-        d.qpos[self.finger_z] = np.polynomial.polynomial.polyval(opening, self.coupling)
+        set_finger_opening(m, d.qpos, opening)
         d.ctrl[self.actuator] = opening
         mujoco.mj_forward(m, d)
         if self._touching(self.gripper_geoms, np.concatenate([self.printer_geoms, self.object_geoms])):
