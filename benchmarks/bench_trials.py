@@ -60,12 +60,14 @@ def sanity_grasps(name: str, count: int, seed: int, **cell_options):
 
 def mjx_benchmark(args, name: str, label: str) -> None:
     """MJX against CPU MuJoCo on the same lean cells: the sanity grasps of ``--mjx-objects`` (the shared set)
-    trial by trial, then MJX throughput on ``--mjx-batch`` trials at once (compilation excluded)."""
+    trial by trial, then MJX throughput on ``--mjx-batch`` trials at once (compilation excluded), for each solver
+    cap of ``--mjx-solver``. The tables are rewritten after every stage, so a run cut short reports what it
+    measured."""
     from selgrasp.sim.mjx_trials import MjxTrials
 
     objects = args.mjx_objects.split(",")
     per = args.mjx_shared // (2 * len(objects))
-    records, rows, rates = [], [], []
+    records, rows = [], []
     for obj in objects:
         seed = args.seed + OBJECTS.index(obj)
         runner, centred, off, widths, _ = sanity_grasps(obj, per, seed, lean=True)
@@ -73,49 +75,61 @@ def mjx_benchmark(args, name: str, label: str) -> None:
         start = time.perf_counter()
         cpu = [runner.run(T, w) for T, w in zip(poses, both, strict=True)]
         print(f"{obj}: {len(cpu)} CPU MuJoCo trials in {time.perf_counter() - start:.1f} s", flush=True)
-        start = time.perf_counter()
-        trials = MjxTrials(runner.cell, batch=args.mjx_batch)
-        gpu = trials.run(poses, both)  # compiles
-        compile_s = time.perf_counter() - start
-        print(f"{obj}: MJX compile + first batch {compile_s:.1f} s", flush=True)
         rng = np.random.default_rng(seed)
         repeats = -(-args.mjx_batch // len(poses))
         jitter = np.repeat(poses, repeats, axis=0)[: args.mjx_batch].copy()
         jitter[:, :3, 3] += rng.normal(0.0, 0.003, (len(jitter), 3))  # 3 mm: a batch of distinct trials
         wide = np.repeat(both, repeats)[: args.mjx_batch]
-        start = time.perf_counter()
-        batch = trials.run(jitter, wide)
-        seconds = time.perf_counter() - start
-        rates.append(len(jitter) / seconds * 60)
-        for k, (a, b) in enumerate(zip(cpu, gpu, strict=True)):
-            records.append(dict(object=obj, kind="centred" if k < per else "2 cm off", cpu=a.reason, mjx=b.reason,
-                                cpu_success=a.success, mjx_success=b.success, pose=poses[k].tolist(),
-                                width=float(both[k])))
-        agree = sum(a.success == b.success for a, b in zip(cpu, gpu, strict=True))
-        rows.append((obj, agree, len(cpu), sum(a.success for a in cpu), sum(b.success for b in gpu),
-                     sum(r.success for r in batch), len(batch), compile_s, seconds))
-        print(f"{obj}: agree {agree}/{len(cpu)}, compile {compile_s:.0f} s, {len(batch)} trials in {seconds:.1f} s",
-              flush=True)
-    shared = len(records)
-    agree = sum(r["cpu_success"] == r["mjx_success"] for r in records)
-    disagreements = Counter(f"cpu {r['cpu']} / mjx {r['mjx']}" for r in records if r["cpu_success"] != r["mjx_success"])
+        for solver in args.mjx_solver.split(","):
+            caps = {} if solver == "cell" else dict(zip(("iterations", "ls_iterations"), map(int, solver.split("/")),
+                                                        strict=True))
+            start = time.perf_counter()
+            gpu = MjxTrials(runner.cell, batch=len(poses), **caps).run(poses, both)
+            shared_s = time.perf_counter() - start
+            for k, (a, b) in enumerate(zip(cpu, gpu, strict=True)):
+                records.append(dict(object=obj, solver=solver, kind="centred" if k < per else "2 cm off",
+                                    cpu=a.reason, mjx=b.reason, cpu_success=a.success, mjx_success=b.success,
+                                    pose=poses[k].tolist(), width=float(both[k])))
+            agree = sum(a.success == b.success for a, b in zip(cpu, gpu, strict=True))
+            row = dict(object=obj, solver=solver, agree=agree, shared=len(cpu), cpu_held=sum(a.success for a in cpu),
+                       mjx_held=sum(b.success for b in gpu), shared_s=shared_s)
+            rows.append(row)
+            print(f"{obj} solver {solver}: agree {agree}/{len(cpu)} (compile + run {shared_s:.0f} s)", flush=True)
+            _write_mjx(args, name, label, records, rows)
+            trials = MjxTrials(runner.cell, batch=args.mjx_batch, **caps)
+            start = time.perf_counter()
+            trials.compile()
+            row["compile_s"] = time.perf_counter() - start
+            start = time.perf_counter()
+            batch = trials.run(jitter, wide)
+            seconds = time.perf_counter() - start
+            row.update(batch_held=sum(r.success for r in batch), batch=len(batch), batch_s=seconds,
+                       trials_per_minute=len(batch) / seconds * 60)
+            print(f"{obj} solver {solver}: {len(batch)} distinct trials in {seconds:.1f} s", flush=True)
+            _write_mjx(args, name, label, records, rows)
+
+
+def _write_mjx(args, name: str, label: str, records: list, rows: list) -> None:
     info = dict(device=name, date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), versions=package_versions(),
-                cell="lean", agreement=agree / shared, shared=shared, trials_per_minute=rates,
-                disagreements=dict(disagreements), rows=rows, records=records)
+                cell="lean", rows=rows, records=records)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"trials-mjx-{label}.json").write_text(json.dumps(info, indent=1))
     lines = [f"Device: {name}; {info['date']}; " + ", ".join(f"{k} {v}" for k, v in info["versions"].items()), "",
-             "| object | agree (CPU vs MJX) | CPU held | MJX held | MJX batch held | compile s | batch s | "
-             "trials / min |", "|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for (obj, a, n, c, g, b, nb, cs, bs), rate in zip(rows, rates, strict=True):
-        lines.append(f"| {obj} | {a}/{n} | {c} | {g} | {b}/{nb} | {cs:.0f} | {bs:.1f} | {rate:.3g} |")
-    lines += ["", f"Agreement on the {shared} shared grasps: {100 * agree / shared:.1f} % (target >= 90 %); "
-              f"MJX throughput: {min(rates):.3g}-{max(rates):.3g} trials per minute (target >= 1 000)",
-              "Disagreements: " + (", ".join(f"{k}: {v}" for k, v in disagreements.most_common()) or "none")]
+             "Solver: MJX's caps on constraint-solver / line-search iterations ('cell': the cell's 100 / 50).", "",
+             "| object | solver | agree (CPU vs MJX) | CPU held | MJX held | disagreements | compile s | "
+             "MJX batch held | batch s | trials / min |", "|---|---|---:|---:|---:|---|---:|---:|---:|---:|"]
+    for r in rows:
+        mine = [x for x in records if x["object"] == r["object"] and x["solver"] == r["solver"]]
+        why = Counter(f"cpu {x['cpu']} / mjx {x['mjx']}" for x in mine if x["cpu_success"] != x["mjx_success"])
+        tail = (f"{r['compile_s']:.0f} | {r['batch_held']}/{r['batch']} | {r['batch_s']:.1f} | "
+                f"{r['trials_per_minute']:.3g}" if "batch" in r else "| not run | |")
+        lines.append(f"| {r['object']} | {r['solver']} | {r['agree']}/{r['shared']} | {r['cpu_held']} | "
+                     f"{r['mjx_held']} | {', '.join(f'{k}: {v}' for k, v in why.items()) or 'none'} | {tail} |")
+    lines += ["", "Targets: agreement >= 90 % of the shared grasps; >= 1 000 trials per minute."]
     table = "\n".join(lines)
     (out / f"trials-mjx-{label}.md").write_text(table + "\n")
-    print("\n" + table)
+    print("\n" + table, flush=True)
 
 
 def main() -> None:
@@ -127,6 +141,8 @@ def main() -> None:
     parser.add_argument("--mjx-objects", default="gearbox,vase")
     parser.add_argument("--mjx-shared", type=int, default=200, help="shared grasps, half centred, half off")
     parser.add_argument("--mjx-batch", type=int, default=2048)
+    parser.add_argument("--mjx-solver", default="cell",
+                        help="comma-separated MJX solver caps, 'iterations/ls_iterations' or 'cell' (the cell's)")
     args = parser.parse_args()
     name, label = device_label()
     if args.mjx:

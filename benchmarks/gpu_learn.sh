@@ -18,8 +18,9 @@ if [ ! -d /tmp/site/equinox ]; then
 fi
 f=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json; [ -f $f ] && export __EGL_VENDOR_LIBRARY_FILENAMES=$f
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false SELGRASP_CACHE_DIR=$PWD/.gpu/cache
+export JAX_COMPILATION_CACHE_DIR=$PWD/.gpu/jaxcache  # stays on a warm machine: a second call skips compiling
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader
-mjx() { python3 benchmarks/bench_trials.py --mjx --mjx-objects gearbox --mjx-shared 200 --out "$OUT"; }
+mjx() { python3 benchmarks/bench_trials.py --mjx --mjx-objects gearbox --mjx-shared 200 --mjx-solver "${MJX_SOLVER:-cell}" --out "$OUT"; }
 data() {
   if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
   MUJOCO_GL=egl JAX_PLATFORMS=cpu timeout "$(( $2 * 60 ))" python3 -m selgrasp.cli make-grasp-data --objects "$1" \

@@ -179,7 +179,7 @@ def test_the_pipeline_runs_the_learned_generator_and_hands_it_the_scene(gripper)
 
     class Recording(GraspNetGenerator):
         def __call__(self, *args, **kwargs):
-            seen.update(kwargs)
+            seen.update(kwargs, support_normal=args[4])
             return super().__call__(*args, **kwargs)
 
     generator = Recording(gripper, GraspNetConfig(num_candidates=32, refine_steps=1, refine_points=128),
@@ -190,6 +190,13 @@ def test_the_pipeline_runs_the_learned_generator_and_hands_it_the_scene(gripper)
     assert seen["scene_points"].shape[1] == 3 and len(seen["scene_points"]) > 100
     with pytest.raises(FileNotFoundError, match="train-generator"):
         run(obs, dataclasses.replace(config, graspnet=GraspNetConfig(weights="/nonexistent.eqx")))
+    # without a plane the support is the base's +z (the robot pose is known), without both an error says so
+    planeless = dataclasses.replace(config, collision=dataclasses.replace(config.collision, plane=None))
+    result = run(obs, planeless, RobotState(joints=np.asarray([0.0, -1.5, 1.1, -0.7, -np.pi / 2, 0.0])),
+                 generator=generator)
+    np.testing.assert_allclose(seen["support_normal"], result.T_base_camera[2, :3], atol=1e-6)
+    with pytest.raises(ValueError, match="robot pose"):
+        run(obs, planeless, generator=generator)
 
 
 def test_wilson_interval_coverage_and_curve_area():

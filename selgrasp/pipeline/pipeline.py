@@ -9,7 +9,8 @@
      7  scene cloud                 K_r: every pixel with valid depth
      8  voxel downsampling          K_d, less the wrist camera's view of its own gripper
      9  grasp generation            G candidates (any GraspGenerator; default the antipodal sampler),
-                                    told the collision plane's normal (the support) when there is one
+                                    told the support's up-normal: collision.plane's, else the robot
+                                    base's +z when the robot pose is known (an upright arm), else none
     10  score and orientation       score > min_score, orientation near the current gripper's
     11  collision check             no point of K_d (and of known obstacles) inside the gripper (the
                                     engine), optional plane; also along the approach from the pre-grasp
@@ -325,7 +326,7 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
         scene_points = np.concatenate([scene_points, obstacles])
     plane = None if c.plane is None else _plane_in_camera(np.asarray(c.plane, np.float64), c.plane_frame,
                                                           T_base_camera)
-    support = None if plane is None else plane[:3]
+    support = _support_normal(plane, T_base_camera)
     if getattr(generator, "wants_scene", False):  # the learned generator refines against the scene cloud
         generator = functools.partial(generator, scene_points=scene_points)
     grasps = stage("9 grasp generation", generator, key_grasps, points, inliers, normals, support)
@@ -439,6 +440,13 @@ def _check_observation(obs: Observation) -> None:
                          "must share (H, W)")
     if np.shape(obs.K) != (3, 3):
         raise ValueError(f"observation.K: expected (3, 3) intrinsics, got shape {np.shape(obs.K)}")
+
+
+def _support_normal(plane, T_base_camera) -> np.ndarray | None:
+    """Stage 9's up-normal (camera frame): the collision plane's, else the base's +z, else None."""
+    if plane is not None:
+        return plane[:3]
+    return None if T_base_camera is None else np.asarray(T_base_camera[2, :3], np.float64)
 
 
 def _plane_in_camera(plane, frame: str, T_base_camera) -> np.ndarray:

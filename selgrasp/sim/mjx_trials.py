@@ -7,7 +7,8 @@ go either way). One call runs a batch: every trial starts from the cell's settle
 
 MJX compiles every possible contact pair of the model into the step, so trials run on a lean cell
 (``build_cell(lean=True)``: no printer frame, a few merged convex parts per object, box geoms for the hand).
-Use the same cell for CPU trials when comparing the two.
+Use the same cell for CPU trials when comparing the two. MJX solves the cell with pyramidal friction cones
+(MJX's elliptic cones made a step 90x slower, measured on a CPU), the CPU trials with the cell's elliptic ones.
 
     cell = build_cell(["gearbox"], free_gripper=load_gripper(), lean=True)
     settle(cell)
@@ -16,8 +17,11 @@ Use the same cell for CPU trials when comparing the two.
 
 from __future__ import annotations
 
+import copy
+
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 from mujoco import mjx
 from scipy.spatial.transform import Rotation
@@ -35,14 +39,26 @@ def _smooth(s):
 
 class MjxTrials:
     """Batched free-floating trials on one settled cell (built with ``free_gripper``, see the module docstring).
-    ``run(poses (B, 4, 4), widths (B,))`` -> B ``TrialResult``; ``batch`` trials go to the device at once."""
+    ``run(poses (B, 4, 4), widths (B,))`` -> B ``TrialResult``; ``batch`` trials go to the device at once.
+    ``iterations`` / ``ls_iterations``: caps on the constraint solver's iterations and line-search steps (default:
+    the cell's, 100 and 50; batched, every step costs as much as its slowest trial)."""
 
-    def __init__(self, cell: Cell, object_index: int = 0, config: TrialConfig | None = None, batch: int = 1024):
+    def __init__(self, cell: Cell, object_index: int = 0, config: TrialConfig | None = None, batch: int = 1024,
+                 iterations: int | None = None, ls_iterations: int | None = None):
         self.config, self.batch = config or TrialConfig(), batch
-        m = cell.model
+        m = copy.deepcopy(cell.model)
+        m.opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+        settled = mujoco.MjData(m)  # the cell's state, its constraints laid out for the pyramidal cones
+        for field in ("qpos", "qvel", "act", "ctrl", "mocap_pos", "mocap_quat"):
+            getattr(settled, field)[:] = getattr(cell.data, field)
+        mujoco.mj_forward(m, settled)
         self.dt = float(m.opt.timestep)
         self.model = mjx.put_model(m)
-        self.settled = mjx.put_data(m, cell.data).replace(qacc_warmstart=jnp.zeros(m.nv))
+        caps = {k: v for k, v in dict(iterations=iterations, ls_iterations=ls_iterations).items() if v is not None}
+        if any(v < 1 for v in caps.values()):
+            raise ValueError(f"iterations, ls_iterations: expected >= 1, got {caps}")
+        self.model = self.model.replace(opt=self.model.opt.replace(**caps))
+        self.settled = mjx.put_data(m, settled).replace(qacc_warmstart=jnp.zeros(m.nv))
         hand = m.body("gripper").id
         self.hand_body, self.object_body = hand, int(cell.object_bodies[object_index])
         self.free_qpos = int(m.jnt_qposadr[m.body_jntadr[hand]])
@@ -62,7 +78,7 @@ class MjxTrials:
         self.groups = {k: tuple(np.asarray(g, np.int32) for g in v) for k, v in groups.items()}
         self.schedule = self._schedule()
         self.close_end = int(np.flatnonzero(np.asarray(self.schedule[0]) == 1)[-1])  # last step of the close
-        self._run = jax.jit(jax.vmap(self._trial))
+        self._run = None  # compiled on first use, or by compile()
 
     def _touching(self, data, group: str):
         """Whether any geom of the group's first list penetrates one of its second (MJX keeps one contact slot
@@ -143,6 +159,13 @@ class MjxTrials:
         held = self._holding(d)
         return blocked, hit, grasped, held, slip, tilt
 
+    def compile(self) -> None:
+        """Compile the batched trial for ``batch`` trials (minutes; ``run`` does it on first use)."""
+        if self._run is None:
+            b = self.batch
+            shapes = [jax.ShapeDtypeStruct(s, jnp.float32) for s in ((b, 4, 4), (b, 4), (b,))]
+            self._run = jax.jit(jax.vmap(self._trial)).lower(*shapes).compile()
+
     def run(self, poses, widths) -> list[TrialResult]:
         """Trials of the grasps ``poses (B, 4, 4)`` (world frame, metres) opened to ``widths (B,)`` m."""
         poses, widths = np.asarray(poses, np.float64), np.asarray(widths, np.float64)
@@ -150,6 +173,7 @@ class MjxTrials:
             raise ValueError(f"poses, widths: expected (B, 4, 4) and (B,), got {poses.shape} and {widths.shape}")
         quats = np.roll(Rotation.from_matrix(poses[:, :3, :3]).as_quat(), 1, axis=1)  # xyzw -> wxyz
         openings = np.clip(widths / 2 - self.open_x, -self.open_x, 0.0)
+        self.compile()
         results = []
         for start in range(0, len(poses), self.batch):
             chunk = slice(start, start + self.batch)

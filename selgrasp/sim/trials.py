@@ -228,23 +228,24 @@ class TrialPool:
         self.pool.shutdown()
 
 
-def cell_trial(name: str, seed: int, variant: str = "full") -> dict:
+def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "antipodal") -> dict:
     """One full-cell trial (``selgrasp.sim.demo.run_demo``: the UR5 follows the pipeline's trajectory inside
-    the printer) as a record: object, seed, variant, success, reason (``demo.OUTCOMES`` or "no viewing pose"),
+    the printer, stage 9 by ``generator``) as a record: object, seed, variant, generator, success, reason
+    (``demo.OUTCOMES`` or "no viewing pose"),
     the executed grasp (``T_base_grasp`` 4x4 m, width m, score; None when none was executed), the funnel
     counts and the stage timings (ms)."""
+    trial = dict(object=name, seed=seed, variant=variant, generator=generator)
     try:
-        result = run_demo(name, seed=seed, variant=variant)
+        result = run_demo(name, seed=seed, variant=variant, generator=generator)
     except NoViewingPose:
-        return dict(object=name, seed=seed, variant=variant, success=False, reason="no viewing pose", grasp=None,
-                    counts={}, timings_ms={})
+        return dict(trial, success=False, reason="no viewing pose", grasp=None, counts={}, timings_ms={})
     plan, grasp = result.plan, None
     if result.chosen is not None:
         T = plan.T_base_camera @ plan.grasps.poses[result.chosen]
         grasp = dict(T_base_grasp=np.round(T, 6).tolist(), width=float(plan.grasps.widths[result.chosen]),
                      score=float(plan.grasps.scores[result.chosen]))
-    return dict(object=name, seed=seed, variant=variant, success=result.success, reason=result.reason,
-                grasp=grasp, counts=plan.counts, timings_ms={k: round(v, 2) for k, v in plan.timings_ms.items()})
+    return dict(trial, success=result.success, reason=result.reason, grasp=grasp, counts=plan.counts,
+                timings_ms={k: round(v, 2) for k, v in plan.timings_ms.items()})
 
 
 def _cell_trial(job):
@@ -252,7 +253,7 @@ def _cell_trial(job):
 
 
 def run_cell_trials(jobs, workers: int = 1):
-    """Yield the records of ``cell_trial(name, seed, variant)`` for every ``(name, seed, variant)`` of
+    """Yield the records of ``cell_trial(*job)`` for every ``job = (name, seed, variant[, generator])`` of
     ``jobs``, in order, run by ``workers`` processes (each builds its own cells)."""
     jobs = [tuple(j) for j in jobs]
     if workers <= 1:

@@ -116,7 +116,8 @@ class GraspNetGenerator:
             raise ValueError(f"points, valid: expected (N, 3) and (N,), got {points.shape} and {valid.shape}")
         if support_normal is None:
             raise ValueError("support_normal: the learned generator needs the up-normal of the surface the object "
-                             "rests on (camera frame; the pipeline passes collision.plane's normal)")
+                             "rests on (camera frame; the pipeline passes collision.plane's normal, else the robot "
+                             "base's +z: give a collision.plane or a robot pose, --joints or --camera-pose)")
         support_normal = jnp.asarray(support_normal, jnp.float32)
         if support_normal.shape != (3,) or not np.isclose(float(jnp.linalg.norm(support_normal)), 1.0, atol=1e-4):
             raise ValueError(f"support_normal: expected a (3,) unit vector, got {np.asarray(support_normal)}")
