@@ -2,7 +2,7 @@
 
     selgrasp info                                  versions, backends, grippers
     selgrasp check --poses P.npy --points X.npy    which grasps collide (writes a (G,) bool .npy)
-    selgrasp plan --rgb C --depth D --intrinsics K.json --depth-scale S --mask M --out DIR
+    selgrasp plan --rgb C --depth D --intrinsics K.json --depth-scale S --mask M --out DIR   (or --target-pixel u,v)
                                                    the 13-stage pipeline on one RGB-D capture
     selgrasp example --out DIR                     write the bundled synthetic example scene
     selgrasp demo [--object gearbox] [--variant full]  the experiment in the simulated printer cell
@@ -68,6 +68,21 @@ def _json_array(path: str, what: str, key: str, shape: tuple) -> np.ndarray:
     return value
 
 
+def _mask_at_pixel(observation, text: str) -> np.ndarray:
+    """The weight-free segmenter's instance at (or nearest) the pixel ``text`` = "u,v"."""
+    from .models.segmentation import GeometricSegmenter, select_instance
+
+    try:
+        u, v = (float(x) for x in text.split(","))
+    except ValueError:
+        raise ValueError(f"--target-pixel: expected u,v (two numbers, pixels), got {text!r}") from None
+    instances = GeometricSegmenter()(observation.rgb, observation.depth, observation.K)
+    chosen = select_instance(instances, (u, v))
+    print(f"selgrasp plan: {len(instances.masks)} instances off the support planes; the one at ({u:g}, {v:g}) has "
+          f"{int(instances.masks[chosen].sum())} pixels", file=sys.stderr)
+    return instances.masks[chosen]
+
+
 def _plan(args) -> int:
     from .config import PipelineConfig
     from .pipeline import RobotState, load_observation, run
@@ -80,6 +95,8 @@ def _plan(args) -> int:
                                      gripper=args.gripper or config.gripper, collision=collision,
                                      grasp_generator=args.generator or config.grasp_generator)
         observation = load_observation(args.rgb, args.depth, args.intrinsics, args.depth_scale, args.mask)
+        if args.target_pixel is not None:
+            observation = observation._replace(mask=_mask_at_pixel(observation, args.target_pixel))
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"selgrasp: {err}") from None
     state = RobotState(
@@ -232,7 +249,10 @@ def main(argv: list[str] | None = None) -> int:
     plan.add_argument("--depth", required=True, help="depth: uint16 PNG (with --depth-scale) or float .npy (m)")
     plan.add_argument("--intrinsics", required=True, help='JSON: {"K": 3x3}, {"fx","fy","cx","cy"} or Open3D')
     plan.add_argument("--depth-scale", type=float, required=True, help="depth units per metre (RealSense: 1000)")
-    plan.add_argument("--mask", required=True, help="target mask PNG (nonzero = target)")
+    target = plan.add_mutually_exclusive_group(required=True)
+    target.add_argument("--mask", help="target mask PNG (nonzero = target)")
+    target.add_argument("--target-pixel", help="u,v: the object at (or nearest) this pixel, found by the weight-free "
+                        "segmenter (support planes removed, split at depth jumps)")
     plan.add_argument("--out", required=True, help="output folder")
     plan.add_argument("--seed", type=int, help="random seed (default: the config's, 0)")
     pose = plan.add_mutually_exclusive_group()

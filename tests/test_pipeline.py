@@ -89,6 +89,19 @@ def test_camera_pose_input_and_an_empty_answer(tmp_path, capsys):
     assert not (tmp_path / "a" / "trajectory.csv").exists()
 
 
+def test_the_target_can_be_a_pixel_instead_of_a_mask(tmp_path, capsys):
+    """--target-pixel: the weight-free segmenter's instance there is the example's object."""
+    (tmp_path / "strict.yaml").write_text("filters:\n  min_score: 1.0\n")
+    args = [a for a in plan_args(tmp_path / "a", "--config", str(tmp_path / "strict.yaml")) if "mask" not in a]
+    assert main([*args, "--target-pixel", "310,207"]) == 0
+    assert "the one at (310, 207) has" in capsys.readouterr().err
+    assert json.loads((tmp_path / "a" / "summary.json").read_text())["counts"]["object_points"] == 2048
+    with pytest.raises(SystemExit, match="--target-pixel: expected u,v"):
+        main([*args, "--target-pixel", "310"])
+    with pytest.raises(SystemExit):  # a mask and a pixel
+        main(plan_args(tmp_path / "b", "--target-pixel", "310,207"))
+
+
 def test_plan_rejects_both_robot_poses_and_bad_files(tmp_path):
     with pytest.raises(SystemExit):
         main(plan_args(tmp_path, "--joints", "q.json", "--camera-pose", "T.json"))

@@ -3,7 +3,7 @@
      1  current gripper pose        RobotState: joints (fk) or the camera pose; in the camera frame the
                                     wrist-mounted gripper's pose is the mount's T_camera_gripper, always
      2  capture                     the Observation (RGB, depth in metres, K)
-     3  segmentation                observation.mask (a learned segmenter is a later issue)
+     3  segmentation                observation.mask (the user's, or ``models.segmentation``'s instance)
    4-5  masked back-projection      N_r: max_object_points masked pixels, occluding-contour ones first
      6  statistical outlier removal N_f, and its normals (exact ones at the occluding contour)
      7  scene cloud                 K_r: every pixel with valid depth

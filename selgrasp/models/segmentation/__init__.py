@@ -1,0 +1,10 @@
+"""Stage 3, segmentation: instance masks in the RGB-D image, and choosing the target among them.
+
+``GeometricSegmenter`` is weight-free (support planes removed, the rest split at depth jumps), for scenes with
+unknown objects; ``select_instance`` picks the instance at (or nearest) a pixel.
+"""
+
+from .geometric import GeometricConfig, GeometricSegmenter
+from .protocol import Instances, Segmenter, select_instance
+
+__all__ = ["GeometricConfig", "GeometricSegmenter", "Instances", "Segmenter", "select_instance"]

@@ -1,0 +1,140 @@
+"""A weight-free segmenter: the large planes of the depth image (bed, walls, table) are background, the rest
+splits into instances where neighbouring pixels jump apart in depth.
+
+    instances = GeometricSegmenter()(rgb, depth, K)
+    target = instances.masks[select_instance(instances, pixel=(u, v))]
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy import ndimage
+
+from .protocol import Instances, instances_from_masks
+
+
+@dataclasses.dataclass(frozen=True)
+class GeometricConfig:
+    """min_depth / max_depth: valid depth, m; plane_tolerance: points this close to a plane are background, m;
+    max_planes: planes removed at most, largest first, each only if it holds at least min_plane_fraction of the
+    valid pixels (an object's own faces hold fewer); ransac_iterations / ransac_points: the plane fit's
+    hypotheses and the points it scores them on; edge_distance: neighbouring pixels farther apart than this
+    (3D, m) belong to different instances; min_pixels: smaller pieces are dropped (noise); seed: the fit's
+    random seed."""
+
+    min_depth: float = 0.15
+    max_depth: float = 1.5
+    plane_tolerance: float = 0.003
+    max_planes: int = 6
+    min_plane_fraction: float = 0.05
+    ransac_iterations: int = 200
+    ransac_points: int = 4000
+    edge_distance: float = 0.01
+    min_pixels: int = 200
+    seed: int = 0
+
+    def __post_init__(self):
+        for name in ("plane_tolerance", "edge_distance", "ransac_iterations", "ransac_points", "min_pixels"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"segmentation.{name}: expected > 0, got {getattr(self, name)!r}")
+        if not 0 <= self.min_depth < self.max_depth:
+            raise ValueError(f"segmentation.min_depth / max_depth: expected 0 <= min < max, got {self.min_depth!r} "
+                             f"and {self.max_depth!r}")
+
+
+class GeometricSegmenter:
+    """A ``Segmenter`` without weights (see the module docstring); labels "object", scores 1."""
+
+    def __init__(self, config: GeometricConfig | None = None):
+        self.config = config or GeometricConfig()
+
+    def __call__(self, rgb: np.ndarray, depth: np.ndarray, K: np.ndarray) -> Instances:
+        depth, K = np.asarray(depth, np.float64), np.asarray(K, np.float64)
+        if depth.ndim != 2:
+            raise ValueError(f"depth: expected (H, W) metres, got shape {depth.shape}")
+        if rgb is not None and np.asarray(rgb).shape[:2] != depth.shape:
+            raise ValueError(f"rgb: expected the depth's {depth.shape[1]}x{depth.shape[0]} pixels, got shape "
+                             f"{np.asarray(rgb).shape}")
+        if K.shape != (3, 3):
+            raise ValueError(f"K: expected (3, 3), got shape {K.shape}")
+        c = self.config
+        points = _backproject(depth, K)
+        valid = np.isfinite(depth) & (depth > c.min_depth) & (depth < c.max_depth)
+        foreground = valid & ~self.planes(points, valid)
+        pieces = _split_at_depth_jumps(points, foreground, c.edge_distance)
+        sizes = np.bincount(pieces.ravel())[1:]
+        keep = np.flatnonzero(sizes >= c.min_pixels)
+        keep = keep[np.argsort(-sizes[keep], kind="stable")] + 1  # largest first
+        masks = pieces[None] == keep[:, None, None]
+        return instances_from_masks(masks.reshape(len(keep), *depth.shape), ["object"] * len(keep),
+                                    np.ones(len(keep)))
+
+    def planes(self, points: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        """``(H, W)`` bool: the pixels on the large planes of ``points (H, W, 3)`` (camera frame, m)."""
+        c = self.config
+        rng = np.random.default_rng(c.seed)
+        background = np.zeros(valid.shape, bool)
+        for _ in range(c.max_planes):
+            left = valid & ~background
+            if left.sum() < max(3, c.min_plane_fraction * valid.sum()):
+                break
+            normal, offset = _fit_plane(points[left], c, rng)
+            on = valid & (np.abs(points @ normal + offset) < c.plane_tolerance)
+            if (on & left).sum() < c.min_plane_fraction * valid.sum():
+                break
+            background |= on
+        return background
+
+
+def _backproject(depth, K) -> np.ndarray:
+    H, W = depth.shape
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    z = np.where(np.isfinite(depth), depth, 0.0)
+    return np.stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z], axis=-1)
+
+
+def _fit_plane(points: np.ndarray, c: GeometricConfig, rng) -> tuple[np.ndarray, float]:
+    """RANSAC plane of ``points (N, 3)`` refined by least squares on its inliers: unit normal facing the camera
+    (the origin) and offset, ``n . p + d = 0``."""
+    sample = points[rng.choice(len(points), min(len(points), c.ransac_points), replace=False)]
+    triples = sample[rng.integers(0, len(sample), (c.ransac_iterations, 3))]
+    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
+    length = np.linalg.norm(normals, axis=1)
+    normals, triples = normals[length > 1e-12] / length[length > 1e-12, None], triples[length > 1e-12]
+    offsets = -np.einsum("ij,ij->i", normals, triples[:, 0])
+    support = (np.abs(sample @ normals.T + offsets) < c.plane_tolerance).sum(axis=0)
+    best = int(np.argmax(support))
+    inliers = sample[np.abs(sample @ normals[best] + offsets[best]) < c.plane_tolerance]
+    centre = inliers.mean(axis=0)
+    normal = np.linalg.svd(inliers - centre, full_matrices=False)[2][-1]
+    offset = -float(normal @ centre)
+    return (normal, offset) if offset > 0 else (-normal, -offset)
+
+
+def _split_at_depth_jumps(points: np.ndarray, foreground: np.ndarray, edge_distance: float) -> np.ndarray:
+    """``(H, W)`` int labels (0 = none) of the foreground's 4-connected pieces, neighbours linked only when
+    closer than ``edge_distance`` m. Pixels at a jump are labelled after the pieces, from their nearest linked
+    neighbour, so the occluding contours stay in the masks."""
+    linked = []  # per direction: foreground pixel and its neighbour both in, and close
+    shifts = ((0, 1), (0, -1), (1, 0), (-1, 0))
+    for dv, du in shifts:
+        nb_points = np.roll(points, (-dv, -du), axis=(0, 1))
+        nb_in = np.roll(foreground, (-dv, -du), axis=(0, 1))
+        edge = np.zeros(foreground.shape, bool)  # the neighbour beyond the image border does not exist
+        if dv:
+            edge[-1 if dv > 0 else 0, :] = True
+        else:
+            edge[:, -1 if du > 0 else 0] = True
+        gap = np.linalg.norm(points - nb_points, axis=-1)
+        linked.append((gap, foreground & nb_in & ~edge))
+    at_jump = foreground & np.any([f & (g >= edge_distance) for g, f in linked], axis=0)
+    pieces, _ = ndimage.label(foreground & ~at_jump)
+    labels, best_gap = pieces.copy(), np.full(foreground.shape, np.inf)
+    for (dv, du), (gap, ok) in zip(shifts, linked, strict=True):
+        nb_label = np.roll(pieces, (-dv, -du), axis=(0, 1))
+        better = at_jump & ok & (nb_label > 0) & (gap < edge_distance) & (gap < best_gap)
+        labels = np.where(better, nb_label, labels)
+        best_gap = np.where(better, gap, best_gap)
+    return labels

@@ -1,0 +1,78 @@
+"""Stage 3's weight-free segmenter and the choice of the target among its instances."""
+
+import numpy as np
+import pytest
+
+from selgrasp.models.segmentation import GeometricConfig, GeometricSegmenter, Instances, select_instance
+from selgrasp.models.segmentation.protocol import instances_from_masks
+
+K = np.array([[120.0, 0, 80], [0, 120.0, 60], [0, 0, 1]])
+
+
+def _scene():
+    """160 x 120 depth: a floor tilted 30 deg away from the camera, a wall behind it, and on the floor a disk
+    raised 4 cm (the object) whose true mask is returned with it."""
+    v, u = np.mgrid[0:120, 0:160].astype(float)
+    rays = np.stack([(u - 80) / 120, (v - 60) / 120, np.ones_like(u)], axis=-1)
+    normal = np.array([0.0, -np.cos(np.radians(30)), -np.sin(np.radians(30))])  # facing the camera
+    floor = -0.35 / (rays @ normal)  # n . p + 0.35 = 0 along each ray
+    depth = np.where(floor > 0, np.minimum(floor, 1.2), 1.2)  # the wall at 1.2 m
+    disk = np.hypot(u - 80, v - 85) < 14
+    raised = -(0.35 - 0.04) / (rays @ normal)
+    depth = np.where(disk, raised, depth)
+    return depth.astype(np.float32), disk
+
+
+def test_the_object_off_the_planes_is_one_instance_with_its_contour():
+    depth, disk = _scene()
+    instances = GeometricSegmenter()(np.zeros((*depth.shape, 3), np.uint8), depth, K)
+    mask = instances.masks[select_instance(instances, (80, 85))]
+    assert (mask & disk).sum() / (mask | disk).sum() > 0.97
+    u, v = np.nonzero(disk)[1], np.nonzero(disk)[0]
+    np.testing.assert_allclose(instances.boxes[select_instance(instances, (80, 85))],
+                               (u.min(), v.min(), u.max(), v.max()), atol=1)
+    assert set(instances.labels) == {"object"} and np.all(instances.scores == 1)
+
+
+def test_selection_by_pixel_nearest_and_bad_inputs():
+    a, b = np.zeros((2, 20, 30), bool)
+    a[2:5, 2:5], b[10:15, 20:25] = True, True
+    instances = instances_from_masks(np.stack([a, b]), ["x", "y"], [0.9, 0.8])
+    assert select_instance(instances, (3, 3)) == 0 and select_instance(instances, (22, 12)) == 1
+    assert select_instance(instances, (28, 19)) == 1  # inside neither: the nearest
+    assert select_instance(instances, None) == 1  # the image centre (14.5, 9.5) is nearer b
+    with pytest.raises(ValueError, match="pixel"):
+        select_instance(instances, (30, 5))
+    with pytest.raises(ValueError, match="no instance"):
+        select_instance(Instances(np.zeros((0, 20, 30), bool), np.zeros((0, 4)), np.array([]), np.array([])))
+    depth, _ = _scene()
+    segment = GeometricSegmenter()
+    with pytest.raises(ValueError, match="depth"):
+        segment(None, depth[..., None], K)
+    with pytest.raises(ValueError, match="rgb"):
+        segment(np.zeros((10, 10, 3), np.uint8), depth, K)
+    with pytest.raises(ValueError, match="K"):
+        segment(None, depth, K[:2])
+    with pytest.raises(ValueError, match="edge_distance"):
+        GeometricConfig(edge_distance=0.0)
+
+
+def test_a_rendered_printer_scene_gives_the_object():
+    pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    from selgrasp.sim.camera import look_at, render
+    from selgrasp.sim.cell import build_cell, object_poses, settle
+    from selgrasp.sim.demo import VIEW_OFFSETS
+    from selgrasp.sim.objects import object_mesh
+
+    cell = build_cell(["gearbox"], seed=1)
+    settle(cell)
+    T = object_poses(cell)[0]
+    vertices = object_mesh("gearbox").vertices @ T[:3, :3].T + T[:3, 3]
+    centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+    rgbd = render(cell, look_at(centre + VIEW_OFFSETS[0], centre), noise=True, rng=np.random.default_rng(1))
+    truth = rgbd.segmentation == 0
+    v, u = np.nonzero(truth)
+    instances = GeometricSegmenter()(rgbd.rgb, rgbd.depth, rgbd.K)
+    mask = instances.masks[select_instance(instances, (u.mean(), v.mean()))]
+    assert (mask & truth).sum() / mask.sum() > 0.95  # nothing of the bed, walls or frame
+    assert (mask & truth).sum() / (mask | truth).sum() > 0.75
