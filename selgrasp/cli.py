@@ -171,6 +171,43 @@ def _make_grasp_data(args) -> int:
     return 0
 
 
+def _train_segmenter(args) -> int:
+    try:
+        import torch
+
+        from .models.segmentation.maskrcnn import (
+            CLASSES,
+            SegmenterTrainConfig,
+            build_model,
+            save_weights,
+            train_segmenter,
+        )
+    except ImportError as err:
+        raise SystemExit(f"selgrasp: train-segmenter needs the torch extra (pip install 'selgrasp[torch]'): "
+                         f"{err}") from None
+    device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
+    config = SegmenterTrainConfig(steps=args.steps, batch=args.batch)
+
+    def show(row):
+        if row["step"] % 20 == 0 or row["step"] == 1:
+            print(f"  step {row['step']}: loss {row['loss']:.3f} (mask {row['loss_mask']:.3f}, box "
+                  f"{row['loss_box_reg']:.3f}, class {row['loss_classifier']:.3f})", file=sys.stderr, flush=True)
+
+    model = build_model()
+    try:
+        log = train_segmenter(model, args.data, config, args.checkpoints, args.max_minutes, device, show)
+    except (ValueError, FileNotFoundError) as err:
+        raise SystemExit(f"selgrasp: {err}") from None
+    card = dict(model="selgrasp Mask R-CNN (MobileNetV3-Large FPN 128, box head 512), from scratch",
+                classes=list(CLASSES),
+                data=str(args.data), train=dataclasses.asdict(config), steps_done=log[-1]["step"] if log else 0,
+                device=torch.cuda.get_device_name() if device == "cuda" else "cpu", date=time.strftime("%Y-%m-%d"),
+                final_train=log[-1] if log else None)
+    save_weights(model, args.out, card)
+    print(f"wrote {args.out} ({card['steps_done']} steps) and its model card")
+    return 0
+
+
 def _train_generator(args) -> int:
     import platform
 
@@ -293,6 +330,16 @@ def main(argv: list[str] | None = None) -> int:
     grasp_data.add_argument("--seed", type=int, default=0, help="first object seed")
     grasp_data.add_argument("--workers", type=int, default=1, help="processes")
     grasp_data.set_defaults(run=_make_grasp_data)
+
+    seg = sub.add_parser("train-segmenter", help="train the Mask R-CNN segmenter on a make-dataset folder (torch)")
+    seg.add_argument("--data", required=True, help="make-dataset folder (train.json, images/)")
+    seg.add_argument("--out", required=True, help="weights file (.pt; its model card goes beside it as .json)")
+    seg.add_argument("--steps", type=int, default=20000)
+    seg.add_argument("--batch", type=int, default=4, help="images per step")
+    seg.add_argument("--checkpoints", default="checkpoints/segmenter", help="resumable checkpoints (git-ignored)")
+    seg.add_argument("--max-minutes", type=float, help="stop (with a checkpoint) after this long")
+    seg.add_argument("--device", help="torch device (default: cuda when present)")
+    seg.set_defaults(run=_train_segmenter)
 
     trainer = sub.add_parser("train-generator", help="train the learned grasp generator on make-grasp-data shards")
     trainer.add_argument("--data", required=True, help="folder of object_*.npz shards")

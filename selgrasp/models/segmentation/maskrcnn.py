@@ -1,0 +1,203 @@
+"""Mask R-CNN (torchvision) for the six printed objects, small enough to ship: a MobileNetV3-Large backbone with
+a 128-channel FPN (strides 8-32), 512-wide box head; trained from scratch on ``selgrasp make-dataset`` folders
+(COCO json + PNGs), SGD as in the paper. Needs the ``torch`` extra.
+
+    model = build_model()
+    train_segmenter(model, "data/seg", steps=20_000, checkpoints="checkpoints/seg")
+    segmenter = MaskRCNNSegmenter(model)          # a Segmenter: (rgb, depth, K) -> Instances
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from PIL import Image
+from torch import nn
+from torchvision.models import mobilenet_v3_large
+from torchvision.models.detection import MaskRCNN
+from torchvision.models.detection.anchor_utils import AnchorGenerator
+from torchvision.models.detection.backbone_utils import BackboneWithFPN
+from torchvision.models.detection.faster_rcnn import FastRCNNPredictor, TwoMLPHead
+from torchvision.models.detection.mask_rcnn import MaskRCNNHeads, MaskRCNNPredictor
+from torchvision.ops import MultiScaleRoIAlign
+from torchvision.transforms import v2
+
+from ...sim.objects import OBJECTS
+from .protocol import Instances, instances_from_masks
+
+log = logging.getLogger(__name__)
+CLASSES = OBJECTS  # label k + 1 is CLASSES[k]; 0 is the background
+
+
+@dataclasses.dataclass(frozen=True)
+class SegmenterTrainConfig:
+    """SGD (the paper's lr, momentum and weight decay), the lr divided by 10 at ``decay_at`` fractions of
+    ``steps``; ``batch`` images per step; ``checkpoint_every`` steps."""
+
+    steps: int = 20_000
+    batch: int = 4
+    lr: float = 0.0025
+    momentum: float = 0.9
+    weight_decay: float = 1e-4
+    decay_at: tuple[float, ...] = (0.67, 0.89)
+    checkpoint_every: int = 500
+    seed: int = 0
+
+
+def build_model(fpn_channels: int = 128, box_features: int = 512) -> MaskRCNN:
+    """An untrained model for ``CLASSES`` (about 9 M parameters, 18 MB in fp16); images 480-640 px."""
+    features = mobilenet_v3_large(weights=None, norm_layer=nn.BatchNorm2d).features
+    stages = [0] + [i for i, block in enumerate(features) if getattr(block, "_is_cn", False)] + [len(features) - 1]
+    picked = stages[-3:]  # strides 8, 16, 32
+    backbone = BackboneWithFPN(features, {str(i): str(k) for k, i in enumerate(picked)},
+                               [features[i].out_channels for i in picked], fpn_channels)
+    levels = [str(k) for k in range(len(picked))]
+    anchors = AnchorGenerator(((32,), (64,), (128,), (256,)), ((0.5, 1.0, 2.0),) * 4)  # + the FPN's pool level
+    return MaskRCNN(
+        backbone, num_classes=None, min_size=480, max_size=640, rpn_anchor_generator=anchors,
+        box_roi_pool=MultiScaleRoIAlign(levels, 7, 2),
+        box_head=TwoMLPHead(fpn_channels * 7 * 7, box_features),
+        box_predictor=FastRCNNPredictor(box_features, len(CLASSES) + 1),
+        mask_roi_pool=MultiScaleRoIAlign(levels, 14, 2),
+        mask_head=MaskRCNNHeads(fpn_channels, [fpn_channels] * 4, 1),
+        mask_predictor=MaskRCNNPredictor(fpn_channels, fpn_channels, len(CLASSES) + 1))
+
+
+class CocoFolder(torch.utils.data.Dataset):
+    """A ``make-dataset`` split (``root/<split>.json``) as (image (3, H, W) float in [0, 1], target) pairs; the
+    target has ``boxes (N, 4)`` x0 y0 x1 y1 px, ``labels (N,)``, ``masks (N, H, W)`` uint8. ``augment``:
+    the sim-to-real augmentation (colour jitter, blur, sensor noise, horizontal flips)."""
+
+    def __init__(self, root, split: str = "train", augment: bool = False):
+        from ...sim.dataset import decode_rle
+
+        self.root, self.augment = Path(root), augment
+        path = self.root / f"{split}.json"
+        if not path.is_file():
+            raise FileNotFoundError(f"data: {path} not found (make one with selgrasp make-dataset --out {root})")
+        coco = json.loads(path.read_text())
+        names = {c["id"]: c["name"] for c in coco["categories"]}
+        if unknown := set(names.values()) - set(CLASSES):
+            raise ValueError(f"data: categories {sorted(unknown)} are not the model's classes {list(CLASSES)}")
+        self.images = coco["images"]
+        self.annotations = {im["id"]: [] for im in self.images}
+        for a in coco["annotations"]:
+            self.annotations[a["image_id"]].append(
+                (CLASSES.index(names[a["category_id"]]) + 1, decode_rle(a["segmentation"])))
+        self.jitter = v2.Compose([v2.ColorJitter(0.4, 0.4, 0.4, 0.05), v2.RandomApply([v2.GaussianBlur(5)], 0.3)])
+
+    def __len__(self) -> int:
+        return len(self.images)
+
+    def __getitem__(self, index: int):
+        info = self.images[index]
+        image = torch.from_numpy(np.array(Image.open(self.root / info["file_name"]).convert("RGB"))).permute(2, 0, 1)
+        labels, masks = zip(*self.annotations[info["id"]], strict=True)
+        masks = torch.from_numpy(np.stack(masks).astype(np.uint8))
+        image = image.float() / 255
+        if self.augment:
+            image = self.jitter(image)
+            image = (image + 0.02 * torch.rand(()) * torch.randn_like(image)).clamp(0, 1)
+            if torch.rand(()) < 0.5:
+                image, masks = image.flip(-1), masks.flip(-1)
+        return image, {"boxes": _boxes(masks), "labels": torch.tensor(labels, dtype=torch.int64), "masks": masks}
+
+
+def _boxes(masks: torch.Tensor) -> torch.Tensor:
+    boxes = []
+    for m in masks:
+        rows, cols = torch.nonzero(m.any(dim=1)).ravel(), torch.nonzero(m.any(dim=0)).ravel()
+        boxes.append([cols[0], rows[0], cols[-1] + 1, rows[-1] + 1])
+    return torch.tensor(boxes, dtype=torch.float32).reshape(-1, 4)
+
+
+def train_segmenter(model: MaskRCNN, data, config: SegmenterTrainConfig | None = None, checkpoints=None,
+                    max_minutes: float | None = None, device: str = "cpu", progress=None) -> list[dict]:
+    """Train ``model`` in place on ``data``'s train split; resumes from ``checkpoints/latest.pt`` (written every
+    ``config.checkpoint_every`` steps and at the end). Returns the log: one dict of losses per step."""
+    c = config or SegmenterTrainConfig()
+    torch.manual_seed(c.seed)
+    dataset = CocoFolder(data, "train", augment=True)
+    loader = torch.utils.data.DataLoader(dataset, batch_size=c.batch, shuffle=True, drop_last=len(dataset) > c.batch,
+                                         collate_fn=lambda batch: tuple(zip(*batch, strict=True)))
+    model.to(device).train()
+    optimiser = torch.optim.SGD(model.parameters(), lr=c.lr, momentum=c.momentum, weight_decay=c.weight_decay)
+    schedule = torch.optim.lr_scheduler.MultiStepLR(optimiser, [int(f * c.steps) for f in c.decay_at], 0.1)
+    step, history = 0, []
+    latest = None if checkpoints is None else Path(checkpoints) / "latest.pt"
+    if latest is not None and latest.is_file():
+        state = torch.load(latest, map_location=device)
+        model.load_state_dict(state["model"])
+        optimiser.load_state_dict(state["optimiser"])
+        schedule.load_state_dict(state["schedule"])
+        step, history = state["step"], state["history"]
+        log.info("resumed from %s at step %d", latest, step)
+    start = time.monotonic()
+    while step < c.steps:
+        for images, targets in loader:
+            images = [x.to(device) for x in images]
+            targets = [{k: v.to(device) for k, v in t.items()} for t in targets]
+            losses = model(images, targets)
+            total = sum(losses.values())
+            optimiser.zero_grad()
+            total.backward()
+            optimiser.step()
+            schedule.step()
+            step += 1
+            history.append({"step": step, "loss": total.item(), **{k: v.item() for k, v in losses.items()}})
+            if progress:
+                progress(history[-1])
+            out_of_time = max_minutes is not None and time.monotonic() - start > 60 * max_minutes
+            if latest is not None and (step % c.checkpoint_every == 0 or step == c.steps or out_of_time):
+                latest.parent.mkdir(parents=True, exist_ok=True)
+                torch.save({"model": model.state_dict(), "optimiser": optimiser.state_dict(),
+                            "schedule": schedule.state_dict(), "step": step, "history": history}, latest)
+            if step == c.steps or out_of_time:
+                return history
+    return history
+
+
+def save_weights(model: MaskRCNN, path, card: dict) -> None:
+    """The weights in fp16 (``path``, torch) and their model card (``path`` with ``.json``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save({k: v.half() if v.is_floating_point() else v for k, v in model.state_dict().items()}, path)
+    path.with_suffix(".json").write_text(json.dumps(card, indent=1))
+
+
+def load_weights(path) -> MaskRCNN:
+    """A model with the weights of ``save_weights``."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"segmenter weights: {path} not found (train them with selgrasp train-segmenter)")
+    model = build_model()
+    model.load_state_dict({k: v.float() if v.is_floating_point() else v
+                           for k, v in torch.load(path, map_location="cpu").items()})
+    return model.eval()
+
+
+class MaskRCNNSegmenter:
+    """A ``Segmenter`` over a trained model: instances scoring at least ``min_score``, masks at 0.5."""
+
+    def __init__(self, model: MaskRCNN, min_score: float = 0.5, device: str = "cpu"):
+        self.model, self.min_score, self.device = model.to(device).eval(), min_score, device
+
+    @torch.no_grad()
+    def __call__(self, rgb: np.ndarray, depth=None, K=None) -> Instances:
+        rgb = np.asarray(rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise ValueError(f"rgb: expected (H, W, 3) uint8, got {rgb.dtype} {rgb.shape}")
+        image = torch.from_numpy(rgb).permute(2, 0, 1).float().div(255).to(self.device)
+        out = self.model([image])[0]
+        keep = out["scores"] >= self.min_score
+        masks = (out["masks"][keep, 0] > 0.5).cpu().numpy()
+        labels = [CLASSES[int(k) - 1] for k in out["labels"][keep]]
+        nonempty = masks.reshape(len(masks), -1).any(axis=1)
+        return instances_from_masks(masks[nonempty], np.asarray(labels, dtype=str)[nonempty] if len(labels) else [],
+                                    out["scores"][keep].cpu().numpy()[nonempty])

@@ -1,0 +1,73 @@
+"""The Mask R-CNN segmenter: a tiny CPU run of its training on a rendered dataset, resuming, weights on disk."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch", reason="needs torch (the 'torch' extra)")
+pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra) to render the dataset")
+
+from selgrasp.models.segmentation.maskrcnn import (  # noqa: E402
+    CLASSES,
+    CocoFolder,
+    MaskRCNNSegmenter,
+    SegmenterTrainConfig,
+    build_model,
+    load_weights,
+    save_weights,
+    train_segmenter,
+)
+from selgrasp.sim.camera import Intrinsics  # noqa: E402
+from selgrasp.sim.dataset import write_dataset  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    out = tmp_path_factory.mktemp("seg")
+    write_dataset(out, per_object=1, seed=5, intrinsics=Intrinsics(width=320, height=240, fx=300, fy=300, cx=160,
+                                                                   cy=120))
+    return out
+
+
+def test_the_dataset_reads_as_torchvision_targets(data):
+    dataset = CocoFolder(data, "train", augment=True)
+    image, target = dataset[0]
+    assert image.shape == (3, 240, 320) and 0 <= float(image.min()) and float(image.max()) <= 1
+    assert target["masks"].shape == (1, 240, 320) and 1 <= int(target["labels"][0]) <= len(CLASSES)
+    x0, y0, x1, y1 = target["boxes"][0].tolist()
+    rows, cols = np.nonzero(target["masks"][0].numpy())
+    assert (x0, y0, x1, y1) == (cols.min(), rows.min(), cols.max() + 1, rows.max() + 1)
+    with pytest.raises(FileNotFoundError, match="make-dataset"):
+        CocoFolder(data / "missing")
+
+
+def test_training_lowers_the_loss_resumes_and_the_weights_round_trip(data, tmp_path):
+    torch.manual_seed(0)
+    model = build_model()
+    config = SegmenterTrainConfig(steps=6, batch=2, lr=0.01, checkpoint_every=3)
+    log = train_segmenter(model, data, config, checkpoints=tmp_path / "ckpt")
+    losses = [row["loss"] for row in log]
+    assert len(losses) == 6 and np.mean(losses[-2:]) < losses[0]
+    resumed = train_segmenter(build_model(), data, dataclasses.replace(config, steps=7), checkpoints=tmp_path / "ckpt")
+    assert [row["step"] for row in resumed] == list(range(1, 8))  # steps 1-6 from the checkpoint, then one more
+    save_weights(model, tmp_path / "seg.pt", {"steps": 6})
+    assert (tmp_path / "seg.pt").stat().st_size < 25e6  # fp16, the size limit for a shipped segmenter
+    segmenter = MaskRCNNSegmenter(load_weights(tmp_path / "seg.pt"), min_score=0.0)
+    instances = segmenter(np.zeros((240, 320, 3), np.uint8))
+    assert instances.masks.shape[1:] == (240, 320) and set(instances.labels) <= set(CLASSES)
+    with pytest.raises(ValueError, match="rgb"):
+        segmenter(np.zeros((240, 320), np.uint8))
+
+
+def test_train_segmenter_command(data, tmp_path):
+    from selgrasp.cli import main
+
+    out = tmp_path / "seg.pt"
+    assert main(["train-segmenter", "--data", str(data), "--out", str(out), "--steps", "1", "--batch", "2",
+                 "--checkpoints", str(tmp_path / "ckpt"), "--device", "cpu"]) == 0
+    card = json.loads(out.with_suffix(".json").read_text())
+    assert card["steps_done"] == 1 and card["classes"] == list(CLASSES) and load_weights(out) is not None
+    with pytest.raises(SystemExit, match="make-dataset"):
+        main(["train-segmenter", "--data", str(tmp_path / "none"), "--out", str(out)])
