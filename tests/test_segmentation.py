@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from selgrasp.models.segmentation import GeometricConfig, GeometricSegmenter, Instances, select_instance
 from selgrasp.models.segmentation.protocol import instances_from_masks
@@ -71,8 +72,8 @@ def test_a_rendered_printer_scene_gives_the_object():
     centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
     rgbd = render(cell, look_at(centre + VIEW_OFFSETS[0], centre), noise=True, rng=np.random.default_rng(1))
     truth = rgbd.segmentation == 0
-    v, u = np.nonzero(truth)
+    v, u = np.unravel_index(np.argmax(ndimage.distance_transform_edt(truth)), truth.shape)  # its innermost pixel
     instances = GeometricSegmenter()(rgbd.rgb, rgbd.depth, rgbd.K)
-    mask = instances.masks[select_instance(instances, (u.mean(), v.mean()))]
+    mask = instances.masks[select_instance(instances, (u, v))]
     assert (mask & truth).sum() / mask.sum() > 0.95  # nothing of the bed, walls or frame
     assert (mask & truth).sum() / (mask | truth).sum() > 0.75

@@ -19,7 +19,7 @@ from .protocol import Instances, instances_from_masks
 class GeometricConfig:
     """min_depth / max_depth: valid depth, m; plane_tolerance: points this close to a plane are background, m;
     max_planes: planes removed at most, largest first, each only if it holds at least min_plane_fraction of the
-    valid pixels (an object's own faces hold fewer); ransac_iterations / ransac_points: the plane fit's
+    valid pixels and reaches the image border (an object's own faces do neither); ransac_iterations / ransac_points: the plane fit's
     hypotheses and the points it scores them on; edge_distance: neighbouring pixels farther apart than this
     (3D, m) belong to different instances; min_pixels: smaller pieces are dropped (noise); seed: the fit's
     random seed."""
@@ -84,6 +84,8 @@ class GeometricSegmenter:
             on = valid & (np.abs(points @ normal + offset) < c.plane_tolerance)
             if (on & left).sum() < c.min_plane_fraction * valid.sum():
                 break
+            if not (on[0].any() or on[-1].any() or on[:, 0].any() or on[:, -1].any()):
+                break  # an object's face in the middle of the view, not the bed, a wall or the table
             background |= on
         return background
 
