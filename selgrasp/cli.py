@@ -208,6 +208,26 @@ def _train_segmenter(args) -> int:
     return 0
 
 
+def _eval_segmenter(args) -> int:
+    try:
+        from .models.segmentation.evaluation import coco_ap, segment_split
+        from .models.segmentation.maskrcnn import MaskRCNNSegmenter, load_weights
+    except ImportError as err:
+        raise SystemExit(f"selgrasp: eval-segmenter needs the torch extra (pip install 'selgrasp[torch]'): "
+                         f"{err}") from None
+    try:
+        segmenter = MaskRCNNSegmenter(load_weights(args.weights), min_score=args.min_score)
+        ap = coco_ap(args.data, args.split, segment_split(segmenter, args.data, args.split))
+    except (ValueError, FileNotFoundError) as err:
+        raise SystemExit(f"selgrasp: {err}") from None
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "ap.json").write_text(json.dumps(ap, indent=1))
+    print(f"mask AP {ap['mask_ap']:.3f} (AP50 {ap['mask_ap50']:.3f}), box AP {ap['box_ap']:.3f}; per class: "
+          + ", ".join(f"{k} {v:.3f}" for k, v in ap["per_class"].items()) + f"; wrote {out / 'ap.json'}")
+    return 0
+
+
 def _train_generator(args) -> int:
     import platform
 
@@ -340,6 +360,14 @@ def main(argv: list[str] | None = None) -> int:
     seg.add_argument("--max-minutes", type=float, help="stop (with a checkpoint) after this long")
     seg.add_argument("--device", help="torch device (default: cuda when present)")
     seg.set_defaults(run=_train_segmenter)
+
+    seg_eval = sub.add_parser("eval-segmenter", help="COCO mask and box AP of a trained segmenter (torch)")
+    seg_eval.add_argument("--data", required=True, help="make-dataset folder")
+    seg_eval.add_argument("--weights", required=True, help="train-segmenter's weights file")
+    seg_eval.add_argument("--split", default="val", help="train or val (default val: never trained on)")
+    seg_eval.add_argument("--min-score", type=float, default=0.05, help="detections kept for the AP")
+    seg_eval.add_argument("--out", required=True, help="output folder (ap.json)")
+    seg_eval.set_defaults(run=_eval_segmenter)
 
     trainer = sub.add_parser("train-generator", help="train the learned grasp generator on make-grasp-data shards")
     trainer.add_argument("--data", required=True, help="folder of object_*.npz shards")

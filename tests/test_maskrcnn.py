@@ -71,3 +71,27 @@ def test_train_segmenter_command(data, tmp_path):
     assert card["steps_done"] == 1 and card["classes"] == list(CLASSES) and load_weights(out) is not None
     with pytest.raises(SystemExit, match="make-dataset"):
         main(["train-segmenter", "--data", str(tmp_path / "none"), "--out", str(out)])
+
+
+def test_coco_ap_is_one_for_the_truth_and_eval_segmenter_writes_the_documented_json(data, tmp_path):
+    from selgrasp.cli import main
+    from selgrasp.models.segmentation.evaluation import coco_ap
+    from selgrasp.models.segmentation.protocol import instances_from_masks
+
+    dataset = CocoFolder(data, "val")
+    truth = {}
+    for k, info in enumerate(dataset.images):
+        _, target = dataset[k]
+        truth[info["id"]] = instances_from_masks(target["masks"].numpy().astype(bool),
+                                                 [CLASSES[int(i) - 1] for i in target["labels"]], [1.0])
+    ap = coco_ap(data, "val", truth)
+    assert ap["mask_ap"] == pytest.approx(1.0) and ap["box_ap"] == pytest.approx(1.0)
+    assert set(ap["per_class"]) <= set(CLASSES) and all(v == pytest.approx(1.0) for v in ap["per_class"].values())
+    shifted = {k: v._replace(masks=np.roll(v.masks, 8, axis=2)) for k, v in truth.items()}
+    assert coco_ap(data, "val", shifted)["mask_ap"] < 1.0
+    save_weights(build_model(), tmp_path / "seg.pt", {})
+    assert main(["eval-segmenter", "--data", str(data), "--weights", str(tmp_path / "seg.pt"), "--min-score", "0",
+                 "--out", str(tmp_path / "eval")]) == 0
+    written = json.loads((tmp_path / "eval" / "ap.json").read_text())
+    assert set(written) >= {"mask_ap", "mask_ap50", "box_ap", "per_class"}
+    assert all(0.0 <= written[k] <= 1.0 for k in ("mask_ap", "mask_ap50", "box_ap"))

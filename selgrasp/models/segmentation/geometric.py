@@ -19,10 +19,10 @@ from .protocol import Instances, instances_from_masks
 class GeometricConfig:
     """min_depth / max_depth: valid depth, m; plane_tolerance: points this close to a plane are background, m;
     max_planes: planes removed at most, largest first, each only if it holds at least min_plane_fraction of the
-    valid pixels and reaches the image border (an object's own faces do neither); ransac_iterations / ransac_points: the plane fit's
-    hypotheses and the points it scores them on; edge_distance: neighbouring pixels farther apart than this
-    (3D, m) belong to different instances; min_pixels: smaller pieces are dropped (noise); seed: the fit's
-    random seed."""
+    valid pixels and reaches the image border (an object's own faces do neither); ransac_iterations /
+    ransac_points: the plane fit's hypotheses and the points it scores them on; edge_distance: neighbouring
+    pixels farther apart than this (3D, m) belong to different instances; min_pixels: smaller pieces are
+    dropped (noise); seed: the fit's random seed."""
 
     min_depth: float = 0.15
     max_depth: float = 1.5
