@@ -2,7 +2,8 @@
 
     selgrasp info                                  versions, backends, grippers
     selgrasp check --poses P.npy --points X.npy    which grasps collide (writes a (G,) bool .npy)
-    selgrasp plan --rgb C --depth D --intrinsics K.json --depth-scale S --mask M --out DIR   (or --target-pixel u,v)
+    selgrasp plan --rgb C --depth D --intrinsics K.json --depth-scale S --mask M --out DIR
+                                                   (or --target-pixel u,v, or --target NAME with weights)
                                                    the 13-stage pipeline on one RGB-D capture
     selgrasp example --out DIR                     write the bundled synthetic example scene
     selgrasp demo [--object gearbox] [--variant full]  the experiment in the simulated printer cell
@@ -10,6 +11,8 @@
     selgrasp make-grasp-data --objects 400 --out DIR   labelled grasps on procedural objects (npz shards)
     selgrasp train-generator --data DIR                train the learned generator (resumable)
     selgrasp eval-generator --trials 10 --out DIR      generators compared in simulated trials
+    selgrasp train-segmenter --data DIR --out W.pt     train the Mask R-CNN segmenter (resumable; torch)
+    selgrasp eval-segmenter --data DIR --weights W.pt --out DIR   its COCO mask and box AP
 """
 
 from __future__ import annotations
@@ -83,6 +86,24 @@ def _mask_at_pixel(observation, text: str) -> np.ndarray:
     return instances.masks[chosen]
 
 
+def _mask_of_class(observation, name: str, weights) -> np.ndarray:
+    """The trained segmenter's one instance of the class ``name``."""
+    if weights is None:
+        raise ValueError("--target: needs --segmenter-weights (no trained segmenter ships yet: make one with "
+                         "selgrasp train-segmenter)")
+    try:
+        from .models.segmentation.maskrcnn import CLASSES, MaskRCNNSegmenter, load_weights
+    except ImportError as err:
+        raise ValueError(f"--target needs the torch extra (pip install 'selgrasp[torch]'): {err}") from None
+    from .models.segmentation import select_by_name
+
+    if name not in CLASSES:  # before loading any weights
+        raise ValueError(f"--target: expected one of {list(CLASSES)}, got {name!r}")
+    segmenter = MaskRCNNSegmenter(load_weights(weights))
+    instances = segmenter(observation.rgb)
+    return instances.masks[select_by_name(instances, name, CLASSES, segmenter.min_score)]
+
+
 def _plan(args) -> int:
     from .config import PipelineConfig
     from .pipeline import RobotState, load_observation, run
@@ -97,6 +118,8 @@ def _plan(args) -> int:
         observation = load_observation(args.rgb, args.depth, args.intrinsics, args.depth_scale, args.mask)
         if args.target_pixel is not None:
             observation = observation._replace(mask=_mask_at_pixel(observation, args.target_pixel))
+        if args.target is not None:
+            observation = observation._replace(mask=_mask_of_class(observation, args.target, args.segmenter_weights))
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"selgrasp: {err}") from None
     state = RobotState(
@@ -310,6 +333,9 @@ def main(argv: list[str] | None = None) -> int:
     target.add_argument("--mask", help="target mask PNG (nonzero = target)")
     target.add_argument("--target-pixel", help="u,v: the object at (or nearest) this pixel, found by the weight-free "
                         "segmenter (support planes removed, split at depth jumps)")
+    target.add_argument("--target", help="the printed object of this name, found by the trained Mask R-CNN "
+                        "(--segmenter-weights; torch extra)")
+    plan.add_argument("--segmenter-weights", help="train-segmenter's weights, for --target")
     plan.add_argument("--out", required=True, help="output folder")
     plan.add_argument("--seed", type=int, help="random seed (default: the config's, 0)")
     pose = plan.add_mutually_exclusive_group()

@@ -95,3 +95,20 @@ def test_coco_ap_is_one_for_the_truth_and_eval_segmenter_writes_the_documented_j
     written = json.loads((tmp_path / "eval" / "ap.json").read_text())
     assert set(written) >= {"mask_ap", "mask_ap50", "box_ap", "per_class"}
     assert all(0.0 <= written[k] <= 1.0 for k in ("mask_ap", "mask_ap50", "box_ap"))
+
+
+def test_plan_by_name_reports_what_the_segmenter_found(tmp_path):
+    from importlib import resources
+    from pathlib import Path
+
+    from selgrasp.cli import main
+
+    example = Path(str(resources.files("selgrasp") / "assets" / "example"))
+    save_weights(build_model(), tmp_path / "seg.pt", {})  # untrained: finds nothing above 0.5
+    args = ["plan", "--rgb", str(example / "rgb.png"), "--depth", str(example / "depth.png"), "--depth-scale",
+            "1000", "--intrinsics", str(example / "intrinsics.json"), "--out", str(tmp_path / "plan"),
+            "--segmenter-weights", str(tmp_path / "seg.pt")]
+    with pytest.raises(SystemExit, match="expected one of"):
+        main([*args, "--target", "teapot"])
+    with pytest.raises(SystemExit, match=r"no vase scoring >= 0.5 in the image \(found: "):
+        main([*args, "--target", "vase"])

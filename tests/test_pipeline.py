@@ -100,6 +100,8 @@ def test_the_target_can_be_a_pixel_instead_of_a_mask(tmp_path, capsys):
         main([*args, "--target-pixel", "310"])
     with pytest.raises(SystemExit):  # a mask and a pixel
         main(plan_args(tmp_path / "b", "--target-pixel", "310,207"))
+    with pytest.raises(SystemExit, match="--segmenter-weights"):  # by name: needs trained weights
+        main([*args, "--target", "vase"])
 
 
 def test_plan_rejects_both_robot_poses_and_bad_files(tmp_path):

@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from selgrasp.models.segmentation import GeometricConfig, GeometricSegmenter, Instances, select_instance
+from selgrasp.models.segmentation import (
+    GeometricConfig,
+    GeometricSegmenter,
+    Instances,
+    select_by_name,
+    select_instance,
+)
 from selgrasp.models.segmentation.protocol import instances_from_masks
 
 K = np.array([[120.0, 0, 80], [0, 120.0, 60], [0, 0, 1]])
@@ -77,3 +83,21 @@ def test_a_rendered_printer_scene_gives_the_object():
     mask = instances.masks[select_instance(instances, (u, v))]
     assert (mask & truth).sum() / mask.sum() > 0.95  # nothing of the bed, walls or frame
     assert (mask & truth).sum() / (mask | truth).sum() > 0.75
+
+
+def test_selection_by_name_names_what_it_found():
+    a, b, c = np.zeros((3, 20, 30), bool)
+    a[2:5, 2:5], b[10:15, 20:25], c[2:6, 2:6] = True, True, True
+    classes = ("vase", "nozzle", "part1")
+    instances = instances_from_masks(np.stack([a, b, c]), ["vase", "nozzle", "vase"], [0.9, 0.7, 0.6])
+    assert select_by_name(instances, "nozzle", classes) == 1
+    assert select_by_name(instances, "vase", classes) == 0  # the second vase is the same object (overlapping)
+    with pytest.raises(ValueError, match=r"no part1 .*found: vase 0.90, nozzle 0.70, vase 0.60"):
+        select_by_name(instances, "part1", classes)
+    with pytest.raises(ValueError, match="no nozzle"):
+        select_by_name(instances, "nozzle", classes, min_score=0.8)
+    with pytest.raises(ValueError, match="expected one of"):
+        select_by_name(instances, "teapot", classes)
+    two = instances_from_masks(np.stack([a, b]), ["vase", "vase"], [0.9, 0.8])
+    with pytest.raises(ValueError, match="2 vases .*ambiguous"):
+        select_by_name(two, "vase", classes)

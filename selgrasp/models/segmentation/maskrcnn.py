@@ -193,11 +193,11 @@ class MaskRCNNSegmenter:
         rgb = np.asarray(rgb)
         if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
             raise ValueError(f"rgb: expected (H, W, 3) uint8, got {rgb.dtype} {rgb.shape}")
-        image = torch.from_numpy(rgb).permute(2, 0, 1).float().div(255).to(self.device)
+        image = torch.as_tensor(np.array(rgb)).permute(2, 0, 1).float().div(255).to(self.device)
         out = self.model([image])[0]
         keep = out["scores"] >= self.min_score
         masks = (out["masks"][keep, 0] > 0.5).cpu().numpy()
         labels = [CLASSES[int(k) - 1] for k in out["labels"][keep]]
-        nonempty = masks.reshape(len(masks), -1).any(axis=1)
-        return instances_from_masks(masks[nonempty], np.asarray(labels, dtype=str)[nonempty] if len(labels) else [],
+        nonempty = masks.any(axis=(1, 2))
+        return instances_from_masks(masks[nonempty], np.asarray(labels, dtype=str)[nonempty],
                                     out["scores"][keep].cpu().numpy()[nonempty])

@@ -54,3 +54,25 @@ def select_instance(instances: Instances, pixel=None) -> int:
         return int(np.flatnonzero(inside)[0])
     nearest = [np.min(np.hypot(*(np.nonzero(m)[::-1] - np.array([[u], [v]])))) for m in masks]
     return int(np.argmin(nearest))
+
+
+def select_by_name(instances: Instances, name: str, classes, min_score: float = 0.5) -> int:
+    """Index of the one instance labelled ``name`` (one of ``classes``) scoring at least ``min_score``.
+    Raises ValueError naming what was found (labels and scores) when there is none, and when two or more
+    distinct ones (masks overlapping less than half) qualify: ambiguous, choose with a pixel instead."""
+    if name not in classes:
+        raise ValueError(f"target: expected one of {list(classes)}, got {name!r}")
+    found = ", ".join(f"{label} {score:.2f}" for label, score in zip(instances.labels, instances.scores,
+                                                                       strict=True)) or "nothing"
+    picked = [k for k in np.argsort(-np.asarray(instances.scores, np.float64), kind="stable")
+              if instances.labels[k] == name and instances.scores[k] >= min_score]
+    if not picked:
+        raise ValueError(f"target: no {name} scoring >= {min_score:g} in the image (found: {found})")
+    best = instances.masks[picked[0]]
+    others = [k for k in picked[1:] if (instances.masks[k] & best).sum() < 0.5 * instances.masks[k].sum()]
+    if others:
+        boxes = "; ".join(f"score {instances.scores[k]:.2f} box {np.round(instances.boxes[k]).astype(int).tolist()}"
+                          for k in [picked[0], *others])
+        raise ValueError(f"target: {len(others) + 1} {name}s in the image ({boxes}): ambiguous, choose one with "
+                         "--target-pixel")
+    return int(picked[0])
