@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import selgrasp
-import selgrasp.sim  # noqa: F401  before any test imports MuJoCo (torchvision first: see selgrasp/sim/__init__.py)
+import selgrasp.sim  # noqa: F401  before any test imports MuJoCo (triton first: see selgrasp/sim/__init__.py)
 
 
 def _cuda_available() -> bool:
