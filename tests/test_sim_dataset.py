@@ -9,8 +9,9 @@ pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
 
 from PIL import Image  # noqa: E402
 
+from selgrasp.models.segmentation.coco import decode_rle, rle  # noqa: E402
 from selgrasp.sim.camera import Intrinsics  # noqa: E402
-from selgrasp.sim.dataset import decode_rle, rle, write_dataset  # noqa: E402
+from selgrasp.sim.dataset import write_dataset  # noqa: E402
 
 
 def test_rle_round_trip():

@@ -14,33 +14,13 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from ..models.segmentation.coco import rle
 from .camera import Intrinsics, look_at, render
 from .cell import build_cell, object_poses, settle
 from .objects import OBJECTS, object_mesh
 
 CATEGORIES = [{"id": k + 1, "name": name} for k, name in enumerate(OBJECTS)]
 RECOLOURED = ("bed", "wall_back", "wall_left", "wall_right", "wall_top", "table")
-
-
-def rle(mask: np.ndarray) -> dict:
-    """COCO uncompressed RLE of a (H, W) bool mask: run lengths over the column-major pixels, first of 0s."""
-    flat = np.asarray(mask, bool).flatten(order="F")
-    change = np.flatnonzero(np.diff(flat.astype(np.int8))) + 1
-    bounds = np.concatenate([[0], change, [flat.size]])
-    counts = np.diff(bounds).tolist()
-    if flat[0]:
-        counts = [0, *counts]
-    return {"size": list(mask.shape), "counts": counts}
-
-
-def decode_rle(encoded: dict) -> np.ndarray:
-    h, w = encoded["size"]
-    values = np.zeros(h * w, bool)
-    position, value = 0, False
-    for run in encoded["counts"]:
-        values[position:position + run] = value
-        position, value = position + run, not value
-    return values.reshape((h, w), order="F")
 
 
 def _camera_pose(centre: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -29,6 +29,7 @@ from torchvision.ops import MultiScaleRoIAlign
 from torchvision.transforms import v2
 
 from ...sim.objects import OBJECTS
+from .coco import decode_rle
 from .protocol import Instances, instances_from_masks
 
 log = logging.getLogger(__name__)
@@ -75,8 +76,6 @@ class CocoFolder(torch.utils.data.Dataset):
     the sim-to-real augmentation (colour jitter, blur, sensor noise, horizontal flips)."""
 
     def __init__(self, root, split: str = "train", augment: bool = False):
-        from ...sim.dataset import decode_rle
-
         self.root, self.augment = Path(root), augment
         path = self.root / f"{split}.json"
         if not path.is_file():

@@ -1,0 +1,27 @@
+"""COCO uncompressed run-length encoding of instance masks, as ``selgrasp make-dataset`` writes them."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rle(mask: np.ndarray) -> dict:
+    """COCO uncompressed RLE of a (H, W) bool mask: run lengths over the column-major pixels, first of 0s."""
+    flat = np.asarray(mask, bool).flatten(order="F")
+    change = np.flatnonzero(np.diff(flat.astype(np.int8))) + 1
+    bounds = np.concatenate([[0], change, [flat.size]])
+    counts = np.diff(bounds).tolist()
+    if flat[0]:
+        counts = [0, *counts]
+    return {"size": list(mask.shape), "counts": counts}
+
+
+def decode_rle(encoded: dict) -> np.ndarray:
+    """The (H, W) bool mask of an uncompressed RLE (``rle``'s inverse)."""
+    h, w = encoded["size"]
+    values = np.zeros(h * w, bool)
+    position, value = 0, False
+    for run in encoded["counts"]:
+        values[position:position + run] = value
+        position, value = position + run, not value
+    return values.reshape((h, w), order="F")
