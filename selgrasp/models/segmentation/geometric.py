@@ -12,6 +12,7 @@ import dataclasses
 import numpy as np
 from scipy import ndimage
 
+from ...kernels.backproject import backproject
 from .protocol import Instances, instances_from_masks
 
 
@@ -60,16 +61,15 @@ class GeometricSegmenter:
         if K.shape != (3, 3):
             raise ValueError(f"K: expected (3, 3), got shape {K.shape}")
         c = self.config
-        points = _backproject(depth, K)
-        valid = np.isfinite(depth) & (depth > c.min_depth) & (depth < c.max_depth)
+        points, valid = backproject(depth, K, min_depth=c.min_depth, max_depth=c.max_depth)
+        points = np.asarray(points, np.float64).reshape(*depth.shape, 3)
+        valid = np.asarray(valid).reshape(depth.shape)
         foreground = valid & ~self.planes(points, valid)
         pieces = _split_at_depth_jumps(points, foreground, c.edge_distance)
         sizes = np.bincount(pieces.ravel())[1:]
         keep = np.flatnonzero(sizes >= c.min_pixels)
         keep = keep[np.argsort(-sizes[keep], kind="stable")] + 1  # largest first
-        masks = pieces[None] == keep[:, None, None]
-        return instances_from_masks(masks.reshape(len(keep), *depth.shape), ["object"] * len(keep),
-                                    np.ones(len(keep)))
+        return instances_from_masks(pieces[None] == keep[:, None, None], ["object"] * len(keep), np.ones(len(keep)))
 
     def planes(self, points: np.ndarray, valid: np.ndarray) -> np.ndarray:
         """``(H, W)`` bool: the pixels on the large planes of ``points (H, W, 3)`` (camera frame, m)."""
@@ -88,13 +88,6 @@ class GeometricSegmenter:
                 break  # an object's face in the middle of the view, not the bed, a wall or the table
             background |= on
         return background
-
-
-def _backproject(depth, K) -> np.ndarray:
-    H, W = depth.shape
-    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
-    z = np.where(np.isfinite(depth), depth, 0.0)
-    return np.stack([(u - K[0, 2]) * z / K[0, 0], (v - K[1, 2]) * z / K[1, 1], z], axis=-1)
 
 
 def _fit_plane(points: np.ndarray, c: GeometricConfig, rng) -> tuple[np.ndarray, float]:
