@@ -91,17 +91,23 @@ def _mask_of_class(observation, name: str, weights) -> np.ndarray:
     if weights is None:
         raise ValueError("--target: needs --segmenter-weights (no trained segmenter ships yet: make one with "
                          "selgrasp train-segmenter)")
-    try:
-        from .models.segmentation.maskrcnn import CLASSES, MaskRCNNSegmenter, load_weights
-    except ImportError as err:
-        raise ValueError(f"--target needs the torch extra (pip install 'selgrasp[torch]'): {err}") from None
     from .models.segmentation import select_by_name
 
-    if name not in CLASSES:  # before loading any weights
-        raise ValueError(f"--target: expected one of {list(CLASSES)}, got {name!r}")
-    segmenter = MaskRCNNSegmenter(load_weights(weights))
+    maskrcnn = _maskrcnn("--target")
+    if name not in maskrcnn.CLASSES:  # before loading any weights
+        raise ValueError(f"--target: expected one of {list(maskrcnn.CLASSES)}, got {name!r}")
+    segmenter = maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights(weights))
     instances = segmenter(observation.rgb)
-    return instances.masks[select_by_name(instances, name, CLASSES, segmenter.min_score)]
+    return instances.masks[select_by_name(instances, name, maskrcnn.CLASSES, segmenter.min_score)]
+
+
+def _maskrcnn(what: str):
+    """``selgrasp.models.segmentation.maskrcnn``, or an exit naming the torch extra that ``what`` needs."""
+    try:
+        from .models.segmentation import maskrcnn
+    except ImportError as err:
+        raise SystemExit(f"selgrasp: {what} needs the torch extra (pip install 'selgrasp[torch]'): {err}") from None
+    return maskrcnn
 
 
 def _plan(args) -> int:
@@ -195,51 +201,38 @@ def _make_grasp_data(args) -> int:
 
 
 def _train_segmenter(args) -> int:
-    try:
-        import torch
+    maskrcnn = _maskrcnn("train-segmenter")
+    import torch
 
-        from .models.segmentation.maskrcnn import (
-            CLASSES,
-            SegmenterTrainConfig,
-            build_model,
-            save_weights,
-            train_segmenter,
-        )
-    except ImportError as err:
-        raise SystemExit(f"selgrasp: train-segmenter needs the torch extra (pip install 'selgrasp[torch]'): "
-                         f"{err}") from None
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
-    config = SegmenterTrainConfig(steps=args.steps, batch=args.batch)
+    config = maskrcnn.SegmenterTrainConfig(steps=args.steps, batch=args.batch)
 
     def show(row):
         if row["step"] % 20 == 0 or row["step"] == 1:
             print(f"  step {row['step']}: loss {row['loss']:.3f} (mask {row['loss_mask']:.3f}, box "
                   f"{row['loss_box_reg']:.3f}, class {row['loss_classifier']:.3f})", file=sys.stderr, flush=True)
 
-    model = build_model()
+    model = maskrcnn.build_model()
     try:
-        log = train_segmenter(model, args.data, config, args.checkpoints, args.max_minutes, device, show)
+        log = maskrcnn.train_segmenter(model, args.data, config, args.checkpoints, args.max_minutes, device, show)
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"selgrasp: {err}") from None
     card = dict(model="selgrasp Mask R-CNN (MobileNetV3-Large FPN 128, box head 512), from scratch",
-                classes=list(CLASSES),
+                classes=list(maskrcnn.CLASSES),
                 data=str(args.data), train=dataclasses.asdict(config), steps_done=log[-1]["step"] if log else 0,
                 device=torch.cuda.get_device_name() if device == "cuda" else "cpu", date=time.strftime("%Y-%m-%d"),
                 final_train=log[-1] if log else None)
-    save_weights(model, args.out, card)
+    maskrcnn.save_weights(model, args.out, card)
     print(f"wrote {args.out} ({card['steps_done']} steps) and its model card")
     return 0
 
 
 def _eval_segmenter(args) -> int:
+    maskrcnn = _maskrcnn("eval-segmenter")
+    from .models.segmentation.evaluation import coco_ap, segment_split
+
     try:
-        from .models.segmentation.evaluation import coco_ap, segment_split
-        from .models.segmentation.maskrcnn import MaskRCNNSegmenter, load_weights
-    except ImportError as err:
-        raise SystemExit(f"selgrasp: eval-segmenter needs the torch extra (pip install 'selgrasp[torch]'): "
-                         f"{err}") from None
-    try:
-        segmenter = MaskRCNNSegmenter(load_weights(args.weights), min_score=args.min_score)
+        segmenter = maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights(args.weights), min_score=args.min_score)
         ap = coco_ap(args.data, args.split, segment_split(segmenter, args.data, args.split))
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"selgrasp: {err}") from None

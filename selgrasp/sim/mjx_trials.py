@@ -46,18 +46,19 @@ class MjxTrials:
     def __init__(self, cell: Cell, object_index: int = 0, config: TrialConfig | None = None, batch: int = 1024,
                  iterations: int | None = None, ls_iterations: int | None = None):
         self.config, self.batch = config or TrialConfig(), batch
+        caps = {k: v for k, v in dict(iterations=iterations, ls_iterations=ls_iterations).items() if v is not None}
+        if any(v < 1 for v in caps.values()):
+            raise ValueError(f"iterations, ls_iterations: expected >= 1, got {caps}")
         m = copy.deepcopy(cell.model)
         m.opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+        for name, value in caps.items():
+            setattr(m.opt, name, value)
         settled = mujoco.MjData(m)  # the cell's state, its constraints laid out for the pyramidal cones
         for field in ("qpos", "qvel", "act", "ctrl", "mocap_pos", "mocap_quat"):
             getattr(settled, field)[:] = getattr(cell.data, field)
         mujoco.mj_forward(m, settled)
         self.dt = float(m.opt.timestep)
         self.model = mjx.put_model(m)
-        caps = {k: v for k, v in dict(iterations=iterations, ls_iterations=ls_iterations).items() if v is not None}
-        if any(v < 1 for v in caps.values()):
-            raise ValueError(f"iterations, ls_iterations: expected >= 1, got {caps}")
-        self.model = self.model.replace(opt=self.model.opt.replace(**caps))
         self.settled = mjx.put_data(m, settled).replace(qacc_warmstart=jnp.zeros(m.nv))
         hand = m.body("gripper").id
         self.hand_body, self.object_body = hand, int(cell.object_bodies[object_index])

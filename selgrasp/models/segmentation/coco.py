@@ -2,7 +2,17 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
+
+
+def split_path(data, split: str) -> Path:
+    """``data/<split>.json``, a make-dataset split; FileNotFoundError saying how to make one when missing."""
+    path = Path(data) / f"{split}.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"data: {path} not found (make one with selgrasp make-dataset --out {data})")
+    return path
 
 
 def rle(mask: np.ndarray) -> dict:

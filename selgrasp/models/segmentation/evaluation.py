@@ -15,12 +15,13 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from .coco import split_path
 from .protocol import Instances
 
 
 def segment_split(segmenter, data, split: str = "val") -> dict[int, Instances]:
     """``{image_id: Instances}``: ``segmenter``'s answer for every image of ``data/<split>.json``."""
-    coco = json.loads(_split_path(data, split).read_text())
+    coco = json.loads(split_path(data, split).read_text())
     return {im["id"]: segmenter(np.array(Image.open(Path(data) / im["file_name"]).convert("RGB")))
             for im in coco["images"]}
 
@@ -33,7 +34,7 @@ def coco_ap(data, split: str, detections: dict[int, Instances]) -> dict:
     from pycocotools.cocoeval import COCOeval
 
     with contextlib.redirect_stdout(io.StringIO()):
-        truth = COCO(str(_split_path(data, split)))
+        truth = COCO(str(split_path(data, split)))
     ids = {c["name"]: c["id"] for c in truth.dataset["categories"]}
     results = []
     for image_id, found in detections.items():
@@ -67,10 +68,3 @@ def coco_ap(data, split: str, detections: dict[int, Instances]) -> dict:
                     if cat in names:
                         out["per_class"][names[cat]] = float(p[p > -1].mean()) if np.any(p > -1) else 0.0
     return out
-
-
-def _split_path(data, split: str) -> Path:
-    path = Path(data) / f"{split}.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"data: {path} not found (make one with selgrasp make-dataset --out {data})")
-    return path

@@ -29,7 +29,7 @@ from torchvision.ops import MultiScaleRoIAlign
 from torchvision.transforms import v2
 
 from ...sim.objects import OBJECTS
-from .coco import decode_rle
+from .coco import decode_rle, split_path
 from .protocol import Instances, instances_from_masks
 
 log = logging.getLogger(__name__)
@@ -77,10 +77,7 @@ class CocoFolder(torch.utils.data.Dataset):
 
     def __init__(self, root, split: str = "train", augment: bool = False):
         self.root, self.augment = Path(root), augment
-        path = self.root / f"{split}.json"
-        if not path.is_file():
-            raise FileNotFoundError(f"data: {path} not found (make one with selgrasp make-dataset --out {root})")
-        coco = json.loads(path.read_text())
+        coco = json.loads(split_path(root, split).read_text())
         names = {c["id"]: c["name"] for c in coco["categories"]}
         if unknown := set(names.values()) - set(CLASSES):
             raise ValueError(f"data: categories {sorted(unknown)} are not the model's classes {list(CLASSES)}")

@@ -62,11 +62,11 @@ def select_by_name(instances: Instances, name: str, classes, min_score: float = 
     distinct ones (masks overlapping less than half) qualify: ambiguous, choose with a pixel instead."""
     if name not in classes:
         raise ValueError(f"target: expected one of {list(classes)}, got {name!r}")
-    found = ", ".join(f"{label} {score:.2f}" for label, score in zip(instances.labels, instances.scores,
-                                                                       strict=True)) or "nothing"
     picked = [k for k in np.argsort(-np.asarray(instances.scores, np.float64), kind="stable")
               if instances.labels[k] == name and instances.scores[k] >= min_score]
     if not picked:
+        found = ", ".join(f"{label} {score:.2f}" for label, score in zip(instances.labels, instances.scores,
+                                                                           strict=True)) or "nothing"
         raise ValueError(f"target: no {name} scoring >= {min_score:g} in the image (found: {found})")
     best = instances.masks[picked[0]]
     others = [k for k in picked[1:] if (instances.masks[k] & best).sum() < 0.5 * instances.masks[k].sum()]
