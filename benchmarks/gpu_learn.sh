@@ -11,11 +11,19 @@
 #   train MIN    selgrasp train-generator for MIN minutes (resumes from checkpoints/graspnet), weights to $OUT
 #   all N MIN1 MIN2  data (N, MIN1) with mjx beside it, then train MIN2 minutes; the small outputs (MJX
 #                tables, logs, weights, the training checkpoint) in $OUT/results.tar
+#   seg TOTAL MIN  the Mask R-CNN segmenter on data/seg (carried: selgrasp make-dataset) for MIN minutes of a
+#                TOTAL-minute schedule (the first call times a minute of steps to set it; later calls resume
+#                from checkpoints/segmenter); weights, card and COCO AP on data/seg's val split and on
+#                data/seg-fresh (a test set from an unseen seed, when carried) to $OUT. Needs .gpu/seg
+#                (trimesh and pycocotools wheels) instead of .gpu/sim and .gpu/ml
 set -uo pipefail
-if [ ! -d /tmp/site/equinox ]; then
-  mkdir -p /tmp/site
-  python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .gpu/sim/*.whl .gpu/ml/*.whl
-fi
+mkdir -p /tmp/site
+for wheels in .gpu/sim .gpu/ml .gpu/seg; do  # what this call carried, installed once per warm machine
+  if [ -d $wheels ] && [ ! -f /tmp/site/.${wheels#.gpu/} ]; then
+    python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site $wheels/*.whl &&
+      touch /tmp/site/.${wheels#.gpu/}
+  fi
+done
 f=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json; [ -f $f ] && export __EGL_VENDOR_LIBRARY_FILENAMES=$f
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false SELGRASP_CACHE_DIR=$PWD/.gpu/cache
 export JAX_COMPILATION_CACHE_DIR=$PWD/.gpu/jaxcache  # stays on a warm machine: a second call skips compiling
@@ -32,9 +40,27 @@ train() {
   python3 -m selgrasp.cli train-generator --data data/grasps --max-minutes "$1" --checkpoints checkpoints/graspnet \
     --clouds 64 --out "$OUT/graspnet.eqx" && cp checkpoints/graspnet/latest.* "$OUT/"
 }
+seg() {
+  local ckpt=checkpoints/segmenter args=(--data data/seg --batch 8 --workers 12)
+  if [ ! -f $ckpt/steps ]; then
+    python3 -m selgrasp.cli train-segmenter "${args[@]}" --steps 100000 --max-minutes 1 --checkpoints /tmp/probe \
+      --out /tmp/probe.pt > "$OUT/probe.log" 2>&1
+    local done_=$(python3 -c "import json; print(json.load(open('/tmp/probe.json'))['steps_done'])")
+    mkdir -p $ckpt && echo $(( done_ * ($1 - 1) )) > $ckpt/steps
+    echo "probe: $done_ steps in a minute (batch 8); schedule $(cat $ckpt/steps) steps"
+  fi
+  python3 -m selgrasp.cli train-segmenter "${args[@]}" --steps "$(cat $ckpt/steps)" --max-minutes "$2" \
+    --checkpoints $ckpt --out "$OUT/segmenter.pt" >> "$OUT/train.log" 2>&1
+  tail -2 "$OUT/train.log"
+  python3 -m selgrasp.cli eval-segmenter --data data/seg --weights "$OUT/segmenter.pt" --out "$OUT/val"
+  if [ -d data/seg-fresh ]; then
+    python3 -m selgrasp.cli eval-segmenter --data data/seg-fresh --weights "$OUT/segmenter.pt" --out "$OUT/fresh"
+  fi
+}
 case "${1:-mjx}" in
   mjx) mjx ;;
   bench) python3 benchmarks/bench_generator.py --out "$OUT" ;;
+  seg) seg "${2:-16}" "${3:-8}" ;;
   data) data "${2:-600}" "${3:-8}" ;;
   train) train "${2:-8}" 2>&1 | tee "$OUT/train.log" | awk 'NR % 10 == 1' ;;
   all)

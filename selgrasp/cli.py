@@ -183,7 +183,7 @@ def _demo(args) -> int:
 def _make_dataset(args) -> int:
     from .sim.dataset import write_dataset
 
-    paths = write_dataset(args.out, per_object=args.per_object, seed=args.seed,
+    paths = write_dataset(args.out, per_object=args.per_object, seed=args.seed, val_fraction=args.val_fraction,
                           progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
     print(f"wrote {paths['train']} and {paths['val']} (COCO) and the images under {args.out}/images")
     return 0
@@ -205,7 +205,7 @@ def _train_segmenter(args) -> int:
     import torch
 
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
-    config = maskrcnn.SegmenterTrainConfig(steps=args.steps, batch=args.batch)
+    config = maskrcnn.SegmenterTrainConfig(steps=args.steps, batch=args.batch, workers=args.workers)
 
     def show(row):
         if row["step"] % 20 == 0 or row["step"] == 1:
@@ -229,18 +229,32 @@ def _train_segmenter(args) -> int:
 
 def _eval_segmenter(args) -> int:
     maskrcnn = _maskrcnn("eval-segmenter")
+    import torch
+
     from .models.segmentation.evaluation import coco_ap, segment_split
 
+    device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
+    seconds = []
+
+    def timed(rgb):
+        start = time.perf_counter()
+        found = segmenter(rgb)  # its arrays are on the host: the GPU has finished
+        seconds.append(time.perf_counter() - start)
+        return found
+
     try:
-        segmenter = maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights(args.weights), min_score=args.min_score)
-        ap = coco_ap(args.data, args.split, segment_split(segmenter, args.data, args.split))
+        segmenter = maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights(args.weights), args.min_score, device)
+        ap = coco_ap(args.data, args.split, segment_split(timed, args.data, args.split))
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"selgrasp: {err}") from None
+    ap.update(images=len(seconds), seconds_per_image=float(np.median(seconds[1:] or seconds)),
+              device=torch.cuda.get_device_name() if device == "cuda" else "cpu")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "ap.json").write_text(json.dumps(ap, indent=1))
     print(f"mask AP {ap['mask_ap']:.3f} (AP50 {ap['mask_ap50']:.3f}), box AP {ap['box_ap']:.3f}; per class: "
-          + ", ".join(f"{k} {v:.3f}" for k, v in ap["per_class"].items()) + f"; wrote {out / 'ap.json'}")
+          + ", ".join(f"{k} {v:.3f}" for k, v in ap["per_class"].items())
+          + f"; {1000 * ap['seconds_per_image']:.0f} ms per image (median, {ap['device']}); wrote {out / 'ap.json'}")
     return 0
 
 
@@ -359,6 +373,8 @@ def main(argv: list[str] | None = None) -> int:
     dataset.add_argument("--per-object", type=int, default=150)
     dataset.add_argument("--out", required=True, help="output folder")
     dataset.add_argument("--seed", type=int, default=0)
+    dataset.add_argument("--val-fraction", type=float, default=0.2,
+                         help="share of images in val.json (1: a test set, all in val.json)")
     dataset.set_defaults(run=_make_dataset)
 
     grasp_data = sub.add_parser("make-grasp-data", help="grasps on procedural objects labelled by simulated trials")
@@ -375,6 +391,7 @@ def main(argv: list[str] | None = None) -> int:
     seg.add_argument("--out", required=True, help="weights file (.pt; its model card goes beside it as .json)")
     seg.add_argument("--steps", type=int, default=20000)
     seg.add_argument("--batch", type=int, default=4, help="images per step")
+    seg.add_argument("--workers", type=int, default=0, help="data-loading processes")
     seg.add_argument("--checkpoints", default="checkpoints/segmenter", help="resumable checkpoints (git-ignored)")
     seg.add_argument("--max-minutes", type=float, help="stop (with a checkpoint) after this long")
     seg.add_argument("--device", help="torch device (default: cuda when present)")
@@ -385,6 +402,7 @@ def main(argv: list[str] | None = None) -> int:
     seg_eval.add_argument("--weights", required=True, help="train-segmenter's weights file")
     seg_eval.add_argument("--split", default="val", help="train or val (default val: never trained on)")
     seg_eval.add_argument("--min-score", type=float, default=0.05, help="detections kept for the AP")
+    seg_eval.add_argument("--device", help="torch device (default: cuda when present)")
     seg_eval.add_argument("--out", required=True, help="output folder (ap.json)")
     seg_eval.set_defaults(run=_eval_segmenter)
 

@@ -46,7 +46,7 @@ def test_the_dataset_reads_as_torchvision_targets(data):
 def test_training_lowers_the_loss_resumes_and_the_weights_round_trip(data, tmp_path):
     torch.manual_seed(0)
     model = build_model()
-    config = SegmenterTrainConfig(steps=6, batch=2, lr=0.01, checkpoint_every=3)
+    config = SegmenterTrainConfig(steps=6, batch=2, lr_per_image=0.005, warmup=1, checkpoint_every=3)
     log = train_segmenter(model, data, config, checkpoints=tmp_path / "ckpt")
     losses = [row["loss"] for row in log]
     assert len(losses) == 6 and np.mean(losses[-2:]) < losses[0]

@@ -52,7 +52,10 @@ def _randomise_look(cell, rng: np.random.Generator) -> None:
 def write_dataset(out_dir, per_object: int = 150, seed: int = 0, intrinsics: Intrinsics | None = None,
                   val_fraction: float = 0.2, progress=None) -> dict[str, Path]:
     """Render ``per_object`` images of each of the six objects (one object per scene, as the paper pasted
-    one object per image); returns the paths of train.json and val.json (COCO)."""
+    one object per image); returns the paths of train.json and val.json (COCO). ``val_fraction`` in [0, 1]: 1
+    makes a test set (every image in val.json)."""
+    if not 0.0 <= val_fraction <= 1.0:
+        raise ValueError(f"val_fraction: expected a fraction in [0, 1], got {val_fraction}")
     out = Path(out_dir)
     (out / "images").mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)

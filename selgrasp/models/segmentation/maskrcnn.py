@@ -38,16 +38,20 @@ CLASSES = OBJECTS  # label k + 1 is CLASSES[k]; 0 is the background
 
 @dataclasses.dataclass(frozen=True)
 class SegmenterTrainConfig:
-    """SGD (the paper's lr, momentum and weight decay), the lr divided by 10 at ``decay_at`` fractions of
-    ``steps``; ``batch`` images per step; ``checkpoint_every`` steps."""
+    """SGD with the paper's momentum and weight decay and its lr per image (0.0025 at batch 2), scaled
+    linearly to ``batch`` images per step, raised linearly over the first ``warmup`` steps (training from
+    scratch) and divided by 10 at the ``decay_at`` fractions of ``steps`` (the paper: epochs 17 and 23 of 26);
+    ``workers`` data-loading processes; ``checkpoint_every`` steps."""
 
     steps: int = 20_000
     batch: int = 4
-    lr: float = 0.0025
+    lr_per_image: float = 0.0025 / 2
+    warmup: int = 500
     momentum: float = 0.9
     weight_decay: float = 1e-4
-    decay_at: tuple[float, ...] = (0.67, 0.89)
+    decay_at: tuple[float, ...] = (0.65, 0.88)
     checkpoint_every: int = 500
+    workers: int = 0
     seed: int = 0
 
 
@@ -73,7 +77,8 @@ def build_model(fpn_channels: int = 128, box_features: int = 512) -> MaskRCNN:
 class CocoFolder(torch.utils.data.Dataset):
     """A ``make-dataset`` split (``root/<split>.json``) as (image (3, H, W) float in [0, 1], target) pairs; the
     target has ``boxes (N, 4)`` x0 y0 x1 y1 px, ``labels (N,)``, ``masks (N, H, W)`` uint8. ``augment``:
-    the sim-to-real augmentation (colour jitter, blur, sensor noise, horizontal flips)."""
+    the sim-to-real augmentation (random backgrounds behind the objects' masks, colour jitter, blur, sensor
+    noise, horizontal flips)."""
 
     def __init__(self, root, split: str = "train", augment: bool = False):
         self.root, self.augment = Path(root), augment
@@ -98,11 +103,30 @@ class CocoFolder(torch.utils.data.Dataset):
         masks = torch.from_numpy(np.stack(masks).astype(np.uint8))
         image = image.float() / 255
         if self.augment:
+            if torch.rand(()) < BACKGROUND_PROBABILITY:
+                image = torch.where(masks.any(dim=0, keepdim=True).bool(), image, _random_background(image.shape))
             image = self.jitter(image)
             image = (image + 0.02 * torch.rand(()) * torch.randn_like(image)).clamp(0, 1)
             if torch.rand(()) < 0.5:
                 image, masks = image.flip(-1), masks.flip(-1)
         return image, {"boxes": _boxes(masks), "labels": torch.tensor(labels, dtype=torch.int64), "masks": masks}
+
+
+BACKGROUND_PROBABILITY = 0.2
+
+
+def _random_background(shape) -> torch.Tensor:
+    """A (3, H, W) image in [0, 1]: a random colour with smooth blotches and fine grain (the paper pasted its
+    objects onto real backgrounds; these stand in for backgrounds the renders never show)."""
+    _, h, w = shape
+    blotches = torch.rand(3, 1 + int(torch.randint(2, 12, ())), 1 + int(torch.randint(2, 12, ())))
+    smooth = torch.nn.functional.interpolate(blotches[None], size=(h, w), mode="bilinear", align_corners=False)[0]
+    mix = torch.rand(())
+    return ((1 - mix) * torch.rand(3, 1, 1) + mix * smooth + 0.05 * torch.randn(3, h, w)).clamp(0, 1)
+
+
+def _collate(batch):
+    return tuple(zip(*batch, strict=True))
 
 
 def _boxes(masks: torch.Tensor) -> torch.Tensor:
@@ -121,10 +145,14 @@ def train_segmenter(model: MaskRCNN, data, config: SegmenterTrainConfig | None =
     torch.manual_seed(c.seed)
     dataset = CocoFolder(data, "train", augment=True)
     loader = torch.utils.data.DataLoader(dataset, batch_size=c.batch, shuffle=True, drop_last=len(dataset) > c.batch,
-                                         collate_fn=lambda batch: tuple(zip(*batch, strict=True)))
+                                         collate_fn=_collate, num_workers=c.workers, persistent_workers=c.workers > 0,
+                                         pin_memory=str(device).startswith("cuda"))
     model.to(device).train()
-    optimiser = torch.optim.SGD(model.parameters(), lr=c.lr, momentum=c.momentum, weight_decay=c.weight_decay)
-    schedule = torch.optim.lr_scheduler.MultiStepLR(optimiser, [int(f * c.steps) for f in c.decay_at], 0.1)
+    optimiser = torch.optim.SGD(model.parameters(), lr=c.lr_per_image * c.batch, momentum=c.momentum,
+                                weight_decay=c.weight_decay)
+    milestones = [int(f * c.steps) for f in c.decay_at]
+    schedule = torch.optim.lr_scheduler.LambdaLR(
+        optimiser, lambda k: min(1.0, (k + 1) / max(c.warmup, 1)) * 0.1 ** sum(k >= m for m in milestones))
     step, history = 0, []
     latest = None if checkpoints is None else Path(checkpoints) / "latest.pt"
     if latest is not None and latest.is_file():
@@ -137,8 +165,8 @@ def train_segmenter(model: MaskRCNN, data, config: SegmenterTrainConfig | None =
     start = time.monotonic()
     while step < c.steps:
         for images, targets in loader:
-            images = [x.to(device) for x in images]
-            targets = [{k: v.to(device) for k, v in t.items()} for t in targets]
+            images = [x.to(device, non_blocking=True) for x in images]
+            targets = [{k: v.to(device, non_blocking=True) for k, v in t.items()} for t in targets]
             losses = model(images, targets)
             total = sum(losses.values())
             optimiser.zero_grad()
@@ -146,7 +174,8 @@ def train_segmenter(model: MaskRCNN, data, config: SegmenterTrainConfig | None =
             optimiser.step()
             schedule.step()
             step += 1
-            history.append({"step": step, "loss": total.item(), **{k: v.item() for k, v in losses.items()}})
+            history.append({"step": step, "loss": total.item(), "lr": schedule.get_last_lr()[0],
+                            **{k: v.item() for k, v in losses.items()}})
             if progress:
                 progress(history[-1])
             out_of_time = max_minutes is not None and time.monotonic() - start > 60 * max_minutes
