@@ -87,10 +87,7 @@ def _mask_at_pixel(observation, text: str) -> np.ndarray:
 
 
 def _mask_of_class(observation, name: str, weights) -> np.ndarray:
-    """The trained segmenter's one instance of the class ``name``."""
-    if weights is None:
-        raise ValueError("--target: needs --segmenter-weights (no trained segmenter ships yet: make one with "
-                         "selgrasp train-segmenter)")
+    """The trained segmenter's one instance of the class ``name`` (``weights``: default the bundled ones)."""
     from .models.segmentation import select_by_name
 
     maskrcnn = _maskrcnn("--target")
@@ -172,10 +169,18 @@ def _demo(args) -> int:
         print(f"  stage {stage}", file=sys.stderr, flush=True)
 
     print(f"selgrasp demo: {args.object}, seed {args.seed}, variant {args.variant}", file=sys.stderr)
-    demo = run_demo(args.object, seed=args.seed, variant=args.variant, progress=progress, generator=args.generator)
+    if args.segmentation == "model":
+        _maskrcnn("demo --segmentation model")
+    try:
+        demo = run_demo(args.object, seed=args.seed, variant=args.variant, progress=progress,
+                        generator=args.generator, segmentation=args.segmentation)
+    except FileNotFoundError as err:  # the segmenter's weights
+        raise SystemExit(f"selgrasp: {err}") from None
     written = write_demo_outputs(args.out, demo, load_gripper())
-    funnel = " -> ".join(f"{name} {int(mask.sum())}" for name, mask in demo.plan.stage_masks.items())
-    print(f"{demo.plan.counts['candidates']} candidates: {funnel}")
+    print(f"segmentation: {demo.segmentation} ({demo.segmentation_ms:.0f} ms)")
+    if demo.plan is not None:
+        funnel = " -> ".join(f"{name} {int(mask.sum())}" for name, mask in demo.plan.stage_masks.items())
+        print(f"{demo.plan.counts['candidates']} candidates: {funnel}")
     print(f"{'success' if demo.success else 'failure'}: {demo.reason}; wrote {len(written)} files to {args.out}")
     return 0
 
@@ -341,8 +346,8 @@ def main(argv: list[str] | None = None) -> int:
     target.add_argument("--target-pixel", help="u,v: the object at (or nearest) this pixel, found by the weight-free "
                         "segmenter (support planes removed, split at depth jumps)")
     target.add_argument("--target", help="the printed object of this name, found by the trained Mask R-CNN "
-                        "(--segmenter-weights; torch extra)")
-    plan.add_argument("--segmenter-weights", help="train-segmenter's weights, for --target")
+                        "(torch extra)")
+    plan.add_argument("--segmenter-weights", help="train-segmenter's weights, for --target (default: the bundled)")
     plan.add_argument("--out", required=True, help="output folder")
     plan.add_argument("--seed", type=int, help="random seed (default: the config's, 0)")
     pose = plan.add_mutually_exclusive_group()
@@ -366,6 +371,8 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--variant", default="full", choices=["full", "stages1-10", "stages1-6"])
     demo.add_argument("--generator", default="antipodal", choices=GRASP_GENERATORS, help="stage 9")
+    demo.add_argument("--segmentation", choices=["model", "truth"],
+                      help="stage 3: the bundled Mask R-CNN (default, with the torch extra) or the simulator's mask")
     demo.add_argument("--out", default="results/demo", help="output folder")
     demo.set_defaults(run=_demo)
 

@@ -194,12 +194,13 @@ cv.onwheel=e=>{{e.preventDefault();zoom*=e.deltaY<0?1.1:0.9;draw();}};draw();
 
 
 def write_demo_outputs(out_dir, demo, gripper: GripperModel) -> list[Path]:
-    """``selgrasp demo``'s files: the plan's (``write_outputs``), result.json, camera_rgb/depth/mask.png and
-    one PNG per execution frame (seen from the side)."""
+    """``selgrasp demo``'s files: the plan's (``write_outputs``; none when the segmenter found no object),
+    result.json, camera_rgb/depth/mask.png and one PNG per execution frame (seen from the side)."""
     from PIL import Image
 
     out = Path(out_dir)
-    written = write_outputs(out, demo.plan, demo.observation, gripper)
+    out.mkdir(parents=True, exist_ok=True)
+    written = [] if demo.plan is None else write_outputs(out, demo.plan, demo.observation, gripper)
     obs = demo.observation
     depth = obs.depth / max(float(obs.depth.max()), 1e-6)
     images = {"camera_rgb.png": obs.rgb, "camera_depth.png": (255 * (1 - depth) * (obs.depth > 0)).astype(np.uint8),
@@ -208,8 +209,11 @@ def write_demo_outputs(out_dir, demo, gripper: GripperModel) -> list[Path]:
     for name, array in images.items():
         Image.fromarray(array).save(out / name)
         written.append(out / name)
+    plan_timings = {} if demo.plan is None else demo.plan.timings_ms
     result = {"object": demo.object, "variant": demo.variant, "success": demo.success, "reason": demo.reason,
-              "chosen": demo.chosen, "counts": demo.plan.counts,
-              "timings_ms": {k: round(v, 3) for k, v in demo.plan.timings_ms.items()}, "versions": package_versions()}
+              "chosen": demo.chosen, "segmentation": demo.segmentation,
+              "counts": {} if demo.plan is None else demo.plan.counts,
+              "timings_ms": {k: round(v, 3) for k, v in {"segmentation": demo.segmentation_ms, **plan_timings}.items()},
+              "versions": package_versions()}
     (out / "result.json").write_text(json.dumps(result, indent=1))
     return [*written, out / "result.json"]

@@ -1,6 +1,7 @@
 """End to end: `selgrasp plan` on the bundled ray-cast scene, its outputs checked against independent code."""
 
 import csv
+import importlib.util
 import json
 from importlib import resources
 from pathlib import Path
@@ -100,8 +101,9 @@ def test_the_target_can_be_a_pixel_instead_of_a_mask(tmp_path, capsys):
         main([*args, "--target-pixel", "310"])
     with pytest.raises(SystemExit):  # a mask and a pixel
         main(plan_args(tmp_path / "b", "--target-pixel", "310,207"))
-    with pytest.raises(SystemExit, match="--segmenter-weights"):  # by name: needs trained weights
-        main([*args, "--target", "vase"])
+    expected = "missing.pt not found" if importlib.util.find_spec("torchvision") else "needs the torch extra"
+    with pytest.raises(SystemExit, match=expected):  # by name: needs the torch extra and trained weights
+        main([*args, "--target", "vase", "--segmenter-weights", str(tmp_path / "missing.pt")])
 
 
 def test_plan_rejects_both_robot_poses_and_bad_files(tmp_path):

@@ -30,8 +30,8 @@ def test_a_full_cell_trial_is_a_record():
     from selgrasp.sim.trials import cell_trial
 
     record = cell_trial("gearbox", 0, "full")
-    assert set(record) == {"object", "seed", "variant", "generator", "success", "reason", "grasp", "counts",
-                           "timings_ms"}
+    assert set(record) == {"object", "seed", "variant", "generator", "segmentation", "success", "reason", "grasp",
+                           "counts", "timings_ms"}
     assert record["reason"] in OUTCOMES and record["success"] == (record["reason"] == "held")
     if record["grasp"] is not None:
         T = np.asarray(record["grasp"]["T_base_grasp"])

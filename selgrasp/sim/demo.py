@@ -4,8 +4,9 @@
 2. put the arm where the wrist camera looks into the printer at the object from the open front (IK, at least
    ``VIEW_CLEARANCE`` from the printer); when the pipeline (step 4) finds nothing to pick from there, the
    next of ``VIEW_OFFSETS`` (the arm is placed there: motion between views is not simulated);
-3. render RGB-D (D435 noise) and take the object's mask from the simulator (ground truth until a trained
-   segmenter exists);
+3. render RGB-D (D435 noise) and segment the object by name with the bundled Mask R-CNN
+   (``segmentation="model"``, the default when the torch extra is installed; a view where it finds no such
+   object counts as one with nothing to pick) or take its mask from the simulator (``"truth"``);
 4. run the pipeline (``selgrasp.pipeline.run``) with the arm's joints, the bed as the collision plane and the
    printer's frame (its CAD: posts, gantry, top bars; the camera does not see them all) as known obstacles;
    ``variant`` picks the grasp as the paper's ablation does: "full" (all 13 stages), "stages1-10" (score +
@@ -20,6 +21,8 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
+import time
 
 import mujoco
 import numpy as np
@@ -39,7 +42,9 @@ from .cell import Cell, build_cell, default_robot_base, frame_points, object_pos
 from .objects import object_mesh
 
 VARIANTS = ("full", "stages1-10", "stages1-6")
-OUTCOMES = ("held", "dropped", "not lifted out", "robot hit the printer", "no grasp survived", "no safe path")
+OUTCOMES = ("held", "dropped", "not lifted out", "robot hit the printer", "no grasp survived", "no safe path",
+            "object not found")
+SEGMENTATIONS = ("model", "truth")
 # Camera positions tried, relative to the object (world frame, m), until the arm reaches one clear of the
 # printer: in front of it, below the gantry, looking down at 27 deg, then 20 deg, then from either side.
 VIEW_OFFSETS = np.array([[-0.40, 0.0, 0.20], [-0.45, 0.0, 0.16], [-0.40, 0.08, 0.20], [-0.40, -0.08, 0.20]])
@@ -67,9 +72,11 @@ class DemoResult:
     success: bool
     reason: str
     chosen: int | None
-    plan: PlanResult
+    plan: PlanResult | None  # None when the segmenter found the object in no view
     observation: Observation
     frames: list  # (name, RGB image) of the execution seen from the side
+    segmentation: str = "truth"
+    segmentation_ms: float = 0.0  # the segmenter's time on the last view
 
 
 def _set_arm(cell: Cell, q: np.ndarray) -> None:
@@ -132,13 +139,53 @@ class _Executor:
             mujoco.mj_step(self.cell.model, self.cell.data)
 
 
+def default_segmentation() -> str:
+    """"model" when the torch extra and the bundled segmenter weights are installed, else "truth"."""
+    import importlib.util
+
+    if importlib.util.find_spec("torch") is None or importlib.util.find_spec("torchvision") is None:
+        return "truth"
+    from ..models.segmentation.maskrcnn import bundled_weights
+
+    return "model" if bundled_weights().is_file() else "truth"
+
+
+class _ObjectMask:
+    """The object's mask in a render: the simulator's ("truth") or the bundled segmenter's instance of the
+    object's class ("model"; None when it finds none, or several)."""
+
+    def __init__(self, name: str, segmentation: str):
+        if segmentation not in SEGMENTATIONS:
+            raise ValueError(f"segmentation: expected one of {list(SEGMENTATIONS)}, got {segmentation!r}")
+        self.name, self.segmentation, self.ms = name, segmentation, 0.0
+        if segmentation == "model":
+            from ..models.segmentation import maskrcnn
+
+            self.classes, self.segmenter = maskrcnn.CLASSES, maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights())
+
+    def __call__(self, rgbd) -> np.ndarray | None:
+        if self.segmentation == "truth":
+            return rgbd.segmentation == 0
+        from ..models.segmentation import select_by_name
+
+        start = time.perf_counter()
+        instances = self.segmenter(rgbd.rgb)
+        self.ms = 1000 * (time.perf_counter() - start)
+        try:
+            return instances.masks[select_by_name(instances, self.name, self.classes, self.segmenter.min_score)]
+        except ValueError:
+            return None
+
+
 def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,
-             progress=None, generator: str = "antipodal") -> DemoResult:
+             progress=None, generator: str = "antipodal", segmentation: str | None = None) -> DemoResult:
     """The whole experiment for one object (see the module docstring); ``config`` defaults to the
     pipeline's with the printer bed as the collision plane, ``HAND_MARGIN``, the robot's ``LIFT_HEIGHT``,
-    ``ENTRY_DISTANCE`` and ``LINK_HEIGHT``, and stage 9's ``generator`` ("antipodal" or "graspnet")."""
+    ``ENTRY_DISTANCE`` and ``LINK_HEIGHT``, and stage 9's ``generator`` ("antipodal" or "graspnet");
+    ``segmentation``: "model" or "truth" (default: ``default_segmentation()``)."""
     if variant not in VARIANTS:
         raise ValueError(f"variant: expected one of {list(VARIANTS)}, got {variant!r}")
+    object_mask = _ObjectMask(name, segmentation or default_segmentation())
     gripper, mount, T_world_base = load_gripper(), HandEyeMount(), default_robot_base()
     cell = build_cell([name], seed=seed, arm_gripper=gripper, T_world_base=T_world_base, mount=mount)
     home = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
@@ -154,7 +201,7 @@ def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config
         collision=CollisionConfig(plane=bed_in_base, plane_frame="base", margin=HAND_MARGIN),
         robot=RobotConfig(lift_height=LIFT_HEIGHT, entry_distance=ENTRY_DISTANCE, min_link_height=LINK_HEIGHT))
     fixtures = transform_points(invert_rigid(T_world_base), frame_points(cell))  # the printer's CAD, base frame
-    frames, rng, plan = [], np.random.default_rng(seed), None
+    frames, rng, plan, observation = [], np.random.default_rng(seed), None, None
     for offset in VIEW_OFFSETS:  # the next view when the pipeline finds nothing to pick from this one
         T_world_camera = look_at(centre + offset, centre) @ UPSIDE_DOWN
         T_base_flange = invert_rigid(T_world_base) @ T_world_camera @ invert_rigid(mount.T_flange_camera)
@@ -167,15 +214,24 @@ def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config
         if not executor.clear_of_printer(VIEW_CLEARANCE):
             continue
         rgbd = render(cell, T_world_camera, noise=True, rng=rng)
-        observation = Observation(rgbd.rgb, rgbd.depth, rgbd.K.astype(np.float32), rgbd.segmentation == 0)
+        mask = object_mask(rgbd)
+        if mask is None:  # kept for the report when no view shows the object
+            observation = observation or Observation(rgbd.rgb, rgbd.depth, rgbd.K.astype(np.float32),
+                                                     np.zeros(rgbd.depth.shape, bool))
+            continue
+        observation = Observation(rgbd.rgb, rgbd.depth, rgbd.K.astype(np.float32), mask)
         plan = run(observation, config, RobotState(joints=q_view), progress=progress, known_obstacles=fixtures)
         ranking = _ranking(plan, variant)
         if len(ranking) and (variant != "full" or plan.chosen is not None):
             break
-    if plan is None:
+    result = functools.partial(DemoResult, name, variant, segmentation=object_mask.segmentation,
+                               segmentation_ms=object_mask.ms)
+    if observation is None:
         raise NoViewingPose(f"no viewing pose for {name} (seed {seed}) is reachable clear of the printer")
+    if plan is None:
+        return result(False, "object not found", None, None, observation, frames)
     if len(ranking) == 0:
-        return DemoResult(name, variant, False, "no grasp survived", None, plan, observation, frames)
+        return result(False, "no grasp survived", None, plan, observation, frames)
     if variant == "full":
         chosen, trajectory, marks = plan.chosen, plan.trajectory, plan.trajectory_marks
     else:  # the ablation's variants pick their own grasp; its path is planned the same way
@@ -183,14 +239,14 @@ def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config
                               plan.T_base_camera, q_view)  # no collision check: none in the paper's variants
         chosen, trajectory, marks, _ = plan_motion(ranking, motion)
     if chosen is None:
-        return DemoResult(name, variant, False, "no safe path", None, plan, observation, frames)
+        return result(False, "no safe path", None, plan, observation, frames)
     observer = look_at(centre + np.array([-0.65, -0.25, 0.30]), centre)  # outside the open front
     frames.append(("before", render(cell, observer).rgb))
     open_x = -cell.model.actuator_ctrlrange[executor.close][0]
 
     def fail(reason):
         frames.append((reason.replace(" ", "_"), render(cell, observer).rgb))
-        return DemoResult(name, variant, False, reason, chosen, plan, observation, frames)
+        return result(False, reason, chosen, plan, observation, frames)
 
     if not executor.follow(trajectory, 0.0, marks["pregrasp"], watch=True):
         return fail("robot hit the printer")
@@ -224,4 +280,4 @@ def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config
     outside = float(position[0]) < -cell.printer.frame[0] / 2
     success = held and lifted and outside
     reason = "held" if success else ("dropped" if not held else "not lifted out")
-    return DemoResult(name, variant, success, reason, chosen, plan, observation, frames)
+    return result(success, reason, chosen, plan, observation, frames)

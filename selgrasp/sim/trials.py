@@ -17,7 +17,7 @@ import numpy as np
 
 from ..robot.grippers import load_gripper
 from .cell import Cell, build_cell, object_poses, place_object, set_gripper_pose, settle
-from .demo import NoViewingPose, run_demo
+from .demo import NoViewingPose, default_segmentation, run_demo
 from .gripper import set_finger_opening
 
 
@@ -228,24 +228,31 @@ class TrialPool:
         self.pool.shutdown()
 
 
-def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "antipodal") -> dict:
+def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "antipodal",
+               segmentation: str | None = None) -> dict:
     """One full-cell trial (``selgrasp.sim.demo.run_demo``: the UR5 follows the pipeline's trajectory inside
-    the printer, stage 9 by ``generator``) as a record: object, seed, variant, generator, success, reason
-    (``demo.OUTCOMES`` or "no viewing pose"),
+    the printer, stage 9 by ``generator``, the mask by ``segmentation``, "model" or "truth", default
+    ``demo.default_segmentation()``) as a record: object, seed, variant, generator, segmentation, success,
+    reason (``demo.OUTCOMES`` or "no viewing pose"),
     the executed grasp (``T_base_grasp`` 4x4 m, width m, score; None when none was executed), the funnel
     counts and the stage timings (ms)."""
-    trial = dict(object=name, seed=seed, variant=variant, generator=generator)
+    segmentation = segmentation or default_segmentation()
+    trial = dict(object=name, seed=seed, variant=variant, generator=generator, segmentation=segmentation)
     try:
-        result = run_demo(name, seed=seed, variant=variant, generator=generator)
+        result = run_demo(name, seed=seed, variant=variant, generator=generator, segmentation=segmentation)
     except NoViewingPose:
         return dict(trial, success=False, reason="no viewing pose", grasp=None, counts={}, timings_ms={})
+    if result.plan is None:
+        return dict(trial, success=False, reason=result.reason, grasp=None, counts={},
+                    timings_ms={"segmentation": round(result.segmentation_ms, 2)})
     plan, grasp = result.plan, None
     if result.chosen is not None:
         T = plan.T_base_camera @ plan.grasps.poses[result.chosen]
         grasp = dict(T_base_grasp=np.round(T, 6).tolist(), width=float(plan.grasps.widths[result.chosen]),
                      score=float(plan.grasps.scores[result.chosen]))
     return dict(trial, success=result.success, reason=result.reason, grasp=grasp, counts=plan.counts,
-                timings_ms={k: round(v, 2) for k, v in plan.timings_ms.items()})
+                timings_ms={"segmentation": round(result.segmentation_ms, 2),
+                            **{k: round(v, 2) for k, v in plan.timings_ms.items()}})
 
 
 def _cell_trial(job):
@@ -253,7 +260,8 @@ def _cell_trial(job):
 
 
 def run_cell_trials(jobs, workers: int = 1):
-    """Yield the records of ``cell_trial(*job)`` for every ``job = (name, seed, variant[, generator])`` of
+    """Yield the records of ``cell_trial(*job)`` for every ``job = (name, seed, variant[, generator[,
+    segmentation]])`` of
     ``jobs``, in order, run by ``workers`` processes (each builds its own cells)."""
     jobs = [tuple(j) for j in jobs]
     if workers <= 1:

@@ -13,6 +13,7 @@ import dataclasses
 import json
 import logging
 import time
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -196,9 +197,14 @@ def save_weights(model: MaskRCNN, path, card: dict) -> None:
     path.with_suffix(".json").write_text(json.dumps(card, indent=1))
 
 
-def load_weights(path) -> MaskRCNN:
-    """A model with the weights of ``save_weights``."""
-    path = Path(path)
+def bundled_weights() -> Path:
+    """The shipped weights (``selgrasp/assets/models/segmenter.pt``, card beside it as ``.json``)."""
+    return Path(str(resources.files("selgrasp") / "assets" / "models" / "segmenter.pt"))
+
+
+def load_weights(path=None) -> MaskRCNN:
+    """A model with the weights of ``save_weights`` (default: the bundled ones)."""
+    path = Path(path) if path is not None else bundled_weights()
     if not path.is_file():
         raise FileNotFoundError(f"segmenter weights: {path} not found (train them with selgrasp train-segmenter)")
     model = build_model()
