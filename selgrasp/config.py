@@ -54,8 +54,8 @@ class GraspNetConfig:
     ``collision_weight`` x the engine's penetration cost (m^2) against the scene (0: the paper's variant, no
     refinement); step_size: gradient step; max_translation (m) and max_rotation (rad): the cap on each step;
     collision_margin: clearance the penetration cost asks for, m; refine_points: the refinement sees this many
-    scene points, those nearest the object (stage 11 still checks all); weights: a weights file (default: the
-    bundled ones)."""
+    scene points, those nearest the object (stage 11 still checks all), and each grasp the ``near_points`` of
+    them nearest its gripper before the first step; weights: a weights file (default: the bundled ones)."""
 
     num_candidates: int = 1000
     refine_steps: int = 5
@@ -65,6 +65,7 @@ class GraspNetConfig:
     collision_weight: float = 1.0e4
     collision_margin: float = 0.003
     refine_points: int = 512
+    near_points: int = 64
     weights: str | None = None
 
 

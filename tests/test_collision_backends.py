@@ -66,3 +66,32 @@ def test_other_grippers(backend):
         d = point_distances(gripper.sdf(), poses, widths, points)
         sure = ~(np.abs(d) < 1e-4).any(axis=1)
         np.testing.assert_array_equal(got[sure], (d < 0).any(axis=1)[sure])
+
+
+def test_nearest_points_and_the_cost_against_them():
+    """The refinement's per-grasp point sets: the k nearest valid points (by the oracle's distances), and the
+    cost against a grasp's own points equals the shared-points cost when they are all the points."""
+    import jax.numpy as jnp
+
+    from selgrasp.kernels import _collision_jax, _collision_numpy
+    from selgrasp.kernels.collision import _jax_sdf
+
+    gripper, poses, points, widths = _case(16, 300, seed=11)
+    valid = np.arange(300) % 5 != 0
+    sdf, f32 = _jax_sdf(gripper), (lambda a: jnp.asarray(a, jnp.float32))
+    near, near_valid = _collision_jax.nearest_points(sdf, f32(poses), f32(widths), f32(points), 8, jnp.asarray(valid))
+    d = np.where(valid, point_distances(gripper.sdf(), poses, widths, points), np.inf)
+    want = np.sort(d, axis=1)[:, :8]
+    got = np.sort(point_distances(gripper.sdf(), poses, widths, np.asarray(near, np.float64).reshape(-1, 3))
+                  .reshape(16, 16, 8)[np.arange(16), np.arange(16)], axis=1)
+    assert near.shape == (16, 8, 3) and np.all(near_valid)
+    np.testing.assert_allclose(got, want, atol=2e-4)  # float32 grid look-ups: ties may swap, distances agree
+    margin = 0.01
+    own = _collision_jax.penetration_cost_own_points(sdf, f32(poses), f32(widths),
+                                                     f32(np.broadcast_to(points, (16, 300, 3))), margin)
+    shared = _collision_numpy.penetration_cost(gripper.sdf(), poses, widths, points, margin)
+    assert shared.max() > 0
+    np.testing.assert_allclose(np.asarray(own), shared, rtol=2e-3, atol=1e-7)
+    _, short = _collision_jax.nearest_points(sdf, f32(poses), f32(widths), f32(points[:10]), 10,
+                                             jnp.asarray(valid[:10]))
+    assert np.all(np.asarray(short).sum(axis=1) == valid[:10].sum())  # fewer valid than k: flagged

@@ -19,7 +19,8 @@ _BLOCK_ELEMENTS_ACCELERATOR = 1 << 26
 
 
 def _per_grasp_blocks(per_block, poses, widths, n_points: int):
-    """``per_block(poses (B,4,4), widths (B,)) -> (B,)`` over all G grasps in blocks; returns ``(G,)``."""
+    """``per_block(poses (B,4,4), widths (B,)) -> (B, ...)`` (an array or a tuple of arrays) over all G grasps
+    in blocks; returns ``(G, ...)``."""
     G = poses.shape[0]
     pairs = _BLOCK_ELEMENTS.get(jax.default_backend(), _BLOCK_ELEMENTS_ACCELERATOR)
     block = max(1, min(G, pairs // max(n_points, 1)))
@@ -28,13 +29,14 @@ def _per_grasp_blocks(per_block, poses, widths, n_points: int):
     widths = jnp.concatenate([widths, jnp.zeros(pad, widths.dtype)])
     out = jax.lax.map(jax.checkpoint(lambda a: per_block(*a)),
                       (poses.reshape(-1, block, 4, 4), widths.reshape(-1, block)))
-    return out.reshape(-1)[:G]
+    return jax.tree_util.tree_map(lambda x: x.reshape(-1, *x.shape[2:])[:G], out)
 
 
 def _distances(sdf: GripperSDF, poses, widths, points):
-    """Signed distances ``(B, N)`` of world ``points (N, 3)`` to grippers at ``poses (B, 4, 4)``."""
-    p_grasp = jnp.einsum("bnj,bji->bni", points[None] - poses[:, None, :3, 3], poses[:, :3, :3],
-                         precision="highest")
+    """Signed distances ``(B, N)`` of world ``points`` (``(N, 3)`` shared, or ``(B, N, 3)`` one set per
+    gripper) to grippers at ``poses (B, 4, 4)``."""
+    points = points[None] if points.ndim == 2 else points
+    p_grasp = jnp.einsum("bnj,bji->bni", points - poses[:, None, :3, 3], poses[:, :3, :3], precision="highest")
     return gripper_distance(jnp, sdf, p_grasp, widths, jnp.float32)
 
 
@@ -75,3 +77,25 @@ def penetration_cost(sdf: GripperSDF, poses, widths, points, margin=0.0, grasp_v
         return jnp.sum(jnp.where(point_valid, depth * depth, 0.0), axis=-1)
 
     return jnp.where(grasp_valid, _per_grasp_blocks(block, poses, widths, points.shape[0]), 0.0)
+
+
+def nearest_points(sdf: GripperSDF, poses, widths, points, k: int, point_valid=None):
+    """Per grasp, the ``k`` valid ``points (N, 3)`` nearest its gripper (smallest signed distance): ``(G, k, 3)``
+    world points and ``(G, k)`` bool (False where fewer than ``k`` points are valid). ``k <= N`` (static)."""
+    grasp_valid, point_valid = _defaults(poses, points, None, point_valid)
+
+    def block(P, W):
+        d = jnp.where(point_valid, _distances(sdf, P, W, points), jnp.inf)
+        nearest, index = jax.lax.top_k(-d, k)
+        return index, jnp.isfinite(nearest)
+
+    index, valid = _per_grasp_blocks(block, poses, widths, points.shape[0])
+    return points[index], valid
+
+
+def penetration_cost_own_points(sdf: GripperSDF, poses, widths, points, margin=0.0, point_valid=None):
+    """``(G,)`` ``penetration_cost`` of each grasp against its own ``points (G, K, 3)`` / ``point_valid (G, K)``
+    (e.g. ``nearest_points``); unblocked: keep G x K small."""
+    depth = jnp.maximum(margin - _distances(sdf, poses, widths, points), 0.0)
+    valid = jnp.ones(points.shape[:2], bool) if point_valid is None else point_valid
+    return jnp.sum(jnp.where(valid, depth * depth, 0.0), axis=-1)

@@ -63,13 +63,17 @@ def sample_grasps(model: GraspNet, key, points, valid, support_normal, max_width
     evaluate = jax.vmap(model.evaluate, in_axes=(None, 0, 0, 0))
 
     if scene_points is not None and config.refine_steps > 0:
+        poses, widths = _to_camera(T_camera_canon, R, t, w, max_width)
+        near, near_valid = _collision_jax.nearest_points(sdf, poses, widths, scene_points,
+                                                         min(config.near_points, scene_points.shape[0]), scene_valid)
+
         def objective(turn, shift):
             R1 = jax.vmap(_rotation)(turn) @ R
             t1 = t + shift
             success = jax.nn.log_sigmoid(evaluate(features, R1, t1, w))
             poses, widths = _to_camera(T_camera_canon, R1, t1, w, max_width)
-            cost = _collision_jax.penetration_cost(sdf, poses, widths, scene_points, config.collision_margin,
-                                                   point_valid=scene_valid)
+            cost = _collision_jax.penetration_cost_own_points(sdf, poses, widths, near, config.collision_margin,
+                                                              near_valid)
             return jnp.sum(success - config.collision_weight * cost)
 
         grad = jax.grad(objective, argnums=(0, 1))
