@@ -12,7 +12,7 @@
 #   all N MIN1 MIN2  data (N, MIN1) with mjx beside it, then train MIN2 minutes; the small outputs (MJX
 #                tables, logs, weights, the training checkpoint) in $OUT/results.tar
 #   seg TOTAL MIN  the Mask R-CNN segmenter on data/seg (carried: selgrasp make-dataset) for MIN minutes of a
-#                TOTAL-minute schedule (the first call times a minute of steps to set it; later calls resume
+#                TOTAL-minute schedule (the first call times half a minute of steps to set it; later calls resume
 #                from checkpoints/segmenter); weights, card and COCO AP on data/seg's val split and on
 #                data/seg-fresh (a test set from an unseen seed, when carried) to $OUT. Needs .gpu/seg
 #                (trimesh and pycocotools wheels) instead of .gpu/sim and .gpu/ml
@@ -43,11 +43,13 @@ train() {
 seg() {
   local ckpt=checkpoints/segmenter args=(--data data/seg --batch 8 --workers 12)
   if [ ! -f $ckpt/steps ]; then
-    python3 -m selgrasp.cli train-segmenter "${args[@]}" --steps 100000 --max-minutes 1 --checkpoints /tmp/probe \
+    python3 -m selgrasp.cli train-segmenter "${args[@]}" --steps 100000 --max-minutes 0.5 --checkpoints /tmp/probe \
       --out /tmp/probe.pt > "$OUT/probe.log" 2>&1
-    local done_=$(python3 -c "import json; print(json.load(open('/tmp/probe.json'))['steps_done'])")
-    mkdir -p $ckpt && echo $(( done_ * ($1 - 1) )) > $ckpt/steps
-    echo "probe: $done_ steps in a minute (batch 8); schedule $(cat $ckpt/steps) steps"
+    mkdir -p $ckpt && python3 -c "
+import torch; h = torch.load('/tmp/probe/latest.pt')['history']; h = h[len(h) // 4:]
+rate = (h[-1]['step'] - h[0]['step']) / (h[-1]['seconds'] - h[0]['seconds'])
+print(f'probe: {rate:.2f} steps/s at batch 8 (its last 3/4)', flush=True); print(int(rate * 60 * ($1 - 0.5)), file=open('$ckpt/steps', 'w'))"
+    echo "schedule: $(cat $ckpt/steps) steps"
   fi
   python3 -m selgrasp.cli train-segmenter "${args[@]}" --steps "$(cat $ckpt/steps)" --max-minutes "$2" \
     --checkpoints $ckpt --out "$OUT/segmenter.pt" >> "$OUT/train.log" 2>&1

@@ -141,7 +141,8 @@ def _boxes(masks: torch.Tensor) -> torch.Tensor:
 def train_segmenter(model: MaskRCNN, data, config: SegmenterTrainConfig | None = None, checkpoints=None,
                     max_minutes: float | None = None, device: str = "cpu", progress=None) -> list[dict]:
     """Train ``model`` in place on ``data``'s train split; resumes from ``checkpoints/latest.pt`` (written every
-    ``config.checkpoint_every`` steps and at the end). Returns the log: one dict of losses per step."""
+    ``config.checkpoint_every`` steps and at the end). Returns the log: one dict per step (step, seconds since
+    this call started, loss, lr and the model's losses)."""
     c = config or SegmenterTrainConfig()
     torch.manual_seed(c.seed)
     dataset = CocoFolder(data, "train", augment=True)
@@ -175,8 +176,8 @@ def train_segmenter(model: MaskRCNN, data, config: SegmenterTrainConfig | None =
             optimiser.step()
             schedule.step()
             step += 1
-            history.append({"step": step, "loss": total.item(), "lr": schedule.get_last_lr()[0],
-                            **{k: v.item() for k, v in losses.items()}})
+            history.append({"step": step, "seconds": time.monotonic() - start, "loss": total.item(),
+                            "lr": schedule.get_last_lr()[0], **{k: v.item() for k, v in losses.items()}})
             if progress:
                 progress(history[-1])
             out_of_time = max_minutes is not None and time.monotonic() - start > 60 * max_minutes
