@@ -15,7 +15,8 @@
 #                TOTAL-minute schedule (the first call times half a minute of steps to set it; later calls resume
 #                from checkpoints/segmenter); weights, card and COCO AP on data/seg's val split and on
 #                data/seg-fresh (a test set from an unseen seed, when carried) to $OUT. Needs .gpu/seg
-#                (trimesh and pycocotools wheels) instead of .gpu/sim and .gpu/ml
+#                (trimesh and pycocotools wheels) instead of .gpu/sim and .gpu/ml; SEG_INIT=W.pt starts
+#                from earlier weights (carry them) instead of scratch
 set -uo pipefail
 mkdir -p /tmp/site
 for wheels in .gpu/sim .gpu/ml .gpu/seg; do  # what this call carried, installed once per warm machine
@@ -41,7 +42,7 @@ train() {
     --clouds 64 --out "$OUT/graspnet.eqx" && cp checkpoints/graspnet/latest.* "$OUT/"
 }
 seg() {
-  local ckpt=checkpoints/segmenter args=(--data data/seg --batch 8 --workers 12)
+  local ckpt=checkpoints/segmenter args=(--data data/seg --batch 8 --workers 12 ${SEG_INIT:+--init "$SEG_INIT"})
   if [ ! -f $ckpt/steps ]; then
     python3 -m selgrasp.cli train-segmenter "${args[@]}" --steps 100000 --max-minutes 0.5 --checkpoints /tmp/probe \
       --out /tmp/probe.pt > "$OUT/probe.log" 2>&1

@@ -217,12 +217,15 @@ def _train_segmenter(args) -> int:
             print(f"  step {row['step']}: loss {row['loss']:.3f} (mask {row['loss_mask']:.3f}, box "
                   f"{row['loss_box_reg']:.3f}, class {row['loss_classifier']:.3f})", file=sys.stderr, flush=True)
 
-    model = maskrcnn.build_model()
     try:
+        model, init = maskrcnn.build_model(), None
+        if args.init is not None:
+            model, init = maskrcnn.load_weights(args.init), json.loads(Path(args.init).with_suffix(".json").read_text())
         log = maskrcnn.train_segmenter(model, args.data, config, args.checkpoints, args.max_minutes, device, show)
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"selgrasp: {err}") from None
-    card = dict(model="selgrasp Mask R-CNN (MobileNetV3-Large FPN 128, box head 512), from scratch",
+    start = "from scratch" if init is None else f"from {Path(args.init).name}"
+    card = dict(model=f"selgrasp Mask R-CNN (MobileNetV3-Large FPN 128, box head 512), {start}", init=init,
                 classes=list(maskrcnn.CLASSES),
                 data=str(args.data), train=dataclasses.asdict(config), steps_done=log[-1]["step"] if log else 0,
                 device=torch.cuda.get_device_name() if device == "cuda" else "cpu", date=time.strftime("%Y-%m-%d"),
@@ -399,6 +402,7 @@ def main(argv: list[str] | None = None) -> int:
     seg.add_argument("--steps", type=int, default=20000)
     seg.add_argument("--batch", type=int, default=4, help="images per step")
     seg.add_argument("--workers", type=int, default=0, help="data-loading processes")
+    seg.add_argument("--init", help="start from these weights (an earlier train-segmenter's) instead of scratch")
     seg.add_argument("--checkpoints", default="checkpoints/segmenter", help="resumable checkpoints (git-ignored)")
     seg.add_argument("--max-minutes", type=float, help="stop (with a checkpoint) after this long")
     seg.add_argument("--device", help="torch device (default: cuda when present)")

@@ -69,6 +69,10 @@ def test_train_segmenter_command(data, tmp_path):
                  "--checkpoints", str(tmp_path / "ckpt"), "--device", "cpu"]) == 0
     card = json.loads(out.with_suffix(".json").read_text())
     assert card["steps_done"] == 1 and card["classes"] == list(CLASSES) and load_weights(out) is not None
+    again = tmp_path / "again.pt"  # from those weights: a fresh schedule, the first card kept in the new one
+    assert main(["train-segmenter", "--data", str(data), "--out", str(again), "--steps", "1", "--batch", "2",
+                 "--checkpoints", str(tmp_path / "ckpt2"), "--device", "cpu", "--init", str(out)]) == 0
+    assert json.loads(again.with_suffix(".json").read_text())["init"] == card
     with pytest.raises(SystemExit, match="make-dataset"):
         main(["train-segmenter", "--data", str(tmp_path / "none"), "--out", str(out)])
 
