@@ -189,7 +189,7 @@ def _make_dataset(args) -> int:
     from .sim.dataset import write_dataset
 
     paths = write_dataset(args.out, per_object=args.per_object, seed=args.seed, val_fraction=args.val_fraction,
-                          progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
+                          workers=args.workers, progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
     print(f"wrote {paths['train']} and {paths['val']} (COCO) and the images under {args.out}/images")
     return 0
 
@@ -385,6 +385,7 @@ def main(argv: list[str] | None = None) -> int:
     dataset.add_argument("--seed", type=int, default=0)
     dataset.add_argument("--val-fraction", type=float, default=0.2,
                          help="share of images in val.json (1: a test set, all in val.json)")
+    dataset.add_argument("--workers", type=int, default=1, help="rendering processes")
     dataset.set_defaults(run=_make_dataset)
 
     grasp_data = sub.add_parser("make-grasp-data", help="grasps on procedural objects labelled by simulated trials")

@@ -42,3 +42,16 @@ def test_dataset_is_valid_coco(tmp_path):
             x, y, w, h = annotation["bbox"]
             rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
             assert (x, y, w, h) == (cols[0], rows[0], cols[-1] - cols[0] + 1, rows[-1] - rows[0] + 1)
+
+
+def test_workers_give_the_same_dataset_and_a_test_set_is_all_val(tmp_path):
+    small = Intrinsics(width=160, height=120, fx=154.1, fy=154.0, cx=77.6, cy=59.2)
+    one = write_dataset(tmp_path / "one", per_object=1, seed=3, intrinsics=small, val_fraction=1.0)
+    two = write_dataset(tmp_path / "two", per_object=1, seed=3, intrinsics=small, val_fraction=1.0, workers=2)
+    assert json.loads(one["val"].read_text()) == json.loads(two["val"].read_text())
+    assert json.loads(one["train"].read_text())["images"] == []
+    for image in json.loads(one["val"].read_text())["images"]:
+        np.testing.assert_array_equal(np.asarray(Image.open(tmp_path / "one" / image["file_name"])),
+                                      np.asarray(Image.open(tmp_path / "two" / image["file_name"])))
+    with pytest.raises(ValueError, match="val_fraction"):
+        write_dataset(tmp_path / "bad", per_object=1, val_fraction=1.5)

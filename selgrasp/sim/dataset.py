@@ -49,41 +49,62 @@ def _randomise_look(cell, rng: np.random.Generator) -> None:
         m.geom_rgba[geoms[0], :3] = rng.uniform(0.05, 1.0, 3)
 
 
+def _render_image(job) -> dict | None:
+    """One scene of the dataset: ``job = (out, seed, category, k, intrinsics)``; its image written, its
+    annotation returned (None when the object is seen by fewer than 50 pixels)."""
+    out, seed, category, k, intrinsics = job
+    name = OBJECTS[category - 1]
+    rng = np.random.default_rng([seed, category, k])  # one stream per image: any order, any process
+    cell = build_cell([name], seed=int(rng.integers(1 << 31)))
+    settle(cell)
+    _randomise_look(cell, rng)
+    T_obj = object_poses(cell)[0]
+    v = object_mesh(name).vertices @ T_obj[:3, :3].T + T_obj[:3, 3]
+    rgbd = render(cell, _camera_pose(0.5 * (v.min(axis=0) + v.max(axis=0)), rng), intrinsics,
+                  noise=bool(rng.random() < 0.5), rng=rng)
+    mask = rgbd.segmentation == 0
+    if mask.sum() < 50:
+        return None
+    file_name = f"images/{name}_{k:04d}.png"
+    Image.fromarray(rgbd.rgb).save(Path(out) / file_name, optimize=True)  # 12 % smaller, to carry
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    box = [int(cols[0]), int(rows[0]), int(cols[-1] - cols[0] + 1), int(rows[-1] - rows[0] + 1)]
+    return dict(file_name=file_name, width=mask.shape[1], height=mask.shape[0], category_id=category, bbox=box,
+                area=int(mask.sum()), segmentation=rle(mask))
+
+
 def write_dataset(out_dir, per_object: int = 150, seed: int = 0, intrinsics: Intrinsics | None = None,
-                  val_fraction: float = 0.2, progress=None) -> dict[str, Path]:
+                  val_fraction: float = 0.2, workers: int = 1, progress=None) -> dict[str, Path]:
     """Render ``per_object`` images of each of the six objects (one object per scene, as the paper pasted
-    one object per image); returns the paths of train.json and val.json (COCO). ``val_fraction`` in [0, 1]: 1
-    makes a test set (every image in val.json)."""
+    one object per image) with ``workers`` processes; returns the paths of train.json and val.json (COCO).
+    ``val_fraction`` in [0, 1]: 1 makes a test set (every image in val.json). The same seed gives the same
+    images whatever ``workers``."""
     if not 0.0 <= val_fraction <= 1.0:
         raise ValueError(f"val_fraction: expected a fraction in [0, 1], got {val_fraction}")
     out = Path(out_dir)
     (out / "images").mkdir(parents=True, exist_ok=True)
-    rng = np.random.default_rng(seed)
+    jobs = [(str(out), seed, category, k, intrinsics) for category in range(1, len(OBJECTS) + 1)
+            for k in range(per_object)]
+    if workers <= 1:
+        found = map(_render_image, jobs)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        found = pool.map(_render_image, jobs, chunksize=4)
     images, annotations = [], []
-    for category, name in enumerate(OBJECTS, start=1):
-        for k in range(per_object):
-            scene_seed = int(rng.integers(1 << 31))
-            cell = build_cell([name], seed=scene_seed)
-            settle(cell)
-            _randomise_look(cell, rng)
-            T_obj = object_poses(cell)[0]
-            v = object_mesh(name).vertices @ T_obj[:3, :3].T + T_obj[:3, 3]
-            rgbd = render(cell, _camera_pose(0.5 * (v.min(axis=0) + v.max(axis=0)), rng), intrinsics,
-                          noise=bool(rng.random() < 0.5), rng=rng)
-            mask = rgbd.segmentation == 0
-            if mask.sum() < 50:
-                continue
-            image_id = len(images) + 1
-            file_name = f"images/{name}_{k:04d}.png"
-            Image.fromarray(rgbd.rgb).save(out / file_name, optimize=True)  # 12 % smaller, to carry
-            rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
-            box = [int(cols[0]), int(rows[0]), int(cols[-1] - cols[0] + 1), int(rows[-1] - rows[0] + 1)]
-            images.append({"id": image_id, "file_name": file_name, "width": mask.shape[1], "height": mask.shape[0]})
-            annotations.append({"id": image_id, "image_id": image_id, "category_id": category, "bbox": box,
-                                "area": int(mask.sum()), "iscrowd": 0, "segmentation": rle(mask)})
-            if progress:
-                progress(f"{name} {k + 1}/{per_object}")
-    order = rng.permutation(len(images))
+    for (_, _, category, k, _), annotation in zip(jobs, found, strict=True):
+        if progress:
+            progress(f"{OBJECTS[category - 1]} {k + 1}/{per_object}")
+        if annotation is None:
+            continue
+        image_id = len(images) + 1
+        images.append({"id": image_id, **{key: annotation.pop(key) for key in ("file_name", "width", "height")}})
+        annotations.append({"id": image_id, "image_id": image_id, **annotation, "iscrowd": 0})
+    if workers > 1:
+        pool.shutdown()
+    order = np.random.default_rng(seed).permutation(len(images))
     n_val = int(round(val_fraction * len(images)))
     paths = {}
     for split, chosen in (("val", order[:n_val]), ("train", order[n_val:])):
