@@ -208,6 +208,7 @@ def _make_grasp_data(args) -> int:
 def _train_segmenter(args) -> int:
     maskrcnn = _maskrcnn("train-segmenter")
     import torch
+    import torchvision
 
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     config = maskrcnn.SegmenterTrainConfig(steps=args.steps, batch=args.batch, workers=args.workers)
@@ -229,6 +230,7 @@ def _train_segmenter(args) -> int:
                 classes=list(maskrcnn.CLASSES),
                 data=str(args.data), train=dataclasses.asdict(config), steps_done=log[-1]["step"] if log else 0,
                 device=torch.cuda.get_device_name() if device == "cuda" else "cpu", date=time.strftime("%Y-%m-%d"),
+                versions={"torch": torch.__version__, "torchvision": torchvision.__version__},
                 final_train=log[-1] if log else None)
     maskrcnn.save_weights(model, args.out, card)
     print(f"wrote {args.out} ({card['steps_done']} steps) and its model card")
