@@ -55,3 +55,16 @@ def test_workers_give_the_same_dataset_and_a_test_set_is_all_val(tmp_path):
                                       np.asarray(Image.open(tmp_path / "two" / image["file_name"])))
     with pytest.raises(ValueError, match="val_fraction"):
         write_dataset(tmp_path / "bad", per_object=1, val_fraction=1.5)
+
+
+def test_cameras_look_at_the_object_from_the_front_upright_and_upside_down():
+    from selgrasp.sim.dataset import _camera_pose
+
+    rng, centre = np.random.default_rng(0), np.array([0.1, 0.0, 0.2])
+    poses = np.stack([_camera_pose(centre, rng) for _ in range(400)])
+    to_object = centre - poses[:, :3, 3]
+    distance = np.linalg.norm(to_object, axis=1)
+    np.testing.assert_allclose(np.einsum("ki,ki->k", poses[:, :3, 2], to_object / distance[:, None]), 1.0, atol=1e-9)
+    assert 0.3 <= distance.min() and distance.max() <= 0.5 and np.all(poses[:, 0, 3] < centre[0])  # the open front
+    upside_down = poses[:, 2, 1] > 0  # the image's +y (down) points up in the world
+    assert 0.4 < upside_down.mean() < 0.6

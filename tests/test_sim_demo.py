@@ -39,3 +39,24 @@ def test_a_full_cell_trial_is_a_record():
         assert 0 < record["grasp"]["width"] <= 0.14 and record["grasp"]["score"] > 0.8
     assert record["counts"]["grasps_reachable"] <= record["counts"]["grasps_collision_free"]
     json.dumps(record)  # records go to JSON files as they are
+
+
+def test_demo_with_the_segmenter_reports_an_object_it_cannot_find(tmp_path, monkeypatch):
+    pytest.importorskip("torchvision", reason="needs torchvision (the 'torch' extra)")
+    from selgrasp.models.segmentation import maskrcnn
+    from selgrasp.sim.demo import default_segmentation
+
+    weights = tmp_path / "segmenter.pt"
+    maskrcnn.save_weights(maskrcnn.build_model(), weights, {})  # untrained: finds nothing scoring >= 0.5
+    monkeypatch.setattr(maskrcnn, "bundled_weights", lambda: weights)
+    assert default_segmentation() == "model"
+    out = tmp_path / "demo"
+    assert main(["demo", "--object", "vase", "--out", str(out)]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert (result["segmentation"], result["reason"], result["success"]) == ("model", "object not found", False)
+    assert result["counts"] == {} and result["timings_ms"]["segmentation"] > 0
+    assert not (np.asarray(Image.open(out / "camera_mask.png")) > 0).any()
+    monkeypatch.setattr(maskrcnn, "bundled_weights", lambda: tmp_path / "none.pt")
+    assert default_segmentation() == "truth"
+    with pytest.raises(SystemExit, match="none.pt not found"):
+        main(["demo", "--segmentation", "model", "--out", str(out)])

@@ -1,7 +1,7 @@
 """Synthetic instance-segmentation data in the cell (the paper's recipe): each object placed at random on the
-bed, rendered from plausible wrist-camera poses in front of the printer with randomised lighting, bed and wall
-colours and camera noise; COCO annotations (masks as uncompressed RLE, boxes, classes) from the segmentation
-render; a seeded 80/20 train/val split.
+bed, rendered from plausible wrist-camera poses in front of the printer (upright and upside down) with
+randomised lighting, bed and wall colours and camera noise; COCO annotations (masks as uncompressed RLE,
+boxes, classes) from the segmentation render; a seeded 80/20 train/val split.
 
     write_dataset(out_dir, per_object=150, seed=0)   ->  out_dir/images/*.png, train.json, val.json
 """
@@ -25,10 +25,11 @@ RECOLOURED = ("bed", "wall_back", "wall_left", "wall_right", "wall_top", "table"
 
 def _camera_pose(centre: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """A wrist-camera pose in front of the printer, 0.3-0.5 m from the object, 5-35 deg below horizontal,
-    up to 25 deg to either side, rolled by up to 10 deg."""
+    up to 25 deg to either side, rolled by up to 10 deg, and half of them upside down (the demo looks in with
+    the camera turned so that the hand hangs below it)."""
     distance = rng.uniform(0.30, 0.50)
     pitch, yaw = np.radians(rng.uniform(5, 35)), np.radians(rng.uniform(-25, 25))
-    roll = np.radians(rng.uniform(-10, 10))
+    roll = np.radians(rng.uniform(-10, 10) + 180.0 * (rng.random() < 0.5))
     eye = centre + distance * np.array([-np.cos(pitch) * np.cos(yaw), -np.cos(pitch) * np.sin(yaw), np.sin(pitch)])
     T = look_at(eye, centre)
     x, y = T[:3, 0].copy(), T[:3, 1].copy()
