@@ -8,7 +8,8 @@
 #   bench        benchmarks/bench_generator.py (stage 9 timings; the bundled weights when present)
 #   data N MIN   selgrasp make-grasp-data for N objects (seeds 1000..) on the CPUs for at most MIN minutes
 #                (resumable), then data/grasps back to $OUT in 15 MB parts (cat grasps.tar.* | tar x)
-#   train MIN    selgrasp train-generator for MIN minutes (resumes from checkpoints/graspnet), weights to $OUT
+#   train MIN    selgrasp train-generator for MIN minutes (resumes from checkpoints/graspnet), weights to $OUT;
+#                TRAIN_ARGS="--vae-max-approach 60" and the like go to it
 #   all N MIN1 MIN2  data (N, MIN1) with mjx beside it, then train MIN2 minutes; the small outputs (MJX
 #                tables, logs, weights, the training checkpoint) in $OUT/results.tar
 #   seg TOTAL MIN  the Mask R-CNN segmenter on data/seg (carried: selgrasp make-dataset) for MIN minutes of a
@@ -39,7 +40,7 @@ data() {
 }
 train() {
   python3 -m selgrasp.cli train-generator --data data/grasps --max-minutes "$1" --checkpoints checkpoints/graspnet \
-    --clouds 64 --out "$OUT/graspnet.eqx" && cp checkpoints/graspnet/latest.* "$OUT/"
+    --clouds 64 --out "$OUT/graspnet.eqx" ${TRAIN_ARGS:-} && cp checkpoints/graspnet/latest.* "$OUT/"
 }
 seg() {
   local ckpt=checkpoints/segmenter args=(--data data/seg --batch 8 --workers 12 ${SEG_INIT:+--init "$SEG_INIT"})

@@ -21,6 +21,7 @@ import argparse
 import dataclasses
 import json
 import logging
+import math
 import sys
 import time
 from pathlib import Path
@@ -276,7 +277,8 @@ def _train_generator(args) -> int:
     from .models.graspnet import bundled_weights, save_weights
     from .models.graspnet.train import TrainConfig, train
 
-    cfg = TrainConfig(steps=args.steps, clouds=args.clouds, learning_rate=args.learning_rate, seed=args.seed)
+    cfg = TrainConfig(steps=args.steps, clouds=args.clouds, learning_rate=args.learning_rate, seed=args.seed,
+                      vae_max_approach=math.radians(args.vae_max_approach))
 
     def show(row, val):
         extra = f"; validation: evaluator {val['evaluator']:.3f} acc {val['accuracy']:.3f} cp " \
@@ -426,6 +428,8 @@ def main(argv: list[str] | None = None) -> int:
     trainer.add_argument("--clouds", type=int, default=32, help="observations per step")
     trainer.add_argument("--learning-rate", type=float, default=1e-3)
     trainer.add_argument("--seed", type=int, default=0)
+    trainer.add_argument("--vae-max-approach", type=float, default=180.0,
+                         help="deg: the VAE learns only held grasps approaching this near the view's axis")
     trainer.add_argument("--checkpoints", default="checkpoints/graspnet", help="resumable state (git-ignored)")
     trainer.add_argument("--max-minutes", type=float, help="stop (and checkpoint) after this long")
     trainer.add_argument("--out", help="weights file (default: the bundled selgrasp/assets/models/graspnet.eqx)")

@@ -235,3 +235,27 @@ def test_eval_generator_writes_the_documented_json(tmp_path, gripper):
         assert {"top1", "top10", "coverage_auc", "trials"} <= set(m) and 0 <= m["top1"] <= 1
         assert m["trials"] <= 3
     assert (out / "top1.png").is_file() and (out / "success_coverage.png").is_file()
+
+
+def test_the_vae_can_learn_only_the_grasps_that_face_the_camera(tmp_path):
+    from selgrasp.models.graspnet.train import _draw, load_dataset
+
+    _toy_shards(tmp_path)
+    data = load_dataset(tmp_path)
+    T_wc = np.load(tmp_path / "object_000000.npz")["T_world_camera"][0].astype(np.float64)
+    T_canon_camera = data.T_canon_world[0].astype(np.float64) @ T_wc
+    np.testing.assert_allclose(data.view_axis[0], T_canon_camera[:3, 2], atol=1e-5)
+
+    def angles(limit_deg):
+        cfg = TrainConfig(clouds=64, positives=8, vae_max_approach=np.radians(limit_deg))
+        draw = _draw(np.random.default_rng(0), data, cfg)
+        c, o = draw["cloud"], data.cloud_object[draw["cloud"]]
+        approach = data.grasps[o[:, None], draw["vae"], :3, 2]  # world
+        axis = np.einsum("bji,bj->bi", data.T_canon_world[c, :3, :3], data.view_axis[c])  # back to world
+        cos = np.einsum("bgi,bi->bg", approach, axis)[draw["vae_mask"]]
+        assert data.success[o[:, None], draw["vae"]][draw["vae_mask"]].all()  # held grasps only
+        return np.degrees(np.arccos(np.clip(cos, -1, 1)))
+
+    assert angles(180).max() > 70  # all held grasps: some far from the view's axis
+    facing = angles(60)
+    assert facing.size and facing.max() <= 60 + 1e-3

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import time
 from pathlib import Path
 
@@ -38,6 +39,9 @@ class TrainConfig:
     width_weight: float = 0.5
     screened_weight: float = 0.2
     validation: float = 0.05  # fraction of objects held out
+    # the VAE learns only the held grasps approaching within this angle (rad) of the view's optical axis (the
+    # wrist camera looks along the hand's approach, and stage 10 keeps grasps near it); pi: all of them
+    vae_max_approach: float = math.pi
     checkpoint_every: int = 500
     seed: int = 0
 
@@ -45,13 +49,14 @@ class TrainConfig:
 @dataclasses.dataclass
 class GraspDataset:
     """Observations and grasps, host arrays. clouds (C, P, 3) canonical units; cloud_object (C,) index of
-    its object; T_canon_world (C, 4, 4) (m); grasps (O, G, 4, 4) T_world_grasp; widths (O, G) m; success
-    (O, G) bool; grasp_valid (O, G) bool (padding False); screened (O, G) bool (labelled by the bed-plane
-    screen, no trial); objects: shard names."""
+    its object; T_canon_world (C, 4, 4) (m); view_axis (C, 3) the camera's optical axis, canonical frame;
+    grasps (O, G, 4, 4) T_world_grasp; widths (O, G) m; success (O, G) bool; grasp_valid (O, G) bool (padding
+    False); screened (O, G) bool (labelled by the bed-plane screen, no trial); objects: shard names."""
 
     clouds: np.ndarray
     cloud_object: np.ndarray
     T_canon_world: np.ndarray
+    view_axis: np.ndarray
     grasps: np.ndarray
     widths: np.ndarray
     success: np.ndarray
@@ -64,7 +69,7 @@ class GraspDataset:
         remap = np.full(len(self.objects), -1)
         remap[objects] = np.arange(len(objects))
         return GraspDataset(self.clouds[keep], remap[self.cloud_object[keep]], self.T_canon_world[keep],
-                            self.grasps[objects], self.widths[objects], self.success[objects],
+                            self.view_axis[keep], self.grasps[objects], self.widths[objects], self.success[objects],
                             self.grasp_valid[objects], self.screened[objects], [self.objects[k] for k in objects])
 
 
@@ -75,7 +80,7 @@ def load_dataset(folder) -> GraspDataset:
         raise FileNotFoundError(f"data: no object_*.npz shards in {folder} (make them with selgrasp make-grasp-data)")
     shards = [dict(np.load(p)) for p in paths]
     G = max(len(s["success"]) for s in shards)
-    clouds, owner, frames = [], [], []
+    clouds, owner, frames, axes = [], [], [], []
     grasps = np.tile(np.eye(4, dtype=np.float32), (len(shards), G, 1, 1))
     widths = np.zeros((len(shards), G), np.float32)
     success, valid, screened = (np.zeros((len(shards), G), bool) for _ in range(3))
@@ -89,9 +94,11 @@ def load_dataset(folder) -> GraspDataset:
             T_canon_camera = canonical_frame(points, np.ones(len(points), bool), T_wc[:3, :3].T @ up)
             clouds.append((points @ T_canon_camera[:3, :3].T + T_canon_camera[:3, 3]) / SCALE)
             frames.append(T_canon_camera @ np.linalg.inv(T_wc))
+            axes.append(T_canon_camera[:3, 2])  # the camera's +z in canonical coordinates
             owner.append(o)
     return GraspDataset(np.stack(clouds).astype(np.float32), np.array(owner), np.stack(frames).astype(np.float32),
-                        grasps, widths, success, valid, screened, [p.stem for p in paths])
+                        np.stack(axes).astype(np.float32), grasps, widths, success, valid, screened,
+                        [p.stem for p in paths])
 
 
 def _draw(rng, data: GraspDataset, cfg: TrainConfig):
@@ -100,6 +107,9 @@ def _draw(rng, data: GraspDataset, cfg: TrainConfig):
     objects = data.cloud_object[clouds]
     good = data.success[objects] & data.grasp_valid[objects]  # (B, G)
     bad = ~data.success[objects] & data.grasp_valid[objects]
+    approach = np.einsum("bj,bgj->bg", data.view_axis[clouds],
+                         np.einsum("bij,bgj->bgi", data.T_canon_world[clouds, :3, :3], data.grasps[objects, :, :3, 2]))
+    facing = good & (approach >= np.cos(cfg.vae_max_approach) - 1e-9)
 
     def pick(weights, count):
         weights = weights + 1e-12 * data.grasp_valid[objects]
@@ -107,7 +117,7 @@ def _draw(rng, data: GraspDataset, cfg: TrainConfig):
         cdf = np.cumsum(weights, axis=1) / weights.sum(axis=1, keepdims=True)
         return np.minimum((u > cdf[:, None, :]).sum(-1), weights.shape[1] - 1)
 
-    vae = pick(good, cfg.positives)
+    vae = pick(facing, cfg.positives)
     half = cfg.evaluated // 2
     has_both = good.any(1) & bad.any(1)
     positive = np.where(has_both[:, None], pick(good, half), pick(data.grasp_valid[objects], half))
@@ -115,7 +125,7 @@ def _draw(rng, data: GraspDataset, cfg: TrainConfig):
     negative = pick(np.where(has_both[:, None], failures, data.grasp_valid[objects]), half)
     evaluated = np.concatenate([positive, negative], 1)
     order = np.stack([rng.permutation(data.clouds.shape[1]) for _ in clouds])
-    return dict(cloud=clouds, order=order, vae=vae, vae_mask=good.any(1), evaluated=evaluated)
+    return dict(cloud=clouds, order=order, vae=vae, vae_mask=facing.any(1), evaluated=evaluated)
 
 
 def _batch(data: GraspDataset, draw: dict, rng, max_width: float):
