@@ -57,8 +57,10 @@ def test_training_lowers_the_loss_resumes_and_the_weights_round_trip(data, tmp_p
     segmenter = MaskRCNNSegmenter(load_weights(tmp_path / "seg.pt"), min_score=0.0)
     instances = segmenter(np.zeros((240, 320, 3), np.uint8))
     assert instances.masks.shape[1:] == (240, 320) and set(instances.labels) <= set(CLASSES)
-    with pytest.raises(ValueError, match="rgb"):
-        segmenter(np.zeros((240, 320), np.uint8))
+    for bad in (np.zeros((240, 320), np.uint8), np.zeros((240, 320, 4), np.uint8), np.zeros((0, 0, 3), np.uint8),
+                np.zeros((240, 320, 3), np.float32)):  # no channels, four, an empty image, not 8-bit
+        with pytest.raises(ValueError, match="rgb: expected"):
+            segmenter(bad)
 
 
 def test_train_segmenter_command(data, tmp_path):

@@ -56,6 +56,8 @@ def test_selection_by_pixel_nearest_and_bad_inputs():
     segment = GeometricSegmenter()
     with pytest.raises(ValueError, match="depth"):
         segment(None, depth[..., None], K)
+    with pytest.raises(ValueError, match="depth: expected .H, W. metres with H, W >= 1"):  # an empty image
+        segment(None, np.zeros((0, 0)), K)
     with pytest.raises(ValueError, match="rgb"):
         segment(np.zeros((10, 10, 3), np.uint8), depth, K)
     with pytest.raises(ValueError, match="K"):

@@ -53,8 +53,8 @@ class GeometricSegmenter:
 
     def __call__(self, rgb: np.ndarray, depth: np.ndarray, K: np.ndarray) -> Instances:
         depth, K = np.asarray(depth, np.float64), np.asarray(K, np.float64)
-        if depth.ndim != 2:
-            raise ValueError(f"depth: expected (H, W) metres, got shape {depth.shape}")
+        if depth.ndim != 2 or depth.size == 0:
+            raise ValueError(f"depth: expected (H, W) metres with H, W >= 1, got shape {depth.shape}")
         if rgb is not None and np.asarray(rgb).shape[:2] != depth.shape:
             raise ValueError(f"rgb: expected the depth's {depth.shape[1]}x{depth.shape[0]} pixels, got shape "
                              f"{np.asarray(rgb).shape}")

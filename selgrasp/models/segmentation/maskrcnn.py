@@ -223,8 +223,8 @@ class MaskRCNNSegmenter:
     @torch.no_grad()
     def __call__(self, rgb: np.ndarray, depth=None, K=None) -> Instances:
         rgb = np.asarray(rgb)
-        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
-            raise ValueError(f"rgb: expected (H, W, 3) uint8, got {rgb.dtype} {rgb.shape}")
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8 or rgb.size == 0:
+            raise ValueError(f"rgb: expected (H, W, 3) uint8 with H, W >= 1, got {rgb.dtype} {rgb.shape}")
         image = torch.as_tensor(np.array(rgb)).permute(2, 0, 1).float().div(255).to(self.device)
         out = self.model([image])[0]
         keep = out["scores"] >= self.min_score
