@@ -82,7 +82,7 @@ def penetration_cost(sdf: GripperSDF, poses, widths, points, margin=0.0, grasp_v
 def nearest_points(sdf: GripperSDF, poses, widths, points, k: int, point_valid=None):
     """Per grasp, the ``k`` valid ``points (N, 3)`` nearest its gripper (smallest signed distance): ``(G, k, 3)``
     world points and ``(G, k)`` bool (False where fewer than ``k`` points are valid). ``k <= N`` (static)."""
-    grasp_valid, point_valid = _defaults(poses, points, None, point_valid)
+    _, point_valid = _defaults(poses, points, None, point_valid)
 
     def block(P, W):
         d = jnp.where(point_valid, _distances(sdf, P, W, points), jnp.inf)
