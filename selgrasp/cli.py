@@ -89,14 +89,10 @@ def _mask_at_pixel(observation, text: str) -> np.ndarray:
 
 def _mask_of_class(observation, name: str, weights) -> np.ndarray:
     """The trained segmenter's one instance of the class ``name`` (``weights``: default the bundled ones)."""
-    from .models.segmentation import select_by_name
-
     maskrcnn = _maskrcnn("--target")
     if name not in maskrcnn.CLASSES:  # before loading any weights
         raise ValueError(f"--target: expected one of {list(maskrcnn.CLASSES)}, got {name!r}")
-    segmenter = maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights(weights))
-    instances = segmenter(observation.rgb)
-    return instances.masks[select_by_name(instances, name, maskrcnn.CLASSES, segmenter.min_score)]
+    return maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights(weights)).find(observation.rgb, name)
 
 
 def _maskrcnn(what: str):

@@ -161,20 +161,18 @@ class _ObjectMask:
         if segmentation == "model":
             from ..models.segmentation import maskrcnn
 
-            self.classes, self.segmenter = maskrcnn.CLASSES, maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights())
+            self.segmenter = maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights())
 
     def __call__(self, rgbd) -> np.ndarray | None:
         if self.segmentation == "truth":
             return rgbd.segmentation == 0
-        from ..models.segmentation import select_by_name
-
         start = time.perf_counter()
-        instances = self.segmenter(rgbd.rgb)
-        self.ms = 1000 * (time.perf_counter() - start)
         try:
-            return instances.masks[select_by_name(instances, self.name, self.classes, self.segmenter.min_score)]
+            return self.segmenter.find(rgbd.rgb, self.name)
         except ValueError:
             return None
+        finally:
+            self.ms = 1000 * (time.perf_counter() - start)
 
 
 def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,

@@ -242,17 +242,16 @@ def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "an
         result = run_demo(name, seed=seed, variant=variant, generator=generator, segmentation=segmentation)
     except NoViewingPose:
         return dict(trial, success=False, reason="no viewing pose", grasp=None, counts={}, timings_ms={})
+    timings = {"segmentation": round(result.segmentation_ms, 2)}
     if result.plan is None:
-        return dict(trial, success=False, reason=result.reason, grasp=None, counts={},
-                    timings_ms={"segmentation": round(result.segmentation_ms, 2)})
+        return dict(trial, success=False, reason=result.reason, grasp=None, counts={}, timings_ms=timings)
     plan, grasp = result.plan, None
     if result.chosen is not None:
         T = plan.T_base_camera @ plan.grasps.poses[result.chosen]
         grasp = dict(T_base_grasp=np.round(T, 6).tolist(), width=float(plan.grasps.widths[result.chosen]),
                      score=float(plan.grasps.scores[result.chosen]))
     return dict(trial, success=result.success, reason=result.reason, grasp=grasp, counts=plan.counts,
-                timings_ms={"segmentation": round(result.segmentation_ms, 2),
-                            **{k: round(v, 2) for k, v in plan.timings_ms.items()}})
+                timings_ms={**timings, **{k: round(v, 2) for k, v in plan.timings_ms.items()}})
 
 
 def _cell_trial(job):

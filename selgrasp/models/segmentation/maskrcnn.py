@@ -31,7 +31,7 @@ from torchvision.transforms import v2
 
 from ...sim.objects import OBJECTS
 from .coco import decode_rle, split_path
-from .protocol import Instances, instances_from_masks
+from .protocol import Instances, instances_from_masks, select_by_name
 
 log = logging.getLogger(__name__)
 CLASSES = OBJECTS  # label k + 1 is CLASSES[k]; 0 is the background
@@ -57,7 +57,7 @@ class SegmenterTrainConfig:
 
 
 def build_model(fpn_channels: int = 128, box_features: int = 512) -> MaskRCNN:
-    """An untrained model for ``CLASSES`` (about 9 M parameters, 18 MB in fp16); images 480-640 px."""
+    """An untrained model for ``CLASSES`` (7.9 M parameters, 16 MB in fp16); images 480-640 px."""
     features = mobilenet_v3_large(weights=None, norm_layer=nn.BatchNorm2d).features
     stages = [0] + [i for i, block in enumerate(features) if getattr(block, "_is_cn", False)] + [len(features) - 1]
     picked = stages[-3:]  # strides 8, 16, 32
@@ -233,3 +233,9 @@ class MaskRCNNSegmenter:
         nonempty = masks.any(axis=(1, 2))
         return instances_from_masks(masks[nonempty], np.asarray(labels, dtype=str)[nonempty],
                                     out["scores"][keep].cpu().numpy()[nonempty])
+
+    def find(self, rgb: np.ndarray, name: str) -> np.ndarray:
+        """The ``(H, W)`` bool mask of the one instance of class ``name`` in ``rgb``; ValueError (from
+        ``select_by_name``) naming what was found when there is none, or several."""
+        instances = self(rgb)
+        return instances.masks[select_by_name(instances, name, CLASSES, self.min_score)]
