@@ -16,8 +16,9 @@
 #                TOTAL-minute schedule (the first call times half a minute of steps to set it; later calls resume
 #                from checkpoints/segmenter); weights, card and COCO AP on data/seg's val split and on
 #                data/seg-fresh (a test set from an unseen seed, when carried) to $OUT. Needs .gpu/seg
-#                (trimesh and pycocotools wheels) instead of .gpu/sim and .gpu/ml; SEG_INIT=W.pt starts
-#                from earlier weights (carry them) instead of scratch
+#                (trimesh and pycocotools wheels) instead of .gpu/ml; SEG_INIT=W.pt starts from earlier
+#                weights (carry them) instead of scratch; SEG_RENDER="--per-object 400 --seed 1" renders
+#                data/seg there first when it was not carried (then carry .gpu/sim and .gl)
 set -uo pipefail
 mkdir -p /tmp/site
 for wheels in .gpu/sim .gpu/ml .gpu/seg; do  # what this call carried, installed once per warm machine
@@ -31,8 +32,9 @@ export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCAT
 export JAX_COMPILATION_CACHE_DIR=$PWD/.gpu/jaxcache  # stays on a warm machine: a second call skips compiling
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader
 mjx() { python3 benchmarks/bench_trials.py --mjx --mjx-objects gearbox --mjx-shared 200 --mjx-solver "${MJX_SOLVER:-cell}" --out "$OUT"; }
+gl() { if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi; }
 data() {
-  if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi
+  gl
   MUJOCO_GL=egl JAX_PLATFORMS=cpu timeout "$(( $2 * 60 ))" python3 -m selgrasp.cli make-grasp-data --objects "$1" \
     --out data/grasps --seed 1000 --workers "$(( $(nproc) - 2 ))" > "$OUT/data.log" 2>&1
   echo "data: $(ls data/grasps | grep -c object_) shards"; tail -2 "$OUT/data.log"
@@ -44,6 +46,12 @@ train() {
 }
 seg() {
   local ckpt=checkpoints/segmenter args=(--data data/seg --batch 8 --workers 12 ${SEG_INIT:+--init "$SEG_INIT"})
+  if [ ! -d data/seg ] && [ -n "${SEG_RENDER:-}" ]; then
+    gl
+    MUJOCO_GL=egl JAX_PLATFORMS=cpu python3 -m selgrasp.cli make-dataset --out data/seg $SEG_RENDER \
+      --workers "$(( $(nproc) - 2 ))" > "$OUT/render.log" 2>&1
+    echo "rendered: $(tail -1 "$OUT/render.log") in ${SECONDS} s"
+  fi
   if [ ! -f $ckpt/steps ]; then
     python3 -m selgrasp.cli train-segmenter "${args[@]}" --steps 100000 --max-minutes 0.5 --checkpoints /tmp/probe \
       --out /tmp/probe.pt > "$OUT/probe.log" 2>&1

@@ -207,6 +207,8 @@ def _train_segmenter(args) -> int:
     import torch
     import torchvision
 
+    from .models.segmentation.coco import dataset_info
+
     device = args.device or ("cuda" if torch.cuda.is_available() else "cpu")
     config = maskrcnn.SegmenterTrainConfig(steps=args.steps, batch=args.batch, workers=args.workers)
 
@@ -223,9 +225,10 @@ def _train_segmenter(args) -> int:
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"selgrasp: {err}") from None
     start = "from scratch" if init is None else f"from {Path(args.init).name}"
-    card = dict(model=f"selgrasp Mask R-CNN (MobileNetV3-Large FPN 128, box head 512), {start}", init=init,
-                classes=list(maskrcnn.CLASSES),
-                data=str(args.data), train=dataclasses.asdict(config), steps_done=log[-1]["step"] if log else 0,
+    card = dict(model=f"selgrasp Mask R-CNN (MobileNetV3-Large FPN 128, box head 512, 56 px masks), {start}",
+                init=init, classes=list(maskrcnn.CLASSES),
+                data={"path": str(args.data), "info": dataset_info(args.data)}, train=dataclasses.asdict(config),
+                steps_done=log[-1]["step"] if log else 0,
                 device=torch.cuda.get_device_name() if device == "cuda" else "cpu", date=time.strftime("%Y-%m-%d"),
                 versions={"torch": torch.__version__, "torchvision": torchvision.__version__},
                 final_train=log[-1] if log else None)

@@ -71,6 +71,7 @@ def test_train_segmenter_command(data, tmp_path):
                  "--checkpoints", str(tmp_path / "ckpt"), "--device", "cpu"]) == 0
     card = json.loads(out.with_suffix(".json").read_text())
     assert card["steps_done"] == 1 and card["classes"] == list(CLASSES) and load_weights(out) is not None
+    assert card["data"] == {"path": str(data), "info": {**card["data"]["info"], "seed": 5, "split": "train"}}
     again = tmp_path / "again.pt"  # from those weights: a fresh schedule, the first card kept in the new one
     assert main(["train-segmenter", "--data", str(data), "--out", str(again), "--steps", "1", "--batch", "2",
                  "--checkpoints", str(tmp_path / "ckpt2"), "--device", "cpu", "--init", str(out)]) == 0

@@ -32,6 +32,8 @@ def test_dataset_is_valid_coco(tmp_path):
     assert abs(len(val["images"]) - 0.2 * (len(train["images"]) + len(val["images"]))) <= 1
     assert not {im["id"] for im in train["images"]} & {im["id"] for im in val["images"]}
     assert [c["name"] for c in train["categories"]][:2] == ["bar_clamp", "gearbox"]
+    assert (train["info"]["seed"], train["info"]["per_object"], train["info"]["split"], val["info"]["split"]) == (
+        1, 2, "train", "val")
     for coco in (train, val):
         for image, annotation in zip(coco["images"], coco["annotations"], strict=True):
             assert annotation["image_id"] == image["id"]

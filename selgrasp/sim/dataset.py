@@ -9,6 +9,8 @@ boxes, classes) from the segmentation render; a seeded 80/20 train/val split.
 from __future__ import annotations
 
 import json
+import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -107,11 +109,13 @@ def write_dataset(out_dir, per_object: int = 150, seed: int = 0, intrinsics: Int
         pool.shutdown()
     order = np.random.default_rng(seed).permutation(len(images))
     n_val = int(round(val_fraction * len(images)))
+    info = {"description": "selgrasp make-dataset", "date_created": time.strftime("%Y-%m-%d"), "seed": seed,
+            "per_object": per_object, "val_fraction": val_fraction, "renderer": os.environ.get("MUJOCO_GL", "glfw")}
     paths = {}
     for split, chosen in (("val", order[:n_val]), ("train", order[n_val:])):
         ids = {images[i]["id"] for i in chosen}
-        coco = {"images": [im for im in images if im["id"] in ids], "categories": CATEGORIES,
-                "annotations": [a for a in annotations if a["image_id"] in ids]}
+        coco = {"info": {**info, "split": split}, "images": [im for im in images if im["id"] in ids],
+                "categories": CATEGORIES, "annotations": [a for a in annotations if a["image_id"] in ids]}
         paths[split] = out / f"{split}.json"
         paths[split].write_text(json.dumps(coco))
     return paths

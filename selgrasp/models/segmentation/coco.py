@@ -1,7 +1,8 @@
-"""COCO uncompressed run-length encoding of instance masks, as ``selgrasp make-dataset`` writes them."""
+"""COCO files as ``selgrasp make-dataset`` writes them: uncompressed run-length encoded masks, split paths, info."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,11 @@ def split_path(data, split: str) -> Path:
     if not path.is_file():
         raise FileNotFoundError(f"data: {path} not found (make one with selgrasp make-dataset --out {data})")
     return path
+
+
+def dataset_info(data, split: str = "train") -> dict | None:
+    """The split's COCO ``info`` (make-dataset's seed, images per object, renderer, date); None if it has none."""
+    return json.loads(split_path(data, split).read_text()).get("info")
 
 
 def rle(mask: np.ndarray) -> dict:

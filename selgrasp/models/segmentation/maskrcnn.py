@@ -56,8 +56,10 @@ class SegmenterTrainConfig:
     seed: int = 0
 
 
-def build_model(fpn_channels: int = 128, box_features: int = 512) -> MaskRCNN:
-    """An untrained model for ``CLASSES`` (7.9 M parameters, 16 MB in fp16); images 480-640 px."""
+def build_model(fpn_channels: int = 128, box_features: int = 512, mask_size: int = 56) -> MaskRCNN:
+    """An untrained model for ``CLASSES`` (7.9 M parameters, 16 MB in fp16); images 480-640 px; masks predicted
+    on a ``mask_size`` px square per box (torchvision's default 28 leaves ~3 px steps on a 100 px object; the
+    mask head's weights do not depend on it)."""
     features = mobilenet_v3_large(weights=None, norm_layer=nn.BatchNorm2d).features
     stages = [0] + [i for i, block in enumerate(features) if getattr(block, "_is_cn", False)] + [len(features) - 1]
     picked = stages[-3:]  # strides 8, 16, 32
@@ -70,7 +72,7 @@ def build_model(fpn_channels: int = 128, box_features: int = 512) -> MaskRCNN:
         box_roi_pool=MultiScaleRoIAlign(levels, 7, 2),
         box_head=TwoMLPHead(fpn_channels * 7 * 7, box_features),
         box_predictor=FastRCNNPredictor(box_features, len(CLASSES) + 1),
-        mask_roi_pool=MultiScaleRoIAlign(levels, 14, 2),
+        mask_roi_pool=MultiScaleRoIAlign(levels, mask_size // 2, 2),
         mask_head=MaskRCNNHeads(fpn_channels, [fpn_channels] * 4, 1),
         mask_predictor=MaskRCNNPredictor(fpn_channels, fpn_channels, len(CLASSES) + 1))
 
