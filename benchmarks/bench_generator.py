@@ -54,15 +54,17 @@ def main() -> None:
     scene_points = scene_cloud(obs, config)
     up = np.array([0.0, -np.sin(0.7), np.cos(0.7)])  # roughly the table's normal; timings do not depend on it
     up /= np.linalg.norm(up)
+    plane = np.append(up, -np.min(np.asarray(points)[np.asarray(inliers)] @ up))  # through the object's lowest point
     gripper = selgrasp.load_gripper()
     trained = bundled_weights().is_file()
     model = load_weights() if trained else GraspNet(ModelConfig(), jax.random.key(0))
     key = jax.random.key(0)
     K = args.candidates
     rows = []
-    for name, steps in (("graspnet (sample + evaluate)", 0), ("graspnet + refinement", GraspNetConfig().refine_steps)):
+    refine = GraspNetConfig().refine_steps
+    for name, steps in (("graspnet (sample + evaluate)", 0), (f"graspnet + refinement ({refine} steps)", refine)):
         g = GraspNetGenerator(gripper, GraspNetConfig(num_candidates=K, refine_steps=steps), model)
-        extra = dict(scene_points=scene_points) if steps else {}
+        extra = dict(scene_points=scene_points, support_plane=plane) if steps else {}
         rows.append((name, _time(lambda g=g, extra=extra: g(key, points, inliers, normals, up, **extra),
                                  args.repeats)))
     antipodal = AntipodalGenerator(gripper, AntipodalConfig(num_candidates=K))

@@ -50,20 +50,23 @@ class AntipodalConfig:
 @dataclasses.dataclass(frozen=True)
 class GraspNetConfig:
     """Stage 9, the learned generator (``selgrasp.models.graspnet``). num_candidates: K latent samples;
-    refine_steps: gradient steps on each pose raising the evaluator's log-probability of success less
-    ``collision_weight`` x the engine's penetration cost (m^2) against the scene (0: the paper's variant, no
-    refinement); step_size: gradient step; max_translation (m) and max_rotation (rad): the cap on each step;
-    collision_margin: clearance the penetration cost asks for, m; refine_points: the refinement sees this many
-    scene points, those nearest the object (stage 11 still checks all), and each grasp the ``near_points`` of
-    them nearest its gripper before the first step; weights: a weights file (default: the bundled ones)."""
+    refine_steps: gradient steps on each pose and opening raising the evaluator's log-probability of success
+    less ``collision_weight`` x the engine's penetration cost (m^2) against the scene and, when the pipeline has
+    one, the squared depth of the gripper's lowest point under ``collision_margin`` above the support plane
+    (0: the paper's variant, no refinement); step_size: gradient step; max_translation (m), max_rotation (rad)
+    and max_opening (m, of the width): the cap on each step; collision_margin: clearance the costs ask for,
+    m; refine_points: the refinement sees this many scene points, those nearest the object (stage 11 still
+    checks all), and each grasp the ``near_points`` of them nearest its gripper before the first step;
+    weights: a weights file (default: the bundled ones)."""
 
     num_candidates: int = 1000
-    refine_steps: int = 5
+    refine_steps: int = 10
     step_size: float = 0.02
-    max_translation: float = 0.005
+    max_translation: float = 0.008
     max_rotation: float = math.radians(5.0)
+    max_opening: float = 0.01
     collision_weight: float = 1.0e4
-    collision_margin: float = 0.003
+    collision_margin: float = 0.008
     refine_points: int = 512
     near_points: int = 64
     weights: str | None = None

@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 import selgrasp
 from selgrasp.config import GraspNetConfig
 from selgrasp.kernels.collision import penetration_cost
+from selgrasp.kernels.plane import plane_clearance
 from selgrasp.models.graspnet import GraspNet, GraspNetGenerator, ModelConfig, load_weights, save_weights
 from selgrasp.models.graspnet.frames import SWAPPED, canonical_frame, control_point_distance, control_points
 from selgrasp.models.graspnet.pointnet2 import ball_query, farthest_point_sample
@@ -98,6 +99,9 @@ def test_bad_inputs_are_named(gripper):
     with pytest.raises(ValueError, match="scene_points"):
         generator(jax.random.key(0), points, np.ones(10, bool), support_normal=np.array([0, 1.0, 0]),
                   scene_points=np.zeros((5, 2)))
+    with pytest.raises(ValueError, match="support_plane"):
+        generator(jax.random.key(0), points, np.ones(10, bool), support_normal=np.array([0, 1.0, 0]),
+                  scene_points=np.zeros((5, 3)), support_plane=np.array([0, 2.0, 0, 0]))
     with pytest.raises(FileNotFoundError, match="train-generator"):
         load_weights("/nonexistent/graspnet.eqx")
 
@@ -119,6 +123,29 @@ def test_refinement_lowers_the_penetration_of_grasps_into_the_scene(gripper):
     assert hit.sum() > 10
     assert np.mean(costs[1][hit] < costs[0][hit]) > 0.8
     assert costs[1].sum() < 0.5 * costs[0].sum()
+
+
+def test_refinement_lifts_grasps_above_the_support_plane_and_opens_within_its_cap(gripper):
+    model = GraspNet(TINY, jax.random.key(0))
+    rng = np.random.default_rng(7)
+    up = np.array([0.0, -1.0, 0.0])
+    points = _cloud(rng) + [0.0, 0.0, 0.4]
+    plane = np.array([*up, points[:, 1].max() + 0.002])  # n . p + d > 0 above: just under the cloud's bottom
+    hull = gripper.hull_vertices()
+    out = {}
+    for name, steps, support_plane in (("none", 0, None), ("scene", 8, None), ("plane", 8, plane)):
+        config = GraspNetConfig(num_candidates=64, refine_steps=steps, refine_points=256)
+        g = GraspNetGenerator(gripper, config, model)(jax.random.key(8), points, np.ones(len(points), bool),
+                                                      support_normal=up, scene_points=points,
+                                                      support_plane=support_plane)
+        out[name] = g, np.asarray(plane_clearance(g.poses, g.widths, *hull, gripper.sdf(), plane))
+    below = out["none"][1] < 0
+    assert below.sum() > 10
+    depth = {name: np.sum(np.maximum(-clear, 0.0)) for name, (_, clear) in out.items()}
+    assert depth["plane"] < 0.5 * depth["scene"]
+    opened = np.asarray(out["plane"][0].widths) - np.asarray(out["none"][0].widths)
+    assert np.all(np.abs(opened) <= 8 * GraspNetConfig().max_opening + 1e-6) and np.any(np.abs(opened) > 1e-4)
+    assert np.all((np.asarray(out["plane"][0].widths) >= 0) & (np.asarray(out["plane"][0].widths) <= gripper.max_width))
 
 
 def _toy_shards(folder, objects=6):
@@ -188,13 +215,16 @@ def test_the_pipeline_runs_the_learned_generator_and_hands_it_the_scene(gripper)
                  generator=generator)
     assert result.counts["candidates"] == 32 and result.grasps.poses.shape == (32, 4, 4)
     assert seen["scene_points"].shape[1] == 3 and len(seen["scene_points"]) > 100
+    np.testing.assert_allclose(seen["support_plane"][:3], seen["support_normal"], atol=1e-6)  # the bed plane too
     with pytest.raises(FileNotFoundError, match="train-generator"):
         run(obs, dataclasses.replace(config, graspnet=GraspNetConfig(weights="/nonexistent.eqx")))
     # without a plane the support is the base's +z (the robot pose is known), without both an error says so
     planeless = dataclasses.replace(config, collision=dataclasses.replace(config.collision, plane=None))
+    seen.clear()
     result = run(obs, planeless, RobotState(joints=np.asarray([0.0, -1.5, 1.1, -0.7, -np.pi / 2, 0.0])),
                  generator=generator)
     np.testing.assert_allclose(seen["support_normal"], result.T_base_camera[2, :3], atol=1e-6)
+    assert "support_plane" not in seen
     with pytest.raises(ValueError, match="robot pose"):
         run(obs, planeless, generator=generator)
 

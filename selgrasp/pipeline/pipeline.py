@@ -327,8 +327,9 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     plane = None if c.plane is None else _plane_in_camera(np.asarray(c.plane, np.float64), c.plane_frame,
                                                           T_base_camera)
     support = _support_normal(plane, T_base_camera)
-    if getattr(generator, "wants_scene", False):  # the learned generator refines against the scene cloud
-        generator = functools.partial(generator, scene_points=scene_points)
+    if getattr(generator, "wants_scene", False):  # the learned generator refines against the scene (and plane)
+        generator = functools.partial(generator, scene_points=scene_points,
+                                      **({} if plane is None else {"support_plane": plane}))
     grasps = stage("9 grasp generation", generator, key_grasps, points, inliers, normals, support)
     grasps = Grasps(*(np.asarray(a) for a in grasps))
     R_current = mount.T_camera_gripper[:3, :3]

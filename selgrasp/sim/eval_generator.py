@@ -146,7 +146,7 @@ def evaluate_scene(obj, scene_seed: int, known: np.ndarray, names, config: EvalC
     depth = float(np.asarray(gripper.finger_offset(np.array([gripper.max_width])))[0, 2])
     records = {}
     for name, generator in _generators(gripper, names, config.candidates, weights).items():
-        kwargs = dict(scene_points=scene_points) if name == "graspnet_refined" else {}
+        kwargs = dict(scene_points=scene_points, support_plane=bed) if name == "graspnet_refined" else {}
         grasps = generator(jax.random.key(scene_seed), points, inliers, normals, up, **kwargs)
         poses, widths = np.asarray(grasps.poses, np.float64), np.asarray(grasps.widths, np.float64)
         valid = np.asarray(grasps.valid) & bool(mask.sum() >= 50)

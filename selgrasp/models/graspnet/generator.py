@@ -17,6 +17,7 @@ import numpy as np
 from ...config import GraspNetConfig
 from ...kernels import _collision_jax
 from ...kernels.collision import _jax_sdf
+from ...kernels.plane import plane_clearance
 from ...robot.gripper import GripperModel
 from ...types import Grasps
 from .frames import canonical_frame
@@ -46,11 +47,12 @@ def _to_camera(T_camera_canon, R, t, w, max_width):
 
 @functools.partial(jax.jit, static_argnames=("config",))
 def sample_grasps(model: GraspNet, key, points, valid, support_normal, max_width, config: GraspNetConfig,
-                  sdf=None, scene_points=None, scene_valid=None):
+                  sdf=None, scene_points=None, scene_valid=None, support_plane=None, hull=None):
     """The jit-compiled core: ``Grasps`` (K = ``config.num_candidates``, camera frame) for the cloud
     ``points (N, 3)`` / ``valid (N,)`` (camera frame, m) resting on the support with up-normal
     ``support_normal (3,)``; refined against ``scene_points (M, 3)`` / ``scene_valid (M,)`` when given (and
-    ``config.refine_steps`` > 0), ``sdf``: the gripper's ``GripperSDF``."""
+    ``config.refine_steps`` > 0), and against ``support_plane (4,)`` (n, d: free where n . p + d > 0) when
+    given too; ``sdf``: the gripper's ``GripperSDF``, ``hull``: its ``hull_vertices()`` (with the plane)."""
     k_points, k_latent = jax.random.split(key)
     T_canon_camera = canonical_frame(points, valid, support_normal)
     T_camera_canon = jnp.linalg.inv(T_canon_camera)
@@ -67,26 +69,32 @@ def sample_grasps(model: GraspNet, key, points, valid, support_normal, max_width
         near, near_valid = _collision_jax.nearest_points(sdf, poses, widths, scene_points,
                                                          min(config.near_points, scene_points.shape[0]), scene_valid)
 
-        def objective(turn, shift):
+        def objective(turn, shift, opening):
             R1 = jax.vmap(_rotation)(turn) @ R
-            t1 = t + shift
-            success = jax.nn.log_sigmoid(evaluate(features, R1, t1, w))
-            poses, widths = _to_camera(T_camera_canon, R1, t1, w, max_width)
+            t1, w1 = t + shift, jnp.clip(w + opening, 0.0, 1.0)
+            success = jax.nn.log_sigmoid(evaluate(features, R1, t1, w1))
+            poses, widths = _to_camera(T_camera_canon, R1, t1, w1, max_width)
             cost = _collision_jax.penetration_cost_own_points(sdf, poses, widths, near, config.collision_margin,
                                                               near_valid)
+            if support_plane is not None:  # the lowest hull vertex kept a margin above the plane
+                clearance = plane_clearance(poses, widths, *hull, sdf, support_plane)
+                cost = cost + jnp.maximum(config.collision_margin - clearance, 0.0) ** 2
             return jnp.sum(success - config.collision_weight * cost)
 
-        grad = jax.grad(objective, argnums=(0, 1))
+        grad = jax.grad(objective, argnums=(0, 1, 2))
 
         def step(_, state):
-            turn, shift = state
-            g_turn, g_shift = grad(turn, shift)
+            turn, shift, opening = state
+            g_turn, g_shift, g_opening = grad(turn, shift, opening)
             turn = turn + _cap(config.step_size * g_turn, config.max_rotation)
             shift = shift + _cap(config.step_size * g_shift, config.max_translation / SCALE)
-            return turn, shift
+            limit = config.max_opening / max_width
+            opening = opening + jnp.clip(config.step_size * g_opening, -limit, limit)
+            return turn, shift, opening
 
-        turn, shift = jax.lax.fori_loop(0, config.refine_steps, step, (jnp.zeros_like(t), jnp.zeros_like(t)))
-        R, t = jax.vmap(_rotation)(turn) @ R, t + shift
+        zeros = jnp.zeros_like(t)
+        turn, shift, opening = jax.lax.fori_loop(0, config.refine_steps, step, (zeros, zeros, jnp.zeros_like(w)))
+        R, t, w = jax.vmap(_rotation)(turn) @ R, t + shift, jnp.clip(w + opening, 0.0, 1.0)
     scores = jax.nn.sigmoid(evaluate(features, R, t, w))
     poses, widths = _to_camera(T_camera_canon, R, t, w, max_width)
     enough = jnp.sum(valid) >= 32
@@ -95,13 +103,15 @@ def sample_grasps(model: GraspNet, key, points, valid, support_normal, max_width
 
 class GraspNetGenerator:
     """``GraspNetGenerator(gripper, config, model)(key, points (N, 3), valid (N,), normals=None,
-    support_normal (3,), scene_points=None, scene_valid=None) -> Grasps``.
+    support_normal (3,), scene_points=None, scene_valid=None, support_plane=None) -> Grasps``.
 
     A ``GraspGenerator`` (camera frame, m): K grasps sampled from the VAE, scored by the evaluator (score =
-    its probability of success), refined against the scene cloud when one is given and
-    ``config.refine_steps`` > 0. ``normals`` are ignored; ``support_normal`` (the up-normal of what the object
-    rests on, camera frame) is required: it fixes the canonical frame. ``model``: default the weights of
-    ``config.weights`` or the bundled ones. All grasps are valid when the cloud has at least 32 valid points.
+    its probability of success), refined (pose and opening) against the scene cloud when one is given and
+    ``config.refine_steps`` > 0, and then also against the support's plane when ``support_plane (4,)`` (n, d:
+    free where n . p + d > 0, |n| = 1, camera frame) is given. ``normals`` are ignored; ``support_normal``
+    (the up-normal of what the object rests on, camera frame) is required: it fixes the canonical frame.
+    ``model``: default the weights of ``config.weights`` or the bundled ones. All grasps are valid when the
+    cloud has at least 32 valid points.
     """
 
     def __init__(self, gripper: GripperModel, config: GraspNetConfig | None = None, model: GraspNet | None = None):
@@ -114,7 +124,7 @@ class GraspNetGenerator:
         return self.config.refine_steps > 0
 
     def __call__(self, key, points, valid, normals=None, support_normal=None, scene_points=None,
-                 scene_valid=None) -> Grasps:
+                 scene_valid=None, support_plane=None) -> Grasps:
         points, valid = jnp.asarray(points, jnp.float32), jnp.asarray(valid, bool)
         if points.ndim != 2 or points.shape[1] != 3 or valid.shape != points.shape[:1]:
             raise ValueError(f"points, valid: expected (N, 3) and (N,), got {points.shape} and {valid.shape}")
@@ -125,12 +135,18 @@ class GraspNetGenerator:
         support_normal = jnp.asarray(support_normal, jnp.float32)
         if support_normal.shape != (3,) or not np.isclose(float(jnp.linalg.norm(support_normal)), 1.0, atol=1e-4):
             raise ValueError(f"support_normal: expected a (3,) unit vector, got {np.asarray(support_normal)}")
-        sdf = None
+        sdf = hull = None
         if scene_points is not None:
             scene_points, scene_valid = self._near_scene(points, valid, scene_points, scene_valid)
             sdf = _jax_sdf(self.gripper)
+        if support_plane is not None:
+            support_plane = np.asarray(support_plane, np.float32)
+            if support_plane.shape != (4,) or not np.isclose(np.linalg.norm(support_plane[:3]), 1.0, atol=1e-4):
+                raise ValueError(f"support_plane: expected (a, b, c, d) with |(a, b, c)| = 1, got {support_plane}")
+            hull = tuple(jnp.asarray(v, jnp.float32) for v in self.gripper.hull_vertices())
+            support_plane = jnp.asarray(support_plane) if scene_points is not None else None
         return sample_grasps(self.model, key, points, valid, support_normal, float(self.gripper.max_width),
-                             self.config, sdf, scene_points, scene_valid)
+                             self.config, sdf, scene_points, scene_valid, support_plane, hull)
 
     def _near_scene(self, points, valid, scene_points, scene_valid):
         """The ``config.refine_points`` valid scene points nearest the object's centroid (padded, fixed
