@@ -1,6 +1,6 @@
 """Full-cell trials: the whole pipeline on the wrist camera's view, executed by the UR5 inside the printer.
 
-    python benchmarks/bench_cell.py [--seeds 3] [--variants full] [--generators antipodal] [--workers 2] [--out DIR]
+    python benchmarks/bench_cell.py [--seeds 3] [--variants full] [--generators graspnet] [--workers 2] [--out DIR]
 
 For each of the six objects and seeds 0..N-1 (the object's place and yaw on the bed come from the seed), one
 ``selgrasp.sim.trials.cell_trial`` per variant and stage-9 generator (the demo: render, plan, execute). Prints
@@ -30,7 +30,7 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--variants", default="full", help=f"comma-separated, of {','.join(VARIANTS)}")
-    parser.add_argument("--generators", default="antipodal", help="comma-separated, of antipodal,graspnet")
+    parser.add_argument("--generators", default="graspnet", help="comma-separated, of antipodal,graspnet")
     parser.add_argument("--workers", type=int, default=len(os.sched_getaffinity(0)))
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = parser.parse_args()

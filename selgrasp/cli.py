@@ -361,7 +361,8 @@ def main(argv: list[str] | None = None) -> int:
     pose.add_argument("--joints", help='JSON current UR5 joints, rad (bare or under "q")')
     plan.add_argument("--gripper", choices=sorted(GRIPPERS), help="default: the config's (robotiq_2f140)")
     plan.add_argument("--backend", choices=["auto", "jax", "warp", "numpy"], help="collision backend")
-    plan.add_argument("--generator", choices=GRASP_GENERATORS, help="stage 9 (default: the config's, antipodal)")
+    plan.add_argument("--generator", choices=GRASP_GENERATORS, help="stage 9 (default: the config's, auto: "
+                      "graspnet when a plane or robot pose gives the support's up-normal, else antipodal)")
     plan.add_argument("--config", help="YAML PipelineConfig (see selgrasp.config)")
     plan.set_defaults(run=_plan)
 
@@ -376,7 +377,7 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--object", default="gearbox", choices=OBJECTS)
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--variant", default="full", choices=["full", "stages1-10", "stages1-6"])
-    demo.add_argument("--generator", default="antipodal", choices=GRASP_GENERATORS, help="stage 9")
+    demo.add_argument("--generator", default="graspnet", choices=GRASP_GENERATORS[1:], help="stage 9")
     demo.add_argument("--segmentation", choices=["model", "truth"],
                       help="stage 3: the bundled Mask R-CNN (default, with the torch extra) or the simulator's mask")
     demo.add_argument("--out", default="results/demo", help="output folder")

@@ -124,18 +124,19 @@ class RobotConfig:
     rate_hz: float = 125.0
 
 
-GRASP_GENERATORS = ("antipodal", "graspnet")
+GRASP_GENERATORS = ("auto", "antipodal", "graspnet")
 
 
 @dataclasses.dataclass(frozen=True)
 class PipelineConfig:
-    """grasp_generator: stage 9's generator, "antipodal" (settings in ``generator``) or "graspnet" (the
-    learned one, settings in ``graspnet``)."""
+    """grasp_generator: stage 9's generator, "antipodal" (settings in ``generator``), "graspnet" (the
+    learned one, settings in ``graspnet``; it needs the support's up-normal: a ``collision.plane`` or a robot
+    pose) or "auto" (graspnet when that normal is known, else antipodal)."""
 
     gripper: str = "robotiq_2f140"
     seed: int = 0
     perception: PerceptionConfig = PerceptionConfig()
-    grasp_generator: str = "antipodal"
+    grasp_generator: str = "auto"
     generator: AntipodalConfig = AntipodalConfig()
     graspnet: GraspNetConfig = GraspNetConfig()
     filters: FilterConfig = FilterConfig()

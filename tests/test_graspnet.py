@@ -217,7 +217,8 @@ def test_the_pipeline_runs_the_learned_generator_and_hands_it_the_scene(gripper)
     assert seen["scene_points"].shape[1] == 3 and len(seen["scene_points"]) > 100
     np.testing.assert_allclose(seen["support_plane"][:3], seen["support_normal"], atol=1e-6)  # the bed plane too
     with pytest.raises(FileNotFoundError, match="train-generator"):
-        run(obs, dataclasses.replace(config, graspnet=GraspNetConfig(weights="/nonexistent.eqx")))
+        run(obs, dataclasses.replace(config, graspnet=GraspNetConfig(weights="/nonexistent.eqx")),
+            RobotState(joints=np.zeros(6)))
     # without a plane the support is the base's +z (the robot pose is known), without both an error says so
     planeless = dataclasses.replace(config, collision=dataclasses.replace(config.collision, plane=None))
     seen.clear()
@@ -289,3 +290,18 @@ def test_the_vae_can_learn_only_the_grasps_that_face_the_camera(tmp_path):
     assert angles(180).max() > 70  # all held grasps: some far from the view's axis
     facing = angles(60)
     assert facing.size and facing.max() <= 60 + 1e-3
+
+
+def test_auto_is_the_learned_generator_when_the_support_is_known(gripper):
+    import dataclasses
+
+    from selgrasp.config import PipelineConfig
+    from selgrasp.models import generator_name, make_generator
+
+    config = PipelineConfig()
+    assert config.grasp_generator == "auto"
+    assert generator_name(config, support_known=True) == "graspnet"
+    assert generator_name(config, support_known=False) == "antipodal"
+    assert generator_name(dataclasses.replace(config, grasp_generator="antipodal"), support_known=True) == "antipodal"
+    with pytest.raises(ValueError, match="auto"):
+        make_generator(config, gripper)

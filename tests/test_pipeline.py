@@ -39,9 +39,10 @@ def test_plan_writes_every_output(planned):
     assert names <= {p.name for p in planned.iterdir()}
     with np.load(planned / "grasps.npz") as g:
         G = len(g["poses"])
-        assert g["poses"].shape == (G, 4, 4) and G == 2000
+        assert g["poses"].shape == (G, 4, 4) and G == 1000  # "auto" with a robot pose: the learned generator's K
         for key in ("widths", "scores", "collision_free", "ik_ok"):
             assert g[key].shape == (G,)
+    assert json.loads((planned / "summary.json").read_text())["config"]["grasp_generator"] == "graspnet"
     html = (planned / "report.html").read_text()
     assert "<canvas" in html and "data:image/png;base64," in html and "http" not in html.split("<script>")[1]
 

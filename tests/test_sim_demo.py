@@ -18,7 +18,7 @@ def test_demo_writes_its_report(tmp_path):
     assert main(["demo", "--object", "gearbox", "--variant", "stages1-6", "--out", str(out)]) == 0
     result = json.loads((out / "result.json").read_text())
     assert result["object"] == "gearbox" and result["reason"] in OUTCOMES and isinstance(result["success"], bool)
-    assert result["counts"]["candidates"] == 2000 and result["chosen"] is not None  # stages1-6 always executes
+    assert result["counts"]["candidates"] == 1000 and result["chosen"] is not None  # graspnet; stages1-6 executes
     mask = np.asarray(Image.open(out / "camera_mask.png")) > 0
     depth = np.asarray(Image.open(out / "camera_depth.png"))
     assert 1000 < mask.sum() < mask.size / 2 and np.mean(depth[mask] > 0) > 0.9  # seen, with depth (edges: noise)

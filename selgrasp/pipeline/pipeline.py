@@ -44,7 +44,7 @@ from ..kernels.outliers import statistical_inliers
 from ..kernels.plane import plane_collisions
 from ..kernels.sdf_grid import gripper_distance
 from ..kernels.voxel import MAX_CELLS, voxel_downsample
-from ..models import make_generator
+from ..models import generator_name, make_generator
 from ..models.protocol import GraspGenerator
 from ..robot import ur5
 from ..robot.gripper import GripperModel
@@ -298,15 +298,15 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
 
     observation: an ``Observation`` with the target's mask; config: default ``PipelineConfig()``;
     robot_state: joints or camera pose (without one, stages 12-13 are skipped); generator: default the one
-    ``config.grasp_generator`` names (``models.make_generator``; a generator with ``wants_scene`` also gets
-    the stage-8 scene cloud as ``scene_points``); progress: called with each stage's name as it starts;
+    ``config.grasp_generator`` names (``models.generator_name``, ``make_generator``; a generator with
+    ``wants_scene`` also gets the stage-8 scene cloud as ``scene_points``, and ``support_plane`` when there is a
+    plane); progress: called with each stage's name as it starts;
     known_obstacles: ``(M, 3)`` points in the robot's base frame, metres, on fixtures the camera may not see
     (sampled from a CAD model of the workcell), joined to the scene cloud for stage 11 (needs a robot pose).
     """
     config = config or PipelineConfig()
     _check_observation(observation)
     gripper = load_gripper(config.gripper)
-    generator = generator or make_generator(config, gripper)
     mount = _mount(config)
     p, f, c = config.perception, config.filters, config.collision
     key_points, key_grasps = jax.random.split(jax.random.key(config.seed))
@@ -327,6 +327,9 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     plane = None if c.plane is None else _plane_in_camera(np.asarray(c.plane, np.float64), c.plane_frame,
                                                           T_base_camera)
     support = _support_normal(plane, T_base_camera)
+    if generator is None:  # the result's config names the generator that ran ("auto" resolved)
+        config = dataclasses.replace(config, grasp_generator=generator_name(config, support is not None))
+        generator = make_generator(config, gripper)
     if getattr(generator, "wants_scene", False):  # the learned generator refines against the scene (and plane)
         generator = functools.partial(generator, scene_points=scene_points,
                                       **({} if plane is None else {"support_plane": plane}))

@@ -176,7 +176,7 @@ class _ObjectMask:
 
 
 def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,
-             progress=None, generator: str = "antipodal", segmentation: str | None = None) -> DemoResult:
+             progress=None, generator: str = "graspnet", segmentation: str | None = None) -> DemoResult:
     """The whole experiment for one object (see the module docstring); ``config`` defaults to the
     pipeline's with the printer bed as the collision plane, ``HAND_MARGIN``, the robot's ``LIFT_HEIGHT``,
     ``ENTRY_DISTANCE`` and ``LINK_HEIGHT``, and stage 9's ``generator`` ("antipodal" or "graspnet");

@@ -228,7 +228,7 @@ class TrialPool:
         self.pool.shutdown()
 
 
-def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "antipodal",
+def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "graspnet",
                segmentation: str | None = None) -> dict:
     """One full-cell trial (``selgrasp.sim.demo.run_demo``: the UR5 follows the pipeline's trajectory inside
     the printer, stage 9 by ``generator``, the mask by ``segmentation``, "model" or "truth", default
