@@ -374,7 +374,7 @@ def main(argv: list[str] | None = None) -> int:
     from .sim.objects import OBJECTS  # data only: no simulator import
 
     demo = sub.add_parser("demo", help="the paper's experiment in the simulated printer cell (needs the sim extra)")
-    demo.add_argument("--object", default="gearbox", choices=OBJECTS)
+    demo.add_argument("--object", default="part3", choices=OBJECTS)
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--variant", default="full", choices=["full", "stages1-10", "stages1-6"])
     demo.add_argument("--generator", default="graspnet", choices=GRASP_GENERATORS[1:], help="stage 9")

@@ -175,7 +175,7 @@ class _ObjectMask:
             self.ms = 1000 * (time.perf_counter() - start)
 
 
-def run_demo(name: str = "gearbox", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,
+def run_demo(name: str = "part3", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,
              progress=None, generator: str = "graspnet", segmentation: str | None = None) -> DemoResult:
     """The whole experiment for one object (see the module docstring); ``config`` defaults to the
     pipeline's with the printer bed as the collision plane, ``HAND_MARGIN``, the robot's ``LIFT_HEIGHT``,
