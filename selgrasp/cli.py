@@ -6,7 +6,8 @@
                                                    (or --target-pixel u,v, or --target NAME with weights)
                                                    the 13-stage pipeline on one RGB-D capture
     selgrasp example --out DIR                     write the bundled synthetic example scene
-    selgrasp demo [--object gearbox] [--variant full]  the experiment in the simulated printer cell
+    selgrasp demo [--object part3] [--variant full]    the experiment in the simulated printer cell
+    selgrasp ablation --objects all --trials 20 --out DIR   the paper's ablation in the cell (resumable)
     selgrasp make-dataset --per-object 150 --out DIR   synthetic segmentation data (COCO)
     selgrasp make-grasp-data --objects 400 --out DIR   labelled grasps on procedural objects (npz shards)
     selgrasp train-generator --data DIR                train the learned generator (resumable)
@@ -188,6 +189,31 @@ def _make_dataset(args) -> int:
     paths = write_dataset(args.out, per_object=args.per_object, seed=args.seed, val_fraction=args.val_fraction,
                           workers=args.workers, progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
     print(f"wrote {paths['train']} and {paths['val']} (COCO) and the images under {args.out}/images")
+    return 0
+
+
+def _ablation(args) -> int:
+    from .sim.ablation import run_ablation
+    from .sim.objects import OBJECTS
+
+    objects = list(OBJECTS) if args.objects == "all" else args.objects.split(",")
+    generators, variants = args.generators.split(","), args.variants.split(",")
+    total = len(objects) * args.trials * len(generators) * len(variants)
+
+    def show(record):
+        show.count += 1
+        print(f"  [{show.count} new, {total} in all] {record['variant']} {record['generator']} {record['object']} "
+              f"seed {record['seed']}: {record['reason']}", file=sys.stderr, flush=True)
+
+    show.count = 0
+    try:
+        by_generator = run_ablation(objects, args.trials, args.out, generators, variants, args.workers, show)
+    except ValueError as err:
+        raise SystemExit(f"selgrasp: {err}") from None
+    for generator, summary in by_generator.items():
+        rates = (f"{v} {s['overall']:.2f} ({s['trials']} trials)" for v, s in summary.items())
+        print(f"{generator}: " + ", ".join(rates))
+    print(f"wrote {args.out}/ablation.json, by_generator.json, ablation.png and records.jsonl")
     return 0
 
 
@@ -382,6 +408,15 @@ def main(argv: list[str] | None = None) -> int:
                       help="stage 3: the bundled Mask R-CNN (default, with the torch extra) or the simulator's mask")
     demo.add_argument("--out", default="results/demo", help="output folder")
     demo.set_defaults(run=_demo)
+
+    ablation = sub.add_parser("ablation", help="the paper's ablation (Table I) in the simulated cell (resumable)")
+    ablation.add_argument("--objects", default="all", help="all, or comma-separated names")
+    ablation.add_argument("--trials", type=int, default=20, help="seeded placements per object")
+    ablation.add_argument("--variants", default="stages1-6,stages1-10,full", help="comma-separated")
+    ablation.add_argument("--generators", default="graspnet", help="comma-separated, of antipodal,graspnet")
+    ablation.add_argument("--workers", type=int, default=1, help="processes")
+    ablation.add_argument("--out", required=True, help="output folder (records.jsonl there is resumed)")
+    ablation.set_defaults(run=_ablation)
 
     dataset = sub.add_parser("make-dataset", help="synthetic segmentation images with COCO annotations")
     dataset.add_argument("--per-object", type=int, default=150)

@@ -1,0 +1,109 @@
+"""The paper's ablation (Table I, Fig. 9) in the simulated cell: ``selgrasp ablation``.
+
+For each object and seed 0..trials-1 (the object's place and yaw on the bed come from the seed, the same for
+every variant and generator), one ``trials.cell_trial`` per variant (``demo.VARIANTS``: stages 1-6, best
+score; stages 1-10, plus the score and orientation filters; full, plus the collision checks) and generator.
+Records go to ``out/records.jsonl`` as they finish, so a rerun skips the finished trials. The summary,
+``out/ablation.json``, is shaped ``{variant: {"overall": rate, "per_object": {object: rate}, "trials": n}}``
+for the first generator, with ``overall_ci`` / ``per_object_ci`` (Wilson 95 %) and ``reasons`` (outcome
+counts); ``out/by_generator.json`` holds ``{generator: that summary}``; ``out/ablation.png`` is the Fig.
+9-style bar chart.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from .demo import VARIANTS
+from .eval_generator import wilson
+from .objects import OBJECTS
+from .trials import run_cell_trials
+
+
+def _key(record: dict) -> tuple:
+    return record["object"], record["seed"], record["variant"], record["generator"]
+
+
+def summarise(records: list[dict], variants=VARIANTS) -> dict:
+    """``{variant: {"overall", "overall_ci", "per_object", "per_object_ci", "trials", "reasons"}}`` of the
+    cell-trial ``records`` of one generator (rates are fractions of trials that succeeded)."""
+    summary = {}
+    for variant in variants:
+        mine = [r for r in records if r["variant"] == variant]
+        objects = [o for o in OBJECTS if any(r["object"] == o for r in mine)]
+        held = {o: [r["success"] for r in mine if r["object"] == o] for o in objects}
+        wins = sum(r["success"] for r in mine)
+        summary[variant] = dict(
+            overall=wins / len(mine) if mine else 0.0, overall_ci=wilson(wins, len(mine)),
+            per_object={o: float(np.mean(h)) for o, h in held.items()},
+            per_object_ci={o: wilson(sum(h), len(h)) for o, h in held.items()}, trials=len(mine),
+            reasons=dict(Counter(r["reason"] for r in mine).most_common()))
+    return summary
+
+
+def run_ablation(objects, trials: int, out, generators=("graspnet",), variants=("stages1-6", "stages1-10", "full"),
+                 workers: int = 1, progress=None) -> dict:
+    """Run (or finish) the ablation into ``out`` (see the module docstring); returns ``{generator: summary}``
+    (the first generator's is ``out/ablation.json``). ``objects``: names from ``OBJECTS``; ``trials``: seeds per object;
+    ``progress``: called with each new record."""
+    if trials < 1:
+        raise ValueError(f"trials: expected >= 1, got {trials}")
+    if unknown := [o for o in objects if o not in OBJECTS]:
+        raise ValueError(f"objects: {unknown} are not among {list(OBJECTS)}")
+    if unknown := [g for g in generators if g not in ("antipodal", "graspnet")]:
+        raise ValueError(f"generators: {unknown} are not among ['antipodal', 'graspnet']")
+    if unknown := [v for v in variants if v not in VARIANTS]:
+        raise ValueError(f"variants: {unknown} are not among {list(VARIANTS)}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    log = out / "records.jsonl"
+    records = [json.loads(line) for line in log.read_text().splitlines() if line] if log.is_file() else []
+    done = {_key(r) for r in records}
+    jobs = [(o, seed, v, g) for g in generators for v in variants for o in objects for seed in range(trials)
+            if (o, seed, v, g) not in done]
+    with log.open("a") as f:
+        for record in run_cell_trials(jobs, workers):
+            f.write(json.dumps(record) + "\n")
+            f.flush()
+            records.append(record)
+            if progress:
+                progress(record)
+    wanted = {(o, seed, v, g) for g in generators for v in variants for o in objects for seed in range(trials)}
+    records = [r for r in records if _key(r) in wanted]
+    by_generator = {g: summarise([r for r in records if r["generator"] == g], variants) for g in generators}
+    (out / "ablation.json").write_text(json.dumps(by_generator[generators[0]], indent=1))
+    (out / "by_generator.json").write_text(json.dumps(by_generator, indent=1))
+    ablation_figure(by_generator, out / "ablation.png")
+    return by_generator
+
+
+def ablation_figure(by_generator: dict, path) -> Path:
+    """Per-object success of each variant (Fig. 9 of the paper), one panel per generator, Wilson intervals."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(by_generator), figsize=(6 * len(by_generator), 3.6), squeeze=False)
+    for ax, (generator, summary) in zip(axes[0], by_generator.items(), strict=True):
+        variants = list(summary)
+        width = 0.8 / max(len(variants), 1)
+        for k, variant in enumerate(variants):
+            objects = [*summary[variant]["per_object"], "overall"]
+            rates = np.array([*summary[variant]["per_object"].values(), summary[variant]["overall"]])
+            ci = np.array([*summary[variant]["per_object_ci"].values(), summary[variant]["overall_ci"]])
+            x = np.arange(len(objects)) + (k - (len(variants) - 1) / 2) * width
+            ax.bar(x, rates, width, label=variant, yerr=np.abs(ci.reshape(-1, 2).T - rates), capsize=2)
+            ax.set_xticks(np.arange(len(objects)), objects, rotation=30, fontsize=8)
+        ax.set_ylim(0, 1.05)
+        ax.set_title(f"success in the simulated cell ({generator})", fontsize=9)
+        ax.set_ylabel("success rate")
+        ax.legend(fontsize=8)
+    path = Path(path)
+    fig.savefig(path, dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    return path
