@@ -146,6 +146,10 @@ def test_refinement_lifts_grasps_above_the_support_plane_and_opens_within_its_ca
     opened = np.asarray(out["plane"][0].widths) - np.asarray(out["none"][0].widths)
     assert np.all(np.abs(opened) <= 8 * GraspNetConfig().max_opening + 1e-6) and np.any(np.abs(opened) > 1e-4)
     assert np.all((np.asarray(out["plane"][0].widths) >= 0) & (np.asarray(out["plane"][0].widths) <= gripper.max_width))
+    for g, _ in out.values():  # rigid to well within the engine's check (float32 products drifted to 1.4e-4)
+        R = np.asarray(g.poses)[:, :3, :3]
+        assert np.abs(np.einsum("gji,gjk->gik", R, R) - np.eye(3)).max() < 1e-5
+        assert np.allclose(np.linalg.det(R), 1.0, atol=1e-5)
 
 
 def _toy_shards(folder, objects=6):

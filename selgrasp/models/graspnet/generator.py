@@ -40,6 +40,11 @@ def _cap(step, limit):
     return step * jnp.minimum(1.0, limit / jnp.maximum(norm, 1e-12))
 
 
+def _rigid_inverse(T):
+    R, t = T[:3, :3], T[:3, 3]
+    return jnp.eye(4).at[:3, :3].set(R.T).at[:3, 3].set(-R.T @ t)
+
+
 def _to_camera(T_camera_canon, R, t, w, max_width):
     pose = jnp.zeros((R.shape[0], 4, 4)).at[:, :3, :3].set(R).at[:, :3, 3].set(t * SCALE).at[:, 3, 3].set(1.0)
     return T_camera_canon @ pose, w * max_width
@@ -55,7 +60,7 @@ def sample_grasps(model: GraspNet, key, points, valid, support_normal, max_width
     given too; ``sdf``: the gripper's ``GripperSDF``, ``hull``: its ``hull_vertices()`` (with the plane)."""
     k_points, k_latent = jax.random.split(key)
     T_canon_camera = canonical_frame(points, valid, support_normal)
-    T_camera_canon = jnp.linalg.inv(T_canon_camera)
+    T_camera_canon = _rigid_inverse(T_canon_camera)
     p = valid.astype(jnp.float32)
     pick = jax.random.choice(k_points, points.shape[0], (model.config.points,), p=p / jnp.maximum(p.sum(), 1.0))
     cloud = (points[pick] @ T_canon_camera[:3, :3].T + T_canon_camera[:3, 3]) / SCALE
@@ -97,6 +102,8 @@ def sample_grasps(model: GraspNet, key, points, valid, support_normal, max_width
         R, t, w = jax.vmap(_rotation)(turn) @ R, t + shift, jnp.clip(w + opening, 0.0, 1.0)
     scores = jax.nn.sigmoid(evaluate(features, R, t, w))
     poses, widths = _to_camera(T_camera_canon, R, t, w, max_width)
+    u, _, vt = jnp.linalg.svd(poses[:, :3, :3])  # the nearest rotations: float32 products drift up to ~1e-4
+    poses = poses.at[:, :3, :3].set(u @ vt)
     enough = jnp.sum(valid) >= 32
     return Grasps(poses, widths, scores, jnp.full(config.num_candidates, enough))
 
