@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, available_backends, check_collisions, load_gripper
-from .config import GRASP_GENERATORS
+from .config import GRASP_GENERATORS, NAMED_GENERATORS
 from .robot.grippers import GRIPPERS
 
 
@@ -403,7 +403,7 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--object", default="part3", choices=OBJECTS)
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--variant", default="full", choices=["full", "stages1-10", "stages1-6"])
-    demo.add_argument("--generator", default="graspnet", choices=GRASP_GENERATORS[1:], help="stage 9")
+    demo.add_argument("--generator", default="graspnet", choices=NAMED_GENERATORS, help="stage 9")
     demo.add_argument("--segmentation", choices=["model", "truth"],
                       help="stage 3: the bundled Mask R-CNN (default, with the torch extra) or the simulator's mask")
     demo.add_argument("--out", default="results/demo", help="output folder")

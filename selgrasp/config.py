@@ -124,7 +124,8 @@ class RobotConfig:
     rate_hz: float = 125.0
 
 
-GRASP_GENERATORS = ("auto", "antipodal", "graspnet")
+NAMED_GENERATORS = ("antipodal", "graspnet")
+GRASP_GENERATORS = ("auto", *NAMED_GENERATORS)  # auto: see PipelineConfig
 
 
 @dataclasses.dataclass(frozen=True)

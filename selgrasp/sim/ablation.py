@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config import NAMED_GENERATORS
 from .demo import VARIANTS
 from .eval_generator import wilson
 from .objects import OBJECTS
@@ -54,17 +55,17 @@ def run_ablation(objects, trials: int, out, generators=("graspnet",), variants=(
         raise ValueError(f"trials: expected >= 1, got {trials}")
     if unknown := [o for o in objects if o not in OBJECTS]:
         raise ValueError(f"objects: {unknown} are not among {list(OBJECTS)}")
-    if unknown := [g for g in generators if g not in ("antipodal", "graspnet")]:
-        raise ValueError(f"generators: {unknown} are not among ['antipodal', 'graspnet']")
+    if unknown := [g for g in generators if g not in NAMED_GENERATORS]:
+        raise ValueError(f"generators: {unknown} are not among {list(NAMED_GENERATORS)}")
     if unknown := [v for v in variants if v not in VARIANTS]:
         raise ValueError(f"variants: {unknown} are not among {list(VARIANTS)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     log = out / "records.jsonl"
     records = [json.loads(line) for line in log.read_text().splitlines() if line] if log.is_file() else []
+    wanted = [(o, seed, v, g) for g in generators for v in variants for o in objects for seed in range(trials)]
     done = {_key(r) for r in records}
-    jobs = [(o, seed, v, g) for g in generators for v in variants for o in objects for seed in range(trials)
-            if (o, seed, v, g) not in done]
+    jobs = [job for job in wanted if job not in done]
     with log.open("a") as f:
         for record in run_cell_trials(jobs, workers):
             f.write(json.dumps(record) + "\n")
@@ -72,7 +73,7 @@ def run_ablation(objects, trials: int, out, generators=("graspnet",), variants=(
             records.append(record)
             if progress:
                 progress(record)
-    wanted = {(o, seed, v, g) for g in generators for v in variants for o in objects for seed in range(trials)}
+    wanted = set(wanted)
     records = [r for r in records if _key(r) in wanted]
     by_generator = {g: summarise([r for r in records if r["generator"] == g], variants) for g in generators}
     (out / "ablation.json").write_text(json.dumps(by_generator[generators[0]], indent=1))
