@@ -12,6 +12,10 @@
 #                TRAIN_ARGS="--vae-max-approach 60" and the like go to it
 #   all N MIN1 MIN2  data (N, MIN1) with mjx beside it, then train MIN2 minutes; the small outputs (MJX
 #                tables, logs, weights, the training checkpoint) in $OUT/results.tar
+#   cell N SEC   benchmarks/bench_cell_timing.py on the GPU (TIMING=0 skips it), then `selgrasp ablation
+#                --trials N` (both generators, every variant) on all CPUs but one, the call's first SEC seconds
+#                in all (resumable: carry results/ablation back), REPEAT=1 then bench_repeatability.py in what
+#                is left; records and summaries to $OUT. Carry .gpu/sim, .gpu/ml, .gpu/seg, .gpu/cache, .gl
 #   seg TOTAL MIN  the Mask R-CNN segmenter on data/seg (carried: selgrasp make-dataset) for MIN minutes of a
 #                TOTAL-minute schedule (the first call times half a minute of steps to set it; later calls resume
 #                from checkpoints/segmenter); weights, card and COCO AP on data/seg's val split and on
@@ -69,10 +73,28 @@ print(f'probe: {rate:.2f} steps/s at batch 8 (its last 3/4)', flush=True); print
     python3 -m selgrasp.cli eval-segmenter --data data/seg-fresh --weights "$OUT/segmenter.pt" --out "$OUT/fresh"
   fi
 }
+cell() {
+  gl
+  [ "${TIMING:-1}" != 0 ] && MUJOCO_GL=egl python3 benchmarks/bench_cell_timing.py --seeds 3 \
+    --out "$OUT" 2>&1 | grep -v Warning | tail -12
+  local workers=$(( $(nproc) - 1 )) left=$(( $2 - SECONDS ))
+  export MUJOCO_GL=egl JAX_PLATFORMS=cpu OMP_NUM_THREADS=1 XLA_FLAGS="--xla_cpu_multi_thread_eigen=false"
+  timeout "$left" python3 -m selgrasp.cli ablation --objects all --trials "$1" --generators graspnet,antipodal \
+    --workers "$workers" --out results/ablation 2> "$OUT/ablation.log" | tail -3
+  echo "ablation: $(wc -l < results/ablation/records.jsonl) records after ${SECONDS} s"
+  if [ "${REPEAT:-0}" = 1 ]; then
+    left=$(( $2 - SECONDS ))
+    timeout "$left" python3 benchmarks/bench_repeatability.py --workers "$workers" --out results/repeatability \
+      2> "$OUT/repeatability.log" | tail -14
+    mkdir -p "$OUT/repeatability" && cp results/repeatability/* "$OUT/repeatability/"
+  fi
+  mkdir -p "$OUT/ablation" && cp results/ablation/* "$OUT/ablation/"
+}
 case "${1:-mjx}" in
   mjx) mjx ;;
   bench) python3 benchmarks/bench_generator.py --out "$OUT" ;;
   seg) seg "${2:-16}" "${3:-8}" ;;
+  cell) cell "${2:-20}" "${3:-560}" ;;
   data) data "${2:-600}" "${3:-8}" ;;
   train) train "${2:-8}" 2>&1 | tee "$OUT/train.log" | awk 'NR % 10 == 1' ;;
   all)

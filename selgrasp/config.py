@@ -90,7 +90,8 @@ class CollisionConfig:
     approach_checks: how many more hand poses, evenly spaced back along the approach up to the pre-grasp
     (``robot.pregrasp_distance``), must be free too (0: the grasp pose only, as in the paper); path_margin:
     clearance of the open hand on its way to the pre-grasp (stage 13), m (waypoints are 3 cm apart and a
-    servoed arm lags its trajectory)."""
+    servoed arm lags its trajectory); arm_margin: clearance of the arm's links (capsules, ``robot.arm_clearance``)
+    from the scene cloud and known obstacles at the grasp's poses and all along the path, m."""
 
     margin: float = 0.0
     backend: str = "auto"
@@ -98,6 +99,7 @@ class CollisionConfig:
     plane_frame: str = "camera"
     approach_checks: int = 4
     path_margin: float = 0.015
+    arm_margin: float = 0.005
 
 
 @dataclasses.dataclass(frozen=True)

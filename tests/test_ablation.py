@@ -41,6 +41,7 @@ def test_ablation_writes_the_documented_json_and_resumes(tmp_path, monkeypatch):
         return _record(name, seed, variant, generator, success, "held" if success else "no grasp survived")
 
     monkeypatch.setattr(trials, "cell_trial", fake_trial)
+    monkeypatch.setattr(trials, "_warm_up", lambda: None)
     out = tmp_path / "ablation"
     assert main(["ablation", "--objects", "vase,nozzle", "--trials", "2", "--out", str(out)]) == 0
     assert len(calls) == 2 * 2 * 3
@@ -69,3 +70,17 @@ def test_bad_ablation_inputs_are_named(tmp_path):
         run_ablation(["vase"], 1, tmp_path, generators=("contact_graspnet",))
     with pytest.raises(SystemExit, match="objects"):
         main(["ablation", "--objects", "teapot", "--out", str(tmp_path)])
+
+
+def test_a_trial_that_raises_is_a_failed_record_not_the_end_of_the_run(tmp_path, monkeypatch):
+    def fake_trial(name, seed, variant, generator):
+        if seed == 1:
+            raise ValueError("T_base_grasp: not a rigid pose")
+        return _record(name, seed, variant, generator, True, "held")
+
+    monkeypatch.setattr(trials, "cell_trial", fake_trial)
+    monkeypatch.setattr(trials, "_warm_up", lambda: None)
+    summary = run_ablation(["vase"], 2, tmp_path, variants=("full",))["graspnet"]["full"]
+    assert summary["overall"] == 0.5 and summary["reasons"] == {"held": 1, "error": 1}
+    broken = [json.loads(line) for line in (tmp_path / "records.jsonl").read_text().splitlines()][1]
+    assert broken["seed"] == 1 and broken["error"] == "ValueError: T_base_grasp: not a rigid pose"

@@ -193,3 +193,36 @@ def test_an_arm_that_must_stay_too_high_has_no_path():
     high = dataclasses.replace(config, robot=dataclasses.replace(config.robot, min_link_height=5.0))
     blocked = run(observation, high, RobotState(joints=q))
     assert len(blocked.ranking) == len(result.ranking) and blocked.chosen is None and blocked.trajectory is None
+
+
+def test_the_arm_keeps_clear_of_known_obstacles_on_its_way():
+    from selgrasp.config import PipelineConfig
+    from selgrasp.pipeline.pipeline import RobotState, run
+    from selgrasp.robot import ur5
+    from selgrasp.robot.arm_clearance import ArmClearance
+
+    observation, q = _example_observation()
+    state = RobotState(joints=q)
+    free = run(observation, PipelineConfig(), state)
+    # points around the forearm's middle at the planned grasp: that path is no longer allowed
+    elbow, wrist = np.asarray(ur5.joint_origins(free.joints_grasp[free.chosen, 1]), np.float64)[[2, 3]]
+    block = (elbow + wrist) / 2 + np.random.default_rng(0).normal(0.0, 0.01, (50, 3))
+    assert not ArmClearance(block, 0.0).clear(free.trajectory.q).all()
+    blocked = run(observation, PipelineConfig(), state, known_obstacles=block)
+    assert blocked.trajectory is not None  # another IK branch (elbow elsewhere) or grasp, whose arm passes it
+    margin = PipelineConfig().collision.arm_margin
+    assert ArmClearance(block, margin).clear(blocked.trajectory.q[1:]).all()
+
+
+def test_every_collision_backend_runs_with_a_support_plane():
+    # the JAX backend returns read-only host arrays; the plane's verdicts are or-ed into stage 11's
+    from selgrasp.config import CollisionConfig, PipelineConfig
+    from selgrasp.pipeline.pipeline import RobotState, run
+
+    observation, q = _example_observation()
+    counts = {}
+    for backend in ("jax", "auto"):
+        config = PipelineConfig(collision=CollisionConfig(backend=backend, plane=(0.0, 0.0, 1.0, 0.0),
+                                                          plane_frame="base"))
+        counts[backend] = run(observation, config, RobotState(joints=q)).counts["grasps_collision_free"]
+    assert counts["jax"] == counts["auto"] > 0

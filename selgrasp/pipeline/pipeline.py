@@ -16,8 +16,9 @@
                                     engine), optional plane; also along the approach from the pre-grasp
                                     (collision.approach_checks), and lifted clear of the known obstacles
     12  base frame                  T_base_grasp = T_base_camera T_camera_grasp
-    13  reachability, trajectory    UR5 IK for pre-grasp, grasp and lift; quintic segments along straight
-                                    lines to the best one that has them
+    13  reachability, trajectory    UR5 IK for pre-grasp, grasp and lift, the arm's links clear of the scene
+                                    cloud and known obstacles there; quintic segments along straight lines
+                                    to the best one that has them (the hand and the arm checked all along)
 
 Ranking of the survivors: higher score first, then smaller rotation angle to the current gripper
 orientation, then smaller IK cost (max joint move from the current joints; only with a robot pose).
@@ -47,6 +48,7 @@ from ..kernels.voxel import MAX_CELLS, voxel_downsample
 from ..models import generator_name, make_generator
 from ..models.protocol import GraspGenerator
 from ..robot import ur5
+from ..robot.arm_clearance import ArmClearance
 from ..robot.gripper import GripperModel
 from ..robot.grippers import load_gripper
 from ..robot.mount import HandEyeMount
@@ -69,7 +71,8 @@ class PlanResult:
 
     grasps:         all G candidates (``Grasps``: T_camera_grasp poses, widths, scores, valid), NumPy
     stage_masks:    {stage: (G,) bool}, cumulative: "generated", "score", "orientation", "collision_free",
-                    "reachable" (the last only with a robot pose)
+                    "reachable" (the last only with a robot pose: IK at pre-grasp, grasp and lift, and the arm
+                    clear of the scene there, ``robot.arm_clearance``)
     approach_angle, rotation_angle: (G,) rad, against the current gripper orientation
     counts:         {quantity: int}, the funnel (points and grasps per stage)
     timings_ms:     {stage: milliseconds}
@@ -79,7 +82,7 @@ class PlanResult:
     chosen:         index of the chosen grasp, or None when none survives
     T_base_camera:  (4, 4) or None; joints_current (6,) or None
     joints_grasp:   (G, 3, 6) IK at pre-grasp, grasp, lift (rad), or None
-    ik_cost:        (G,) max joint move to the pre-grasp (rad; inf where unreachable), or None
+    ik_cost:        (G,) max joint move to the pre-grasp (rad; inf where IK fails), or None
     trajectory:     quintic.Trajectory to the chosen grasp and up (linear moves between the poses), or None
     trajectory_marks: {"entry" (when robot.entry_distance > 0), "pregrasp", "grasp", "lift": the time (s)
                     the trajectory reaches that pose}
@@ -111,7 +114,8 @@ MOTION_ATTEMPTS = 20  # stage 13 plans paths for at most this many survivors, be
 class MotionInputs:
     """What stage 13 needs (``plan_motion``); camera frame unless named: scene_points (K, 3) the downsampled
     scene and known obstacles (None: the path is not checked), poses_camera (G, 4, 4), joints_grasp
-    (G, 3, 6) rad, T_base_camera (4, 4), q_current (6,) rad."""
+    (G, 3, 6) rad, T_base_camera (4, 4), q_current (6,) rad; arm: the arm's links against the scene (None:
+    not checked)."""
 
     config: PipelineConfig
     gripper: GripperModel
@@ -121,6 +125,7 @@ class MotionInputs:
     joints_grasp: np.ndarray
     T_base_camera: np.ndarray
     q_current: np.ndarray
+    arm: ArmClearance | None = None
 
 
 class _Stages:
@@ -266,9 +271,14 @@ def _reach(sdf) -> float:
     return float(max(farthest_corner(sdf.fixed), farthest_corner(sdf.finger) + finger_shift))
 
 
-def _reachability(poses_camera, T_base_camera, q_current, mount, config):
-    """Stages 12-13: IK of pre-grasp, grasp and lift for every grasp. Returns (q (G, 3, 6), cost (G,))."""
+def _reachability(poses_camera, T_base_camera, q_current, mount, config, scene_points, candidates):
+    """Stages 12-13: IK of pre-grasp, grasp and lift for every grasp, each the solution nearest the one before
+    (the current joints first); for the ``candidates (G,)`` the nearest of those where the arm's links are
+    ``collision.arm_margin`` clear of ``scene_points`` (camera frame), when there is one. Returns
+    (q (G, 3, 6), cost (G,): max joint move to the pre-grasp, inf where IK fails, clear (G,): a candidate
+    whose arm is clear at all three, the ``ArmClearance``)."""
     r = config.robot
+    arm = ArmClearance(transform_points(T_base_camera, scene_points), config.collision.arm_margin)
     T_base_grasp = T_base_camera @ poses_camera
     back_off = np.eye(4)
     back_off[2, 3] = -r.pregrasp_distance
@@ -277,18 +287,21 @@ def _reachability(poses_camera, T_base_camera, q_current, mount, config):
     gripper_to_flange = invert_rigid(mount.T_flange_gripper)
     targets = [T_base_grasp @ back_off @ gripper_to_flange, T_base_grasp @ gripper_to_flange,
                lift @ T_base_grasp @ gripper_to_flange]
-    limits = ur5.JOINT_LIMITS
-    q_prev = np.broadcast_to(q_current, (len(poses_camera), 6))
-    solutions, found_all, cost = [], np.ones(len(poses_camera), bool), None
+    q_prev = np.broadcast_to(q_current, (len(poses_camera), 6)).astype(np.float32)
+    solutions, found_all, clear, cost = [], np.ones(len(poses_camera), bool), candidates.copy(), None
     for T in targets:
-        q_all, ok = ur5.ik(T.astype(np.float32), q_near=q_prev.astype(np.float32), joint_limits=limits)
-        q, found, move = ur5.closest(q_all, ok, q_prev.astype(np.float32))
-        q, found = np.asarray(q, np.float64), np.asarray(found)
-        cost = np.asarray(move, np.float64) if cost is None else cost
+        q_all, ok = (np.asarray(a) for a in ur5.ik(T.astype(np.float32), q_near=q_prev,
+                                                    joint_limits=ur5.JOINT_LIMITS))
+        free = np.zeros_like(ok)
+        free[candidates] = ok[candidates] & arm.clear(q_all[candidates])
+        q, found, move = (np.asarray(a) for a in ur5.closest(q_all, np.where(free.any(1, keepdims=True), free, ok),
+                                                             q_prev))
+        cost = move.astype(np.float64) if cost is None else cost
         found_all &= found
-        solutions.append(q)
+        clear &= free.any(axis=1)
+        solutions.append(q.astype(np.float64))
         q_prev = q
-    return np.stack(solutions, axis=1), np.where(found_all, cost, np.inf)
+    return np.stack(solutions, axis=1), np.where(found_all, cost, np.inf), clear, arm
 
 
 def run(observation: Observation, config: PipelineConfig | None = None, robot_state: RobotState | None = None,
@@ -341,8 +354,8 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
         f.min_score, f.max_approach_angle, f.max_rotation_angle)
     path, path_widths = _approach_corridor(grasps.poses, grasps.widths, c.approach_checks,
                                            config.robot.pregrasp_distance)
-    hit = np.asarray(stage("11 collision check", check_collisions, path, scene_points, gripper, path_widths,
-                           c.margin, c.backend))
+    hit = np.array(stage("11 collision check", check_collisions, path, scene_points, gripper, path_widths,
+                          c.margin, c.backend))
     if plane is not None:
         fixed_v, finger_v = gripper.hull_vertices()
         hit |= np.asarray(stage("11 collision check (plane)", plane_collisions, path, path_widths, fixed_v,
@@ -355,20 +368,21 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     masks = {"generated": grasps.valid, "score": np.asarray(score_ok), "orientation": np.asarray(keep)}
     masks["collision_free"] = masks["orientation"] & free
 
-    joints_grasp = ik_cost = trajectory = None
+    joints_grasp = ik_cost = trajectory = arm = None
     marks = {}
     survivors = masks["collision_free"]
     if T_base_camera is not None:
-        joints_grasp, ik_cost = stage("12-13 base frame and IK", _reachability, grasps.poses, T_base_camera,
-                                      q_current, mount, config)
-        masks["reachable"] = survivors = survivors & np.isfinite(ik_cost)
+        joints_grasp, ik_cost, arm_clear, arm = stage("12-13 base frame, IK and arm clearance", _reachability,
+                                                      grasps.poses, T_base_camera, q_current, mount, config,
+                                                      scene_points, survivors)
+        masks["reachable"] = survivors = survivors & np.isfinite(ik_cost) & arm_clear
     idx = np.flatnonzero(survivors)
     tiebreak = ik_cost[idx] if ik_cost is not None else np.zeros(len(idx))
     ranking = idx[np.lexsort((tiebreak, np.asarray(rotation)[idx], -grasps.scores[idx]))]
     chosen = int(ranking[0]) if len(ranking) else None
     if joints_grasp is not None and len(ranking):
         motion = MotionInputs(config, gripper, mount, scene_points, grasps.poses, joints_grasp, T_base_camera,
-                              q_current)
+                              q_current, arm)
         chosen, trajectory, marks, joints = stage("13 quintic trajectory", plan_motion, ranking, motion)
         if chosen is not None:
             joints_grasp[chosen] = joints
@@ -389,8 +403,9 @@ def plan_motion(ranking, motion: MotionInputs):
     line would cross a singularity) without touching the scene: current joints -> entry (``robot.
     entry_distance`` m out from the pre-grasp, level, away from the approach; only when > 0) -> pre-grasp ->
     grasp -> lift; the open hand is checked against ``motion.scene_points`` (unless None) at
-    every waypoint up to the pre-grasp, with ``collision.path_margin`` (stage 11 checked the rest), and the
-    arm's joints above ``robot.min_link_height`` at every waypoint. Returns
+    every waypoint up to the pre-grasp, with ``collision.path_margin`` (stage 11 checked the rest), the arm's
+    links (``motion.arm``, unless None) at every waypoint after the first, and the arm's joints above
+    ``robot.min_link_height`` at every waypoint. Returns
     (chosen or None, Trajectory or None, marks: the time each pose is reached (s), joints (3, 6) at the
     pre-grasp, grasp and lift (rad), the trajectory's IK branch)."""
     m = motion
@@ -418,6 +433,8 @@ def plan_motion(ranking, motion: MotionInputs):
             ends = dict(zip(goals, np.cumsum([len(leg) for leg in legs]) - 1, strict=True))  # last waypoint of each
             if r.min_link_height is not None and \
                     np.asarray(ur5.joint_origins(waypoints))[:, 2:, 2].min() < r.min_link_height:
+                continue
+            if m.arm is not None and not m.arm.clear(waypoints[1:]).all():
                 continue
             if m.scene_points is not None:
                 to_pregrasp = waypoints[1: ends["pregrasp"] + 1]

@@ -23,6 +23,7 @@ import numpy as np
 DH_A = (0.0, -0.42500, -0.39225, 0.0, 0.0, 0.0)
 DH_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
 DH_ALPHA = (np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0)
+LINK_RADII = (0.06, 0.055, 0.045, 0.04, 0.04, 0.035)  # m (approx.), of the capsule from DH origin k to k + 1
 JOINT_LIMITS = np.array([[-2 * np.pi, 2 * np.pi]] * 6)  # rad; the elbow is often restricted to +/- pi
 ELBOW_TOLERANCE = 1e-5  # |cos q3| up to 1 + this counts as reachable (a stretched arm in float32)
 RIGID_TOLERANCE = 1e-3  # max |R^T R - I| entry of a pose ik accepts

@@ -26,7 +26,30 @@ from .trials import run_cell_trials
 
 
 def _key(record: dict) -> tuple:
-    return record["object"], record["seed"], record["variant"], record["generator"]
+    """The job a record answers: object, seed, variant, generator, pose (() when at the seed's random one)."""
+    return record["object"], record["seed"], record["variant"], record["generator"], tuple(record.get("pose") or ())
+
+
+def _job_key(job: tuple) -> tuple:
+    return (*job[:4], tuple(job[5]) if len(job) > 5 and job[5] is not None else ())
+
+
+def run_records(jobs, log, workers: int = 1, progress=None) -> list[dict]:
+    """The records of the cell-trial ``jobs`` (``trials.run_cell_trials``'s, with a generator), those already
+    in the JSON-lines file ``log`` read from it, the rest run by ``workers`` processes and appended to it as
+    each finishes (so a rerun resumes); ``progress`` is called with each new record."""
+    log = Path(log)
+    records = [json.loads(line) for line in log.read_text().splitlines() if line] if log.is_file() else []
+    done = {_key(r) for r in records}
+    with log.open("a") as f:
+        for record in run_cell_trials([job for job in jobs if _job_key(job) not in done], workers):
+            f.write(json.dumps(record) + "\n")
+            f.flush()
+            records.append(record)
+            if progress:
+                progress(record)
+    wanted = {_job_key(job) for job in jobs}
+    return [r for r in records if _key(r) in wanted]
 
 
 def summarise(records: list[dict], variants=VARIANTS) -> dict:
@@ -61,20 +84,8 @@ def run_ablation(objects, trials: int, out, generators=("graspnet",), variants=(
         raise ValueError(f"variants: {unknown} are not among {list(VARIANTS)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    log = out / "records.jsonl"
-    records = [json.loads(line) for line in log.read_text().splitlines() if line] if log.is_file() else []
-    wanted = [(o, seed, v, g) for g in generators for v in variants for o in objects for seed in range(trials)]
-    done = {_key(r) for r in records}
-    jobs = [job for job in wanted if job not in done]
-    with log.open("a") as f:
-        for record in run_cell_trials(jobs, workers):
-            f.write(json.dumps(record) + "\n")
-            f.flush()
-            records.append(record)
-            if progress:
-                progress(record)
-    wanted = set(wanted)
-    records = [r for r in records if _key(r) in wanted]
+    jobs = [(o, seed, v, g) for g in generators for v in variants for o in objects for seed in range(trials)]
+    records = run_records(jobs, out / "records.jsonl", workers, progress)
     by_generator = {g: summarise([r for r in records if r["generator"] == g], variants) for g in generators}
     (out / "ablation.json").write_text(json.dumps(by_generator[generators[0]], indent=1))
     (out / "by_generator.json").write_text(json.dumps(by_generator, indent=1))

@@ -17,7 +17,6 @@ from ..robot.gripper import GripperModel
 from ..robot.mount import HandEyeMount
 from .gripper import add_hand
 
-LINK_RADII = (0.06, 0.055, 0.045, 0.04, 0.04, 0.035)  # m (approx.)
 SERVO_KP = 3000.0  # N m / rad
 SERVO_KV = 2 * np.sqrt(SERVO_KP)  # N m s / rad; command q + SERVO_KV / SERVO_KP * qd to follow without lag
 
@@ -54,7 +53,7 @@ def add_ur5(spec: mujoco.MjSpec, T_world_base: np.ndarray, gripper: GripperModel
         end = [ur5.DH_A[k], 0.0, ur5.DH_D[k]]
         start = [0.0, 0.0, 0.09 if k == 0 else 0.0]  # the shoulder's capsule starts above the base housing
         if np.linalg.norm(end) > 1e-6:
-            g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[*start, *end], size=[LINK_RADII[k], 0, 0],
+            g = body.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, fromto=[*start, *end], size=[ur5.LINK_RADII[k], 0, 0],
                               rgba=[0.55, 0.6, 0.65, 1])
             g.contype, g.conaffinity = 2, 1  # touches the world and objects, not the other links
             g.density = 1000.0

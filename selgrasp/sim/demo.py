@@ -14,7 +14,7 @@
    check), always a reachable one;
 5. execute the pipeline's trajectory with the arm (the hand turns outside the printer, goes in level, then
    along the approach; any contact of the arm or hand with the printer fails the trial), open to the grasp's
-   width at the pre-grasp, close, lift ``LIFT_HEIGHT`` (under the gantry) and retreat out of the printer;
+   width at the pre-grasp, close, lift ``LIFT_HEIGHT`` (clear of the bed) and retreat out of the printer;
    success = the object is held by both pads, raised and out of the printer. ``OUTCOMES`` lists the reasons.
 """
 
@@ -38,7 +38,7 @@ from ..transforms import invert_rigid, transform_points
 from ..types import Observation
 from .arm import SERVO_KP, SERVO_KV
 from .camera import look_at, render
-from .cell import Cell, build_cell, default_robot_base, frame_points, object_poses, settle
+from .cell import Cell, build_cell, default_robot_base, frame_points, object_poses, place_object, settle
 from .objects import object_mesh
 
 VARIANTS = ("full", "stages1-10", "stages1-6")
@@ -53,7 +53,8 @@ VIEW_OFFSETS = np.array([[-0.40, 0.0, 0.20], [-0.45, 0.0, 0.16], [-0.40, 0.08, 0
 UPSIDE_DOWN = np.diag([-1.0, -1.0, 1.0, 1.0])
 ENTRY_DISTANCE = 0.15  # m: the hand turns to the grasp's orientation this far out from the pre-grasp
 # (horizontally, towards the open front), goes in level under the gantry, then along the approach
-LIFT_HEIGHT = 0.05  # m: under the gantry (0.25 m above the bed), then out through the open front
+LIFT_HEIGHT = 0.02  # m: clear of the bed, then out through the open front (5 cm put the wrist of most grasps
+# into the gantry, 0.25 m above the bed)
 RETREAT_DISTANCE = 0.35  # m, horizontally back along the approach
 LEAD = SERVO_KV / SERVO_KP  # s: velocity feed-forward of the joint servos
 HAND_MARGIN = 0.002  # m: stage 11's clearance (the servoed hand strays a few mm from its trajectory)
@@ -77,6 +78,8 @@ class DemoResult:
     frames: list  # (name, RGB image) of the execution seen from the side
     segmentation: str = "truth"
     segmentation_ms: float = 0.0  # the segmenter's time on the last view
+    planning_s: float = 0.0  # segmentation and pipeline over every view tried (wall time, s)
+    views: int = 0  # views the pipeline ran on
 
 
 def _set_arm(cell: Cell, q: np.ndarray) -> None:
@@ -159,9 +162,12 @@ class _ObjectMask:
             raise ValueError(f"segmentation: expected one of {list(SEGMENTATIONS)}, got {segmentation!r}")
         self.name, self.segmentation, self.ms = name, segmentation, 0.0
         if segmentation == "model":
+            import torch
+
             from ..models.segmentation import maskrcnn
 
-            self.segmenter = maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights())
+            self.segmenter = maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights(),
+                                                        device="cuda" if torch.cuda.is_available() else "cpu")
 
     def __call__(self, rgbd) -> np.ndarray | None:
         if self.segmentation == "truth":
@@ -176,11 +182,15 @@ class _ObjectMask:
 
 
 def run_demo(name: str = "part3", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,
-             progress=None, generator: str = "graspnet", segmentation: str | None = None) -> DemoResult:
+             progress=None, generator: str = "graspnet", segmentation: str | None = None,
+             pose: tuple[float, float, float] | None = None, execute: bool = True) -> DemoResult:
     """The whole experiment for one object (see the module docstring); ``config`` defaults to the
     pipeline's with the printer bed as the collision plane, ``HAND_MARGIN``, the robot's ``LIFT_HEIGHT``,
     ``ENTRY_DISTANCE`` and ``LINK_HEIGHT``, and stage 9's ``generator`` ("antipodal" or "graspnet");
-    ``segmentation``: "model" or "truth" (default: ``default_segmentation()``)."""
+    ``segmentation``: "model" or "truth" (default: ``default_segmentation()``); ``pose``: (x, y, yaw) of the
+    object on the bed (world m, rad; ``cell.place_object``) instead of the seed's random one (the seed still
+    draws the camera noise); ``execute``: False stops once a grasp and its path are planned (reason
+    "planned"; timing studies)."""
     if variant not in VARIANTS:
         raise ValueError(f"variant: expected one of {list(VARIANTS)}, got {variant!r}")
     object_mask = _ObjectMask(name, segmentation or default_segmentation())
@@ -188,6 +198,8 @@ def run_demo(name: str = "part3", seed: int = 0, variant: str = "full", config: 
     cell = build_cell([name], seed=seed, arm_gripper=gripper, T_world_base=T_world_base, mount=mount)
     home = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
     _set_arm(cell, home)
+    if pose is not None:
+        place_object(cell, 0, pose[:2], pose[2])
     settle(cell)
     T_obj = object_poses(cell)[0]
     vertices = object_mesh(name).vertices @ T_obj[:3, :3].T + T_obj[:3, 3]
@@ -200,6 +212,7 @@ def run_demo(name: str = "part3", seed: int = 0, variant: str = "full", config: 
         robot=RobotConfig(lift_height=LIFT_HEIGHT, entry_distance=ENTRY_DISTANCE, min_link_height=LINK_HEIGHT))
     fixtures = transform_points(invert_rigid(T_world_base), frame_points(cell))  # the printer's CAD, base frame
     frames, rng, plan, observation = [], np.random.default_rng(seed), None, None
+    planning, views = 0.0, 0  # s of segmentation and pipeline; views the pipeline ran on
     for offset in VIEW_OFFSETS:  # the next view when the pipeline finds nothing to pick from this one
         T_world_camera = look_at(centre + offset, centre) @ UPSIDE_DOWN
         T_base_flange = invert_rigid(T_world_base) @ T_world_camera @ invert_rigid(mount.T_flange_camera)
@@ -212,18 +225,21 @@ def run_demo(name: str = "part3", seed: int = 0, variant: str = "full", config: 
         if not executor.clear_of_printer(VIEW_CLEARANCE):
             continue
         rgbd = render(cell, T_world_camera, noise=True, rng=rng)
+        start = time.perf_counter()
         mask = object_mask(rgbd)
         if mask is None:  # kept for the report when no view shows the object
             observation = observation or Observation(rgbd.rgb, rgbd.depth, rgbd.K.astype(np.float32),
                                                      np.zeros(rgbd.depth.shape, bool))
+            planning += time.perf_counter() - start
             continue
         observation = Observation(rgbd.rgb, rgbd.depth, rgbd.K.astype(np.float32), mask)
         plan = run(observation, config, RobotState(joints=q_view), progress=progress, known_obstacles=fixtures)
+        planning, views = planning + time.perf_counter() - start, views + 1
         ranking = _ranking(plan, variant)
         if len(ranking) and (variant != "full" or plan.chosen is not None):
             break
     result = functools.partial(DemoResult, name, variant, segmentation=object_mask.segmentation,
-                               segmentation_ms=object_mask.ms)
+                               segmentation_ms=object_mask.ms, planning_s=planning, views=views)
     if observation is None:
         raise NoViewingPose(f"no viewing pose for {name} (seed {seed}) is reachable clear of the printer")
     if plan is None:
@@ -238,6 +254,8 @@ def run_demo(name: str = "part3", seed: int = 0, variant: str = "full", config: 
         chosen, trajectory, marks, _ = plan_motion(ranking, motion)
     if chosen is None:
         return result(False, "no safe path", None, plan, observation, frames)
+    if not execute:
+        return result(False, "planned", chosen, plan, observation, frames)
     observer = look_at(centre + np.array([-0.65, -0.25, 0.30]), centre)  # outside the open front
     frames.append(("before", render(cell, observer).rgb))
     open_x = -cell.model.actuator_ctrlrange[executor.close][0]

@@ -229,19 +229,23 @@ class TrialPool:
 
 
 def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "graspnet",
-               segmentation: str | None = None) -> dict:
+               segmentation: str | None = None, pose: tuple[float, float, float] | None = None) -> dict:
     """One full-cell trial (``selgrasp.sim.demo.run_demo``: the UR5 follows the pipeline's trajectory inside
     the printer, stage 9 by ``generator``, the mask by ``segmentation``, "model" or "truth", default
-    ``demo.default_segmentation()``) as a record: object, seed, variant, generator, segmentation, success,
-    reason (``demo.OUTCOMES`` or "no viewing pose"),
+    ``demo.default_segmentation()``; ``pose``: the object's (x, y, yaw) instead of the seed's) as a record:
+    object, seed, variant, generator, segmentation, pose (when given), success, reason (``demo.OUTCOMES`` or
+    "no viewing pose"), planning_s (segmentation and pipeline over the views tried, s), views,
     the executed grasp (``T_base_grasp`` 4x4 m, width m, score; None when none was executed), the funnel
     counts and the stage timings (ms)."""
     segmentation = segmentation or default_segmentation()
-    trial = dict(object=name, seed=seed, variant=variant, generator=generator, segmentation=segmentation)
+    trial = dict(object=name, seed=seed, variant=variant, generator=generator, segmentation=segmentation,
+                 **({} if pose is None else {"pose": list(pose)}))
     try:
-        result = run_demo(name, seed=seed, variant=variant, generator=generator, segmentation=segmentation)
+        result = run_demo(name, seed=seed, variant=variant, generator=generator, segmentation=segmentation,
+                          pose=pose)
     except NoViewingPose:
         return dict(trial, success=False, reason="no viewing pose", grasp=None, counts={}, timings_ms={})
+    trial.update(planning_s=round(result.planning_s, 3), views=result.views)
     timings = {"segmentation": round(result.segmentation_ms, 2)}
     if result.plan is None:
         return dict(trial, success=False, reason=result.reason, grasp=None, counts={}, timings_ms=timings)
@@ -255,19 +259,39 @@ def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "gr
 
 
 def _cell_trial(job):
-    return cell_trial(*job)
+    """``cell_trial(*job)``; a trial that raises is a failed record with reason "error" and the exception."""
+    try:
+        return cell_trial(*job)
+    except Exception as e:  # one broken trial must not end a run of hundreds
+        keys = ("object", "seed", "variant", "generator", "segmentation", "pose")
+        return dict(zip(keys, job, strict=False), success=False, reason="error", error=f"{type(e).__name__}: {e}",
+                    grasp=None, counts={}, timings_ms={})
+
+
+def _warm_up() -> None:
+    """Load the segmenter and compile the pipeline's kernels for each generator in this process, so that the
+    trials' ``planning_s`` times warm runs."""
+    from ..config import NAMED_GENERATORS
+
+    for generator in NAMED_GENERATORS:
+        run_demo("part3", seed=0, generator=generator, execute=False)
 
 
 def run_cell_trials(jobs, workers: int = 1):
     """Yield the records of ``cell_trial(*job)`` for every ``job = (name, seed, variant[, generator[,
-    segmentation]])`` of
-    ``jobs``, in order, run by ``workers`` processes (each builds its own cells)."""
+    segmentation[, pose]]])`` of ``jobs``, in order, run by ``workers`` processes (each builds its own cells and
+    first runs ``_warm_up``); a trial
+    that raises yields a record with reason "error" and ``error`` (its exception) instead of ending the run."""
     jobs = [tuple(j) for j in jobs]
+    if not jobs:
+        return
     if workers <= 1:
+        _warm_up()
         yield from map(_cell_trial, jobs)
         return
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_warm_up) as pool:
         yield from pool.map(_cell_trial, jobs)
