@@ -87,7 +87,7 @@ def main() -> None:
     summary = summarise(run_records(jobs, out / "records.jsonl", args.workers, show))
     (out / "repeatability.json").write_text(json.dumps(summary, indent=1))
     figure(summary, out / "repeatability.png")
-    print("| object | " + " | ".join(f"pose {n} {list(np.round(p, 2))}" for n, p in POSES.items()) + " |")
+    print("| object | " + " | ".join(f"pose {n} {[round(float(x), 2) for x in p]}" for n, p in POSES.items()) + " |")
     print("|---|" + "---:|" * len(POSES))
     for obj, poses in summary.items():
         cells = [f"{poses[n]['rate']:.2f} ({poses[n]['attempts']})" if n in poses else "-" for n in POSES]
