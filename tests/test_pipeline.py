@@ -214,7 +214,7 @@ def test_the_arm_keeps_clear_of_known_obstacles_on_its_way():
     assert ArmClearance(block, margin).clear(blocked.trajectory.q[1:]).all()
 
 
-def test_every_collision_backend_runs_with_a_support_plane():
+def test_the_jax_backend_runs_with_a_support_plane_and_agrees_with_the_default():
     # the JAX backend returns read-only host arrays; the plane's verdicts are or-ed into stage 11's
     from selgrasp.config import CollisionConfig, PipelineConfig
     from selgrasp.pipeline.pipeline import RobotState, run

@@ -280,8 +280,8 @@ def _warm_up() -> None:
 def run_cell_trials(jobs, workers: int = 1):
     """Yield the records of ``cell_trial(*job)`` for every ``job = (name, seed, variant[, generator[,
     segmentation[, pose]]])`` of ``jobs``, in order, run by ``workers`` processes (each builds its own cells and
-    first runs ``_warm_up``); a trial
-    that raises yields a record with reason "error" and ``error`` (its exception) instead of ending the run."""
+    first runs ``_warm_up``); a trial that raises yields a record with reason "error" and ``error`` (its
+    exception) instead of ending the run."""
     jobs = [tuple(j) for j in jobs]
     if not jobs:
         return

@@ -1,0 +1,41 @@
+"""benchmarks/make_reproduction.py: docs/REPRODUCTION.md from records, and what is missing said to be missing."""
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+pytest.importorskip("matplotlib", reason="needs matplotlib (the figures)")
+sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
+
+import make_reproduction  # noqa: E402
+from bench_repeatability import POSES  # noqa: E402
+
+
+def _write(path: Path, records) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("".join(json.dumps(r) + "\n" for r in records))
+
+
+def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
+    results = tmp_path / "results"
+    trial = dict(object="vase", generator="graspnet", planning_s=1.2)
+    _write(results / "ablation" / "records.jsonl",
+           [dict(trial, seed=s, variant=v, success=(v == "full" and s == 0), reason="held" if v == "full" and s == 0
+                 else "robot hit the printer") for s in range(2) for v in ("stages1-6", "stages1-10", "full")])
+    pose = list(POSES["centre"])
+    _write(results / "repeatability" / "records.jsonl",
+           [dict(trial, seed=s, variant="full", pose=pose, success=s < 2, reason="held" if s < 2 else "dropped")
+            for s in range(3)])
+    monkeypatch.setattr(sys, "argv", ["make_reproduction.py", "--results", str(results), "--out",
+                                      str(tmp_path / "docs")])
+    make_reproduction.main()
+    text = (tmp_path / "docs" / "REPRODUCTION.md").read_text()
+    assert "| full | 62 % | 50 % (" in text and "| stages1-6 | 7 % | 0 % (" in text  # ours next to the paper's
+    assert "| vase | 0.67 (" in text  # repeatability: 2 of 3 at the centre pose
+    assert "Not measured yet: run benchmarks/bench_cell_timing.py" in text  # no timing JSON was given
+    assert "6 cell trials" in text
+    for name in ("ablation", "budget", "repeatability"):
+        assert (tmp_path / "docs" / "figures" / f"{name}.png").stat().st_size > 0
