@@ -55,7 +55,8 @@ def summary(result: PlanResult) -> dict:
     return {"counts": result.counts, "timings_ms": {k: round(v, 3) for k, v in result.timings_ms.items()},
             "chosen": chosen, "survivors": len(result.ranking), "versions": package_versions(),
             "config": result.config.to_dict(),
-            "trajectory_s": None if result.trajectory is None else float(result.trajectory.t[-1])}
+            "trajectory_s": None if result.trajectory is None else float(result.trajectory.t[-1]),
+            "path_rejections": result.path_rejections}
 
 
 def write_outputs(out_dir, result: PlanResult, observation: Observation, gripper: GripperModel) -> list[Path]:
@@ -213,6 +214,7 @@ def write_demo_outputs(out_dir, demo, gripper: GripperModel) -> list[Path]:
     result = {"object": demo.object, "variant": demo.variant, "success": demo.success, "reason": demo.reason,
               "chosen": demo.chosen, "segmentation": demo.segmentation,
               "counts": {} if demo.plan is None else demo.plan.counts,
+              "path_rejections": {} if demo.plan is None else demo.plan.path_rejections,
               "timings_ms": {k: round(v, 3) for k, v in {"segmentation": demo.segmentation_ms, **plan_timings}.items()},
               "versions": package_versions()}
     (out / "result.json").write_text(json.dumps(result, indent=1))

@@ -184,7 +184,7 @@ def test_an_arm_that_must_stay_too_high_has_no_path():
     import dataclasses
 
     from selgrasp.config import PipelineConfig
-    from selgrasp.pipeline.pipeline import RobotState, run
+    from selgrasp.pipeline.pipeline import MOTION_ATTEMPTS, RobotState, run
 
     observation, q = _example_observation()
     config = PipelineConfig()
@@ -193,6 +193,8 @@ def test_an_arm_that_must_stay_too_high_has_no_path():
     high = dataclasses.replace(config, robot=dataclasses.replace(config.robot, min_link_height=5.0))
     blocked = run(observation, high, RobotState(joints=q))
     assert len(blocked.ranking) == len(result.ranking) and blocked.chosen is None and blocked.trajectory is None
+    tried = min(len(blocked.ranking), MOTION_ATTEMPTS)
+    assert blocked.path_rejections == {"arm below robot.min_link_height": tried}  # why stage 13 gave up
 
 
 def test_the_arm_keeps_clear_of_known_obstacles_on_its_way():

@@ -31,7 +31,7 @@ def test_a_full_cell_trial_is_a_record():
 
     record = cell_trial("gearbox", 0, "full", pose=(0.02, -0.03, 0.5))  # placed there, not at the seed's place
     assert set(record) == {"object", "seed", "variant", "generator", "segmentation", "pose", "success", "reason",
-                           "grasp", "counts", "timings_ms", "planning_s", "views"}
+                           "grasp", "counts", "timings_ms", "planning_s", "views", "path_rejections"}
     assert record["pose"] == [0.02, -0.03, 0.5] and 1 <= record["views"] <= 4 and record["planning_s"] > 0
     assert record["reason"] in OUTCOMES and record["success"] == (record["reason"] == "held")
     if record["grasp"] is not None:

@@ -29,6 +29,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import time
+from collections import Counter
 from collections.abc import Callable
 
 import jax
@@ -86,6 +87,7 @@ class PlanResult:
     trajectory:     quintic.Trajectory to the chosen grasp and up (linear moves between the poses), or None
     trajectory_marks: {"entry" (when robot.entry_distance > 0), "pregrasp", "grasp", "lift": the time (s)
                     the trajectory reaches that pose}
+    path_rejections: {reason: count} of the grasps stage 13 tried and gave up on (``plan_motion``)
     """
 
     config: PipelineConfig
@@ -105,6 +107,7 @@ class PlanResult:
     ik_cost: np.ndarray | None = None
     trajectory: quintic.Trajectory | None = None
     trajectory_marks: dict = dataclasses.field(default_factory=dict)
+    path_rejections: dict = dataclasses.field(default_factory=dict)
 
 
 MOTION_ATTEMPTS = 20  # stage 13 plans paths for at most this many survivors, best first
@@ -369,7 +372,7 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     masks["collision_free"] = masks["orientation"] & free
 
     joints_grasp = ik_cost = trajectory = arm = None
-    marks = {}
+    marks, rejections = {}, {}
     survivors = masks["collision_free"]
     if T_base_camera is not None:
         joints_grasp, ik_cost, arm_clear, arm = stage("12-13 base frame, IK and arm clearance", _reachability,
@@ -383,7 +386,7 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     if joints_grasp is not None and len(ranking):
         motion = MotionInputs(config, gripper, mount, scene_points, grasps.poses, joints_grasp, T_base_camera,
                               q_current, arm)
-        chosen, trajectory, marks, joints = stage("13 quintic trajectory", plan_motion, ranking, motion)
+        chosen, trajectory, marks, joints, rejections = stage("13 quintic trajectory", plan_motion, ranking, motion)
         if chosen is not None:
             joints_grasp[chosen] = joints
 
@@ -394,7 +397,7 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     points_np, inliers_np = np.asarray(points), np.asarray(inliers)
     return PlanResult(config, grasps, masks, np.asarray(approach), np.asarray(rotation), counts, stage.timings_ms,
                       points_np[inliers_np], scene_points, ranking, chosen, T_base_camera, q_current, joints_grasp,
-                      ik_cost, trajectory, marks)
+                      ik_cost, trajectory, marks, rejections)
 
 
 def plan_motion(ranking, motion: MotionInputs):
@@ -407,10 +410,12 @@ def plan_motion(ranking, motion: MotionInputs):
     links (``motion.arm``, unless None) at every waypoint after the first, and the arm's joints above
     ``robot.min_link_height`` at every waypoint. Returns
     (chosen or None, Trajectory or None, marks: the time each pose is reached (s), joints (3, 6) at the
-    pre-grasp, grasp and lift (rad), the trajectory's IK branch)."""
+    pre-grasp, grasp and lift (rad), the trajectory's IK branch, rejections: {reason: count} of the grasps
+    tried before)."""
     m = motion
     r = m.config.robot
     camera_base = invert_rigid(m.T_base_camera)
+    rejections = Counter()
     for index in ranking[:MOTION_ATTEMPTS]:
         goals = {name: np.asarray(ur5.fk(q), np.float64) for name, q in zip(("pregrasp", "grasp", "lift"),
                                                                             m.joints_grasp[index], strict=True)}
@@ -420,11 +425,12 @@ def plan_motion(ranking, motion: MotionInputs):
             entry[:3, 3] += r.entry_distance * out / max(np.linalg.norm(out), 1e-9)
             goals = {"entry": entry, **goals}
         legs, q = [], m.q_current
-        for T in goals.values():
+        for name, T in goals.items():
             leg = linear_waypoints(q, T)
             if leg is None and not legs:  # the first move may go around a singularity, in joint space
                 leg = joint_waypoints(q, T)
             if leg is None:
+                rejections[f"no move to the {name} (reach or singularity)"] += 1
                 break
             legs.append(leg if not legs else leg[1:])
             q = leg[-1]
@@ -433,8 +439,10 @@ def plan_motion(ranking, motion: MotionInputs):
             ends = dict(zip(goals, np.cumsum([len(leg) for leg in legs]) - 1, strict=True))  # last waypoint of each
             if r.min_link_height is not None and \
                     np.asarray(ur5.joint_origins(waypoints))[:, 2:, 2].min() < r.min_link_height:
+                rejections["arm below robot.min_link_height"] += 1
                 continue
             if m.arm is not None and not m.arm.clear(waypoints[1:]).all():
+                rejections["arm meets the scene"] += 1
                 continue
             if m.scene_points is not None:
                 to_pregrasp = waypoints[1: ends["pregrasp"] + 1]
@@ -442,12 +450,13 @@ def plan_motion(ranking, motion: MotionInputs):
                 c = m.config.collision
                 if np.any(check_collisions(hand.astype(np.float32), m.scene_points, m.gripper, None, c.path_margin,
                                            c.backend)):
+                    rejections["hand meets the scene"] += 1
                     continue
             trajectory = quintic.plan(waypoints, r.max_velocity, r.max_acceleration, r.rate_hz)
             marks = {name: float(trajectory.segment_ends[e - 1]) for name, e in ends.items()}
             joints = np.stack([waypoints[ends[name]] for name in ("pregrasp", "grasp", "lift")])
-            return int(index), trajectory, marks, joints
-    return None, None, {}, None
+            return int(index), trajectory, marks, joints, dict(rejections)
+    return None, None, {}, None, dict(rejections)
 
 
 def _check_observation(obs: Observation) -> None:

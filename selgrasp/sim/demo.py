@@ -251,7 +251,7 @@ def run_demo(name: str = "part3", seed: int = 0, variant: str = "full", config: 
     else:  # the ablation's variants pick their own grasp; its path is planned the same way
         motion = MotionInputs(config, gripper, mount, None, plan.grasps.poses, plan.joints_grasp,
                               plan.T_base_camera, q_view)  # no collision check: none in the paper's variants
-        chosen, trajectory, marks, _ = plan_motion(ranking, motion)
+        chosen, trajectory, marks, _, plan.path_rejections = plan_motion(ranking, motion)
     if chosen is None:
         return result(False, "no safe path", None, plan, observation, frames)
     if not execute:

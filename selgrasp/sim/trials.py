@@ -236,7 +236,8 @@ def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "gr
     object, seed, variant, generator, segmentation, pose (when given), success, reason (``demo.OUTCOMES`` or
     "no viewing pose"), planning_s (segmentation and pipeline over the views tried, s), views,
     the executed grasp (``T_base_grasp`` 4x4 m, width m, score; None when none was executed), the funnel
-    counts and the stage timings (ms)."""
+    counts, the stage timings (ms) and stage 13's ``path_rejections`` ({reason: grasps}; empty when it did not
+    run)."""
     segmentation = segmentation or default_segmentation()
     trial = dict(object=name, seed=seed, variant=variant, generator=generator, segmentation=segmentation,
                  **({} if pose is None else {"pose": list(pose)}))
@@ -244,18 +245,21 @@ def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "gr
         result = run_demo(name, seed=seed, variant=variant, generator=generator, segmentation=segmentation,
                           pose=pose)
     except NoViewingPose:
-        return dict(trial, success=False, reason="no viewing pose", grasp=None, counts={}, timings_ms={})
+        return dict(trial, success=False, reason="no viewing pose", grasp=None, counts={}, timings_ms={},
+                    path_rejections={})
     trial.update(planning_s=round(result.planning_s, 3), views=result.views)
     timings = {"segmentation": round(result.segmentation_ms, 2)}
     if result.plan is None:
-        return dict(trial, success=False, reason=result.reason, grasp=None, counts={}, timings_ms=timings)
+        return dict(trial, success=False, reason=result.reason, grasp=None, counts={}, timings_ms=timings,
+                    path_rejections={})
     plan, grasp = result.plan, None
     if result.chosen is not None:
         T = plan.T_base_camera @ plan.grasps.poses[result.chosen]
         grasp = dict(T_base_grasp=np.round(T, 6).tolist(), width=float(plan.grasps.widths[result.chosen]),
                      score=float(plan.grasps.scores[result.chosen]))
     return dict(trial, success=result.success, reason=result.reason, grasp=grasp, counts=plan.counts,
-                timings_ms={**timings, **{k: round(v, 2) for k, v in plan.timings_ms.items()}})
+                timings_ms={**timings, **{k: round(v, 2) for k, v in plan.timings_ms.items()}},
+                path_rejections=plan.path_rejections)
 
 
 def _cell_trial(job):
@@ -265,7 +269,7 @@ def _cell_trial(job):
     except Exception as e:  # one broken trial must not end a run of hundreds
         keys = ("object", "seed", "variant", "generator", "segmentation", "pose")
         return dict(zip(keys, job, strict=False), success=False, reason="error", error=f"{type(e).__name__}: {e}",
-                    grasp=None, counts={}, timings_ms={})
+                    grasp=None, counts={}, timings_ms={}, path_rejections={})
 
 
 def _warm_up() -> None:
