@@ -36,7 +36,12 @@ BUDGETS_S = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 10.0)
 
 
 def _records(path: Path) -> list[dict]:
-    return [json.loads(line) for line in path.read_text().splitlines() if line] if path.is_file() else []
+    """The JSON lines of ``path``; records before b5fd3f1 said "no safe path" also for a held object with no
+    straight retreat out of the printer (those have an executed grasp): named "no retreat path" here, as the
+    demo now does."""
+    records = [json.loads(line) for line in path.read_text().splitlines() if line] if path.is_file() else []
+    return [dict(r, reason="no retreat path") if r["reason"] == "no safe path" and r.get("grasp") else r
+            for r in records]
 
 
 def _pct(rate: float) -> str:

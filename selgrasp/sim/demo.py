@@ -43,7 +43,7 @@ from .objects import object_mesh
 
 VARIANTS = ("full", "stages1-10", "stages1-6")
 OUTCOMES = ("held", "dropped", "not lifted out", "robot hit the printer", "no grasp survived", "no safe path",
-            "object not found")
+            "no retreat path", "object not found")
 SEGMENTATIONS = ("model", "truth")
 # Camera positions tried, relative to the object (world frame, m), until the arm reaches one clear of the
 # printer: in front of it, below the gantry, looking down at 27 deg, then 20 deg, then from either side.
@@ -283,7 +283,8 @@ def run_demo(name: str = "part3", seed: int = 0, variant: str = "full", config: 
     T_out[:3, 3] += RETREAT_DISTANCE * back / max(np.linalg.norm(back), 1e-9)
     waypoints = linear_waypoints(trajectory.q[-1], T_out)
     if waypoints is None:
-        return fail("no safe path")
+        return fail("no retreat path")  # held, no straight line out of the front (records before b5fd3f1
+        # said "no safe path" here too; theirs have an executed grasp)
     r = config.robot
     retreat = quintic.plan(waypoints, r.max_velocity, r.max_acceleration, r.rate_hz)
     if not executor.follow(retreat, 0.0, float(retreat.t[-1]), watch=True):
