@@ -93,7 +93,7 @@ def main() -> None:
     (out / f"cell-timing-{label}.md").write_text(text + "\n")
     (out / f"cell-timing-{label}.json").write_text(json.dumps(dict(device=name, versions=package_versions(),
                                                                   table=table, runs=runs), indent=1))
-    figure(table, out / f"cell-timing-{label}.png", f"time per view by stage, {name} (ms groups in s)")
+    figure(table, out / f"cell-timing-{label}.png", f"time per view by stage, {name}")
 
 
 if __name__ == "__main__":
