@@ -61,3 +61,15 @@ def test_demo_with_the_segmenter_reports_an_object_it_cannot_find(tmp_path, monk
     assert default_segmentation() == "truth"
     with pytest.raises(SystemExit, match="none.pt not found"):
         main(["demo", "--segmentation", "model", "--out", str(out)])
+
+
+def test_a_trial_whose_object_is_never_found_keeps_the_record_shape(monkeypatch):
+    from selgrasp.sim import trials
+    from selgrasp.sim.demo import DemoResult
+
+    found_nothing = DemoResult("vase", "full", False, "object not found", None, None, None, [], "model", 12.5, 0.4, 0)
+    monkeypatch.setattr(trials, "run_demo", lambda *a, **k: found_nothing)
+    record = trials.cell_trial("vase", 3, "full", segmentation="model")
+    assert record["reason"] == "object not found" and record["timings_ms"] == {"segmentation": 12.5}
+    assert record["grasp"] is None and record["counts"] == {} and record["path_rejections"] == {}
+    assert record["planning_s"] == 0.4 and record["views"] == 0 and not record["success"]

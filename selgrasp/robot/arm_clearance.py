@@ -16,10 +16,10 @@ from scipy.spatial import cKDTree
 from . import ur5
 
 
-def _axis_samples() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _axis_samples() -> tuple[np.ndarray, ...]:
     """For every sphere: its link, its position along the link (0 at the link's start, 1 at its end), its
-    radius (m), from the DH link lengths."""
-    link, where, radius = [], [], []
+    radius and the spacing of its link's spheres (m), from the DH link lengths."""
+    link, where, radius, spacing = [], [], [], []
     for k, r in enumerate(ur5.LINK_RADII):
         if k == 0:
             continue
@@ -28,11 +28,11 @@ def _axis_samples() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         link += [k] * n
         where += list(np.linspace(0.0, 1.0, n))
         radius += [r] * n
-    return np.array(link), np.array(where), np.array(radius)
+        spacing += [length / (n - 1)] * n
+    return np.array(link), np.array(where), np.array(radius), np.array(spacing)
 
 
-_LINK, _WHERE, _RADIUS = _axis_samples()
-_SPACING = {k: np.hypot(ur5.DH_A[k], ur5.DH_D[k]) / (np.sum(_LINK == k) - 1) for k in range(1, 6)}
+_LINK, _WHERE, _RADIUS, _SPACING = _axis_samples()
 
 
 class ArmClearance:
@@ -45,8 +45,7 @@ class ArmClearance:
         if margin < 0:
             raise ValueError(f"margin: expected >= 0 m, got {margin}")
         self.tree = cKDTree(points) if len(points) else None
-        spacing = np.array([_SPACING[k] for k in _LINK])
-        self.query_radius = np.sqrt((_RADIUS + margin) ** 2 + (spacing / 2) ** 2)
+        self.query_radius = np.sqrt((_RADIUS + margin) ** 2 + (_SPACING / 2) ** 2)  # (S,)
 
     def clear(self, q) -> np.ndarray:
         """``(...)`` bool, True where the arm at joints ``q (..., 6)`` rad has no point within the margin."""
@@ -58,7 +57,6 @@ class ArmClearance:
         origins = np.asarray(ur5.joint_origins(q.reshape(-1, 6)), np.float64)  # (C, 7, 3)
         start, end = origins[:, _LINK], origins[:, _LINK + 1]
         centres = start + _WHERE[:, None] * (end - start)  # (C, S, 3)
-        radii = np.broadcast_to(self.query_radius, centres.shape[:2])
         distance, _ = self.tree.query(centres.reshape(-1, 3), distance_upper_bound=float(self.query_radius.max()))
-        hit = (distance.reshape(radii.shape) <= radii).any(axis=1)
+        hit = (distance.reshape(centres.shape[:2]) <= self.query_radius).any(axis=1)
         return ~hit.reshape(q.shape[:-1])

@@ -245,13 +245,11 @@ def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "gr
         result = run_demo(name, seed=seed, variant=variant, generator=generator, segmentation=segmentation,
                           pose=pose)
     except NoViewingPose:
-        return dict(trial, success=False, reason="no viewing pose", grasp=None, counts={}, timings_ms={},
-                    path_rejections={})
+        return _failed(trial, "no viewing pose")
     trial.update(planning_s=round(result.planning_s, 3), views=result.views)
     timings = {"segmentation": round(result.segmentation_ms, 2)}
     if result.plan is None:
-        return dict(trial, success=False, reason=result.reason, grasp=None, counts={}, timings_ms=timings,
-                    path_rejections={})
+        return _failed(trial, result.reason, timings_ms=timings)
     plan, grasp = result.plan, None
     if result.chosen is not None:
         T = plan.T_base_camera @ plan.grasps.poses[result.chosen]
@@ -262,14 +260,19 @@ def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "gr
                 path_rejections=plan.path_rejections)
 
 
+def _failed(trial: dict, reason: str, **fields) -> dict:
+    """A record of a trial that executed nothing and planned no path (``fields`` override the empty ones)."""
+    return {**trial, "success": False, "reason": reason, "grasp": None, "counts": {}, "timings_ms": {},
+            "path_rejections": {}, **fields}
+
+
 def _cell_trial(job):
     """``cell_trial(*job)``; a trial that raises is a failed record with reason "error" and the exception."""
     try:
         return cell_trial(*job)
     except Exception as e:  # one broken trial must not end a run of hundreds
         keys = ("object", "seed", "variant", "generator", "segmentation", "pose")
-        return dict(zip(keys, job, strict=False), success=False, reason="error", error=f"{type(e).__name__}: {e}",
-                    grasp=None, counts={}, timings_ms={}, path_rejections={})
+        return _failed(dict(zip(keys, job, strict=False)), "error", error=f"{type(e).__name__}: {e}")
 
 
 def _warm_up() -> None:
