@@ -6,10 +6,11 @@
 # and, for training made elsewhere, data/grasps. $1 names:
 #   mjx          benchmarks/bench_trials.py --mjx on the gearbox (agreement on 200 grasps, 2048-trial batch)
 #   bench        benchmarks/bench_generator.py (stage 9 timings; the bundled weights when present)
-#   data N MIN   selgrasp make-grasp-data for N objects (seeds 1000..) on the CPUs for at most MIN minutes
-#                (resumable), then data/grasps back to $OUT in 15 MB parts (cat grasps.tar.* | tar x)
+#   data N MIN   selgrasp make-grasp-data for N objects (seeds DATA_SEED.., default 1000) on the CPUs for at
+#                most MIN minutes (resumable; DATA_ARGS="--printer" and the like go to it), then data/grasps back
+#                to $OUT in 15 MB parts (cat grasps.tar.* | tar x)
 #   train MIN    selgrasp train-generator for MIN minutes (resumes from checkpoints/graspnet), weights to $OUT;
-#                TRAIN_ARGS="--vae-max-approach 60" and the like go to it
+#                TRAIN_ARGS="--vae-max-approach 60" (or "--init selgrasp/assets/models/graspnet.eqx") go to it
 #   all N MIN1 MIN2  data (N, MIN1) with mjx beside it, then train MIN2 minutes; the small outputs (MJX
 #                tables, logs, weights, the training checkpoint) in $OUT/results.tar
 #   cell N SEC   benchmarks/bench_cell_timing.py on the GPU (TIMING=0 skips it), then `selgrasp ablation
@@ -40,7 +41,7 @@ gl() { if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig
 data() {
   gl
   MUJOCO_GL=egl JAX_PLATFORMS=cpu timeout "$(( $2 * 60 ))" python3 -m selgrasp.cli make-grasp-data --objects "$1" \
-    --out data/grasps --seed 1000 --workers "$(( $(nproc) - 2 ))" > "$OUT/data.log" 2>&1
+    --out data/grasps --seed "${DATA_SEED:-1000}" --workers "$(( $(nproc) - 2 ))" ${DATA_ARGS:-} > "$OUT/data.log" 2>&1
   echo "data: $(ls data/grasps | grep -c object_) shards"; tail -2 "$OUT/data.log"
   tar cf - -C data grasps | split -b 15M - "$OUT/grasps.tar."
 }

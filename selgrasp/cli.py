@@ -220,7 +220,7 @@ def _ablation(args) -> int:
 def _make_grasp_data(args) -> int:
     from .sim.grasp_data import GraspDataConfig, make_grasp_data
 
-    config = GraspDataConfig(views=args.views, grasps=args.grasps)
+    config = GraspDataConfig(views=args.views, grasps=args.grasps, printer=args.printer)
     summary = make_grasp_data(args.out, args.objects, seed=args.seed, config=config, workers=args.workers,
                               progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
     print(f"{args.out}: {summary['objects']} objects, {summary['grasps']} grasps labelled "
@@ -299,7 +299,7 @@ def _train_generator(args) -> int:
 
     import jax
 
-    from .models.graspnet import bundled_weights, save_weights
+    from .models.graspnet import bundled_weights, load_weights, save_weights
     from .models.graspnet.train import TrainConfig, train
 
     cfg = TrainConfig(steps=args.steps, clouds=args.clouds, learning_rate=args.learning_rate, seed=args.seed,
@@ -312,12 +312,14 @@ def _train_generator(args) -> int:
               f"width {row['width']:.3f} evaluator {row['evaluator']:.3f} acc {row['accuracy']:.3f}{extra}",
               file=sys.stderr, flush=True)
 
+    init = load_weights(args.init) if args.init else None
     model, log = train(args.data, load_gripper(), args.checkpoints, cfg, progress=show,
-                       max_seconds=None if args.max_minutes is None else 60 * args.max_minutes)
+                       max_seconds=None if args.max_minutes is None else 60 * args.max_minutes, init=init)
     out = Path(args.out) if args.out else bundled_weights()
     steps = log["train"][-1]["step"] if log["train"] else 0
     card = dict(model="selgrasp GraspNet (PointNet++ encoder, conditional VAE, evaluator)", data=str(args.data),
-                train=dataclasses.asdict(cfg), steps_done=steps, device=str(jax.devices()[0].device_kind),
+                init=args.init, train=dataclasses.asdict(cfg), steps_done=steps,
+                device=str(jax.devices()[0].device_kind),
                 host=platform.node(), date=time.strftime("%Y-%m-%d"),
                 final_train=log["train"][-1] if log["train"] else None,
                 final_validation=log["validation"][-1] if log["validation"] else None)
@@ -433,6 +435,8 @@ def main(argv: list[str] | None = None) -> int:
     grasp_data.add_argument("--grasps", type=int, default=160, help="labelled candidates per object")
     grasp_data.add_argument("--out", required=True, help="output folder (existing shards are kept)")
     grasp_data.add_argument("--seed", type=int, default=0, help="first object seed")
+    grasp_data.add_argument("--printer", action="store_true",
+                            help="inside the printer, seen and grasped from its open front, reachable by the arm")
     grasp_data.add_argument("--workers", type=int, default=1, help="processes")
     grasp_data.set_defaults(run=_make_grasp_data)
 
@@ -465,6 +469,7 @@ def main(argv: list[str] | None = None) -> int:
     trainer.add_argument("--seed", type=int, default=0)
     trainer.add_argument("--vae-max-approach", type=float, default=180.0,
                          help="deg: the VAE learns only held grasps approaching this near the view's axis")
+    trainer.add_argument("--init", help="fine-tune these weights (an earlier train-generator's) instead of scratch")
     trainer.add_argument("--checkpoints", default="checkpoints/graspnet", help="resumable state (git-ignored)")
     trainer.add_argument("--max-minutes", type=float, help="stop (and checkpoint) after this long")
     trainer.add_argument("--out", help="weights file (default: the bundled selgrasp/assets/models/graspnet.eqx)")

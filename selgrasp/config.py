@@ -44,6 +44,7 @@ class AntipodalConfig:
     normal_neighbours: int = 20
     max_approach_spread: float = math.pi / 3
     max_axis_tilt: float = math.radians(25.0)
+    min_approach_descent: float = math.radians(15.0)
     depth_range: tuple[float, float] = (-0.03, 0.01)
 
 

@@ -123,3 +123,17 @@ def test_bad_inputs(generator, cylinder):
         generator(jax.random.key(0), points, np.ones(len(points), bool), normals[:10])
     with pytest.raises(ValueError, match="support_normal"):
         generator(jax.random.key(0), points, np.ones(len(points), bool), normals, support_normal=[0.0, 2.0, 0.0])
+
+
+def test_with_a_support_normal_approaches_descend_at_least_the_minimum(generator):
+    points, normals = _sphere()
+    up = np.array([0.0, -1.0, 0.0], np.float32)  # camera -y: up in the image; the camera looks level
+    key, valid = jax.random.key(6), np.ones(len(points), bool)
+    descent = lambda g: -np.asarray(g.poses)[np.asarray(g.valid), :3, 2] @ up  # noqa: E731
+    free = generator(key, points, valid, normals)
+    level = generator(key, points, valid, normals, support_normal=up)
+    assert descent(free).min() < 0.0  # without the support, some approach from below
+    minimum = np.sin(generator.config.min_approach_descent)
+    assert np.asarray(level.valid).sum() > 100 and descent(level).min() >= minimum - 1e-4
+    axes = np.asarray(level.poses)[:, :3, :3]  # still a rotation
+    np.testing.assert_allclose(axes.transpose(0, 2, 1) @ axes, np.broadcast_to(np.eye(3), axes.shape), atol=1e-4)

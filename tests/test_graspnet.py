@@ -192,6 +192,9 @@ def test_training_lowers_the_losses_resumes_and_the_weights_round_trip(tmp_path,
                     jax.tree_util.tree_leaves(eqx.filter(loaded, eqx.is_array)), strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=2e-3, atol=2e-4)
     assert loaded.config == TINY
+    # fine-tuning starts from the given weights (fresh checkpoints), not from scratch
+    tuned, log = train(tmp_path, gripper, tmp_path / "ckpt2", cfg, init=loaded)
+    assert log["train"][0]["control_points"] < first["control_points"] and tuned.config == TINY
 
 
 def test_the_pipeline_runs_the_learned_generator_and_hands_it_the_scene(gripper):

@@ -84,3 +84,30 @@ def test_grasp_data_shard_shapes_and_labels(tmp_path):
     assert np.all((data["points"][..., 2] > 0.2) & (data["points"][..., 2] < 0.6))
     R = data["T_world_grasp"][:, :3, :3].astype(np.float64)
     np.testing.assert_allclose(R @ R.transpose(0, 2, 1), np.broadcast_to(np.eye(3), R.shape), atol=1e-5)
+
+
+def test_printer_grasp_data_comes_from_the_front_and_screens_what_the_arm_cannot_reach(tmp_path):
+    pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    import selgrasp
+    from selgrasp.sim.cell import build_cell
+    from selgrasp.sim.grasp_data import FRONT_ELEVATION, REASONS, GraspDataConfig, _ArmReach, make_grasp_data
+    from selgrasp.sim.trials import TrialConfig
+
+    make_grasp_data(tmp_path, 1, seed=2001, config=GraspDataConfig(views=2, grasps=24, printer=True))
+    data = np.load(tmp_path / "object_002001.npz")
+    # cameras look in through the open front (-x), FRONT_ELEVATION degrees above level
+    axes = data["T_world_camera"][:, :3, 2]
+    elevation = np.degrees(np.arcsin(-axes[:, 2]))
+    low, high = FRONT_ELEVATION
+    assert np.all(axes[:, 0] > 0.5) and np.all((elevation > low - 1) & (elevation < high + 1))
+    # what was labelled unreachable is so by the arm's check, what was tried is reachable, and some held
+    reach = _ArmReach(build_cell(["vase"], seed=0), selgrasp.load_gripper(), TrialConfig().pregrasp_distance)
+    unreachable = data["reason"] == REASONS.index("unreachable")
+    assert unreachable.any() and data["screened"][unreachable].all() and data["success"].any()
+    assert not reach(data["T_world_grasp"][unreachable].astype(np.float64)).any()
+    assert reach(data["T_world_grasp"][~data["screened"]].astype(np.float64)).all()
+    # a grasp straight down from above the gantry cannot be reached through the front
+    top_down = np.eye(4)
+    top_down[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    top_down[:3, 3] = [-0.05, 0.0, 0.30]
+    assert not reach(top_down[None])[0]

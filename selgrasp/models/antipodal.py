@@ -11,7 +11,9 @@ candidates, jit-compiled and deterministic for a key:
    level: its 0.2 m wide palm leaves little room for a tilt);
 3. an approach z perpendicular to x: the viewing ray through p1 projected onto the plane normal to x, turned
    about x by a uniform angle in [-max_approach_spread, +max_approach_spread] (so approaches come from the
-   camera's side, where the gripper is); and a depth: the pads' centres go U(*depth_range) past p1 along z
+   camera's side, where the gripper is), and, given the support's normal, turned about x to descend at least
+   ``min_approach_descent`` below level (a hand approaching level or from below puts its palm into the support);
+   and a depth: the pads' centres go U(*depth_range) past p1 along z
    (mostly shallower: in clutter the fingertips are what hits the support);
 4. the contacts: the flat pads, closing along x on the line through p1 at that depth, first touch the
    object points under them (within the pad's half width across and half length along the approach)
@@ -63,6 +65,8 @@ def _sample(key, points, valid, normals, support_normal, config: AntipodalConfig
     z0 = _unit(rays[first] - jnp.sum(rays[first] * x, axis=-1, keepdims=True) * x)  # camera at the origin
     angle = jax.random.uniform(k_angle, (g, 1), minval=-1.0, maxval=1.0) * config.max_approach_spread
     z = jnp.cos(angle) * z0 + jnp.sin(angle) * jnp.cross(z0, x)  # rotation about x keeps z perpendicular to x
+    if support_normal is not None:  # turn approaches that descend less than min_approach_descent down to it
+        z = _descend(z, x, support_normal, float(np.sin(config.min_approach_descent)))
     y = _unit(jnp.cross(z, x))
     z = jnp.cross(x, y)  # exactly orthonormal in float32
     low, high = config.depth_range
@@ -100,6 +104,17 @@ def _sample(key, points, valid, normals, support_normal, config: AntipodalConfig
     theta = jnp.arccos(jnp.clip(quality, -1.0, 1.0))
     score = jnp.where(ok, jnp.clip(1.0 - (theta / np.arctan(config.friction)) ** 2, 0.0, 1.0), 0.0)
     return Grasps(poses, widths, score, ok)
+
+
+def _descend(z, x, up, sin_min):
+    """Approaches ``z (G, 3)`` (perpendicular to the closing axes ``x``) that point less than asin(sin_min)
+    below level (``up``: the support's normal) turned about x until they do (as far as x's tilt allows)."""
+    down = _unit(jnp.sum(up * x, axis=-1, keepdims=True) * x - up)  # steepest descent perpendicular to x
+    across = _unit(z - jnp.sum(z * down, axis=-1, keepdims=True) * down)  # level, perpendicular to x
+    reach = jnp.maximum(-jnp.sum(down * up, axis=-1, keepdims=True), 1e-6)  # descent of `down` (cos of x's tilt)
+    s = jnp.minimum(sin_min / reach, 1.0)
+    turned = jnp.sqrt(1.0 - s**2) * across + s * down
+    return jnp.where(-jnp.sum(z * up, axis=-1, keepdims=True) < sin_min, turned, z)
 
 
 def _unit(v):

@@ -33,26 +33,39 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..config import PipelineConfig
+from ..kernels.collision import check_collisions
 from ..kernels.plane import plane_clearance
 from ..models.antipodal import AntipodalGenerator
 from ..pipeline import object_cloud
+from ..robot import ur5
+from ..robot.arm_clearance import ArmClearance
 from ..robot.grippers import load_gripper
+from ..transforms import invert_rigid, transform_points
 from ..types import Observation
 from .camera import orbit, render
 from .cell import build_cell, object_poses, settle
 from .objects import SimObject
 from .procedural import random_object
-from .trials import TrialRunner
+from .trials import TrialConfig, TrialRunner
 
 POINTS = 1024
+# PRINTER_DATA (``GraspDataConfig.printer``): the object on the bed inside the printer's frame and enclosure, as in
+# the demo's cell; views from the open front (azimuth within FRONT_AZIMUTH deg of -x, FRONT_ELEVATION deg above
+# level); random grasps in through the front (FRONT_DESCENT deg below level); trials lift PRINTER_LIFT m (the
+# gantry is 0.25 m above the bed); a hand that meets the frame at the pre-grasp or on the way in fails them.
+# Grasps the demo's arm could not reach there (``_ArmReach``) are labelled "unreachable" without a trial.
+FRONT_AZIMUTH, FRONT_ELEVATION, FRONT_DESCENT, PRINTER_LIFT = 35.0, (15.0, 40.0), (10.0, 60.0), 0.03
+ARM_MARGIN, HAND_STEPS = 0.005, 3  # m; hand poses checked between the entry and the pre-grasp
 LIFT_GAP, MAX_LIFT = 0.003, 0.02  # m: grasps into the bed are moved back along the approach (see _Labeller)
-REASONS = ("held", "collision at pre-grasp", "hit the printer", "nothing grasped", "dropped", "slipped")
+REASONS = ("held", "collision at pre-grasp", "hit the printer", "nothing grasped", "dropped", "slipped",
+           "unreachable")
 
 
 @dataclasses.dataclass(frozen=True)
 class GraspDataConfig:
     """views: observations per object; grasps: trials per object, of which ``perturbed`` and ``random`` are
-    fractions (the rest antipodal); position_noise m and angle_noise rad of the perturbed copies."""
+    fractions (the rest antipodal); position_noise m and angle_noise rad of the perturbed copies; printer:
+    the object inside the printer (``PRINTER_DATA``) instead of on a frameless bed."""
 
     views: int = 4
     grasps: int = 160
@@ -60,21 +73,34 @@ class GraspDataConfig:
     random: float = 0.15
     position_noise: float = 0.01
     angle_noise: float = np.radians(10.0)
+    printer: bool = False  # the printer's frame and enclosure around the bed (``PRINTER_DATA``)
 
 
-def _camera_pose(rng: np.random.Generator, target: np.ndarray) -> np.ndarray:
-    azimuth, elevation = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(25, 65))
+def _camera_pose(rng: np.random.Generator, target: np.ndarray, printer: bool) -> np.ndarray:
+    if printer:  # from the open front (-x), as the wrist camera looks in
+        spread = np.radians(FRONT_AZIMUTH)
+        azimuth, elevation = np.pi + rng.uniform(-spread, spread), np.radians(rng.uniform(*FRONT_ELEVATION))
+    else:
+        azimuth, elevation = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(25, 65))
     T = orbit(target, azimuth, elevation, rng.uniform(0.3, 0.5))
     roll = np.eye(4)
     roll[:3, :3] = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi)).as_matrix()
     return T @ roll
 
 
-def _random_grasps(rng, surface: np.ndarray, count: int, pad_depth: float) -> np.ndarray:
+def _random_grasps(rng, surface: np.ndarray, count: int, pad_depth: float, printer: bool) -> np.ndarray:
     """Grasps whose pads' centre sits on a random surface point with random approach and closing axes, the
-    approach pointing down (from below, the hand would be in the bed)."""
+    approach pointing down (from below, the hand would be in the bed); in the printer, in through its open
+    front: within ``FRONT_AZIMUTH`` of +x and ``FRONT_DESCENT`` below level."""
     R = Rotation.random(count, random_state=rng).as_matrix()
     R[R[:, 2, 2] > 0] *= np.array([-1.0, 1.0, -1.0])  # turned half about the grasp's y axis
+    if printer:
+        azimuth = np.radians(rng.uniform(-FRONT_AZIMUTH, FRONT_AZIMUTH, count))
+        descent = np.radians(rng.uniform(*FRONT_DESCENT, count))
+        z = np.column_stack([np.cos(descent) * np.cos(azimuth), np.cos(descent) * np.sin(azimuth), -np.sin(descent)])
+        x = np.cross(z, rng.normal(size=(count, 3)))  # a random closing axis perpendicular to the approach
+        x /= np.linalg.norm(x, axis=1, keepdims=True)
+        R = np.stack([x, np.cross(z, x), z], axis=-1)
     T = np.tile(np.eye(4), (count, 1, 1))
     T[:, :3, :3] = R
     centre = surface[rng.integers(len(surface), size=count)] + rng.normal(0, 0.005, (count, 3))
@@ -100,12 +126,13 @@ def make_object_data(seed: int, config: GraspDataConfig | None = None) -> dict:
 
 def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = None,
                  rng: np.random.Generator | None = None) -> dict:
-    """Views and labelled grasps of ``obj`` dropped on the bed of a frameless cell from ``seed`` (the module
-    docstring's recipe; ``rng`` draws the views and grasps, default one from ``seed``), as a shard's dict."""
+    """Views and labelled grasps of ``obj`` dropped on the bed of a frameless cell (``config.printer``: inside
+    the printer) from ``seed`` (the module docstring's recipe; ``rng`` draws the views and grasps, default one
+    from ``seed``), as a shard's dict."""
     cfg = config or GraspDataConfig()
     rng = rng if rng is not None else np.random.default_rng(seed)
     gripper = load_gripper()
-    cell = build_cell([obj], seed=seed, free_gripper=gripper, frame=False)
+    cell = build_cell([obj], seed=seed, free_gripper=gripper, frame=cfg.printer)
     settle(cell)
     T_obj = object_poses(cell)[0]
     surface = obj.mesh.sample(2000, seed=seed) @ T_obj[:3, :3].T + T_obj[:3, 3]
@@ -117,7 +144,7 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     for v in range(cfg.views * 3):  # views where the object is seen too little are drawn again
         if len(views) == cfg.views:
             break
-        T_wc = _camera_pose(rng, target)
+        T_wc = _camera_pose(rng, target, cfg.printer)
         rgbd = render(cell, T_wc, noise=True, rng=rng)
         mask = rgbd.segmentation == 0
         if mask.sum() < 50:
@@ -136,14 +163,16 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     if not views:
         raise RuntimeError(f"seed {seed}: the object was seen from none of {cfg.views * 3} camera poses")
     antipodal = (np.concatenate([c[0] for c in candidates]), np.concatenate([c[1] for c in candidates]))
-    labeller = _Labeller(TrialRunner(cell), gripper, cell.printer.bed_top)
+    runner = TrialRunner(cell, config=TrialConfig(lift_height=PRINTER_LIFT) if cfg.printer else None)
+    reach = _ArmReach(cell, gripper, runner.config.pregrasp_distance) if cfg.printer else None
+    labeller = _Labeller(runner, gripper, cell.printer.bed_top, reach)
     pad_depth = float(np.asarray(gripper.finger_offset(np.array([gripper.max_width])))[0, 2])
     n_perturbed = int(round(cfg.perturbed * cfg.grasps))
     n_random = int(round(cfg.random * cfg.grasps))
     n_antipodal = cfg.grasps - n_perturbed - n_random
     order = rng.permutation(len(antipodal[0]))
     labeller.add(antipodal[0][order], antipodal[1][order], 0, n_antipodal)
-    random_poses = _random_grasps(rng, surface, 4 * n_random, pad_depth)
+    random_poses = _random_grasps(rng, surface, 4 * n_random, pad_depth, cfg.printer)
     labeller.add(random_poses, np.full(len(random_poses), gripper.max_width), 2, n_random)
     held = labeller.held()
     parents = held if held.size else labeller.tried()
@@ -158,6 +187,42 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
                 kind=np.array(obj.name), size=np.float32(np.ptp(surface, 0).max()), seed=np.int64(seed))
 
 
+class _ArmReach:
+    """In the printer: can the demo's UR5 (``sim.demo``: its base, the default hand-eye mount) take the open
+    hand to a grasp as the demo does? IK at the entry (``demo.ENTRY_DISTANCE`` out from the pre-grasp, level,
+    towards the front), the pre-grasp and the grasp with the arm ``ARM_MARGIN`` clear of the printer's frame
+    (its CAD points), and the hand clear of them at the entry, the pre-grasp and ``HAND_STEPS`` poses on the
+    straight line between."""
+
+    def __init__(self, cell, gripper, pregrasp_distance: float):
+        from ..robot.mount import HandEyeMount
+        from .cell import default_robot_base, frame_points
+        from .demo import ENTRY_DISTANCE
+
+        self.gripper, self.pregrasp, self.entry = gripper, pregrasp_distance, ENTRY_DISTANCE
+        self.frame = frame_points(cell).astype(np.float32)
+        self.T_base_world = invert_rigid(default_robot_base())
+        self.arm = ArmClearance(transform_points(self.T_base_world, self.frame), ARM_MARGIN)
+        self.gripper_to_flange = invert_rigid(HandEyeMount().T_flange_gripper)
+
+    def __call__(self, T_world_grasp: np.ndarray) -> np.ndarray:
+        """``(G,)`` bool for ``T_world_grasp (G, 4, 4)``."""
+        pre = T_world_grasp.copy()
+        pre[:, :3, 3] -= self.pregrasp * T_world_grasp[:, :3, 2]
+        out = -T_world_grasp[:, :3, 2] * [1.0, 1.0, 0.0]
+        entry = pre.copy()
+        entry[:, :3, 3] += self.entry * out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-9)
+        ok = np.ones(len(T_world_grasp), bool)
+        for T in (entry, pre, T_world_grasp):
+            T_base_flange = (self.T_base_world @ T @ self.gripper_to_flange).astype(np.float32)
+            q, found = (np.asarray(a) for a in ur5.ik(T_base_flange, joint_limits=ur5.JOINT_LIMITS))
+            ok &= (found & self.arm.clear(q)).any(axis=1)
+        path = np.concatenate([entry + s * (pre - entry) for s in np.linspace(0.0, 1.0, HAND_STEPS + 2)])
+        path[:, :3, :3] = np.tile(T_world_grasp[:, :3, :3], (HAND_STEPS + 2, 1, 1))
+        hit = np.asarray(check_collisions(path.astype(np.float32), self.frame, self.gripper, None, 0.0))
+        return ok & ~hit.reshape(HAND_STEPS + 2, -1).any(axis=0)
+
+
 class _Labeller:
     """Collects labelled grasps. Each batch is first screened against the bed plane: a grasp whose open hand
     reaches into the bed is moved back along its approach, by at most ``MAX_LIFT``, to ``LIFT_GAP`` above it
@@ -166,8 +231,8 @@ class _Labeller:
     label the rest, up to a budget per batch. Screened grasps are kept, as many as were tried, as cheap
     negatives."""
 
-    def __init__(self, runner: TrialRunner, gripper, bed_top: float):
-        self.runner, self.gripper = runner, gripper
+    def __init__(self, runner: TrialRunner, gripper, bed_top: float, reach: _ArmReach | None = None):
+        self.runner, self.gripper, self.reach = runner, gripper, reach
         self.hull, self.bed = gripper.hull_vertices(), np.array([0.0, 0.0, 1.0, -bed_top])
         self.poses, self.widths, self.source, self.screened, self.reason = [], [], [], [], []
         self.trials = 0
@@ -190,12 +255,13 @@ class _Labeller:
         if not len(poses) or budget <= 0:
             return
         poses, below = self._screen(poses, widths)
-        tried = np.flatnonzero(~below)[:budget]
-        screened = np.flatnonzero(below)[: max(len(tried), 1)]
+        unreachable = ~below & ~self.reach(poses) if self.reach else np.zeros_like(below)
+        tried = np.flatnonzero(~below & ~unreachable)[:budget]
+        screened = np.flatnonzero(below | unreachable)[: max(len(tried), 1)]
         for k in tried:
             self._append(poses[k], widths[k], source, False, self.runner.run(poses[k], widths[k]).reason)
         for k in screened:
-            self._append(poses[k], widths[k], source, True, "hit the printer")
+            self._append(poses[k], widths[k], source, True, "unreachable" if unreachable[k] else "hit the printer")
         self.trials += len(tried)
 
     def _append(self, pose, width, source, screened, reason) -> None:

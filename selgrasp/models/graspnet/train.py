@@ -182,19 +182,21 @@ def _optimizer(cfg: TrainConfig):
 
 
 def train(data_folder, gripper: GripperModel, checkpoints, cfg: TrainConfig | None = None,
-          model_config: ModelConfig | None = None, progress=None, max_seconds: float | None = None):
+          model_config: ModelConfig | None = None, progress=None, max_seconds: float | None = None,
+          init: GraspNet | None = None):
     """Fit a ``GraspNet`` to the shards in ``data_folder``; resumes from the latest checkpoint under
-    ``checkpoints``. Stops after ``cfg.steps`` steps or ``max_seconds`` (then checkpoints). Returns
-    ``(model, log)``: log = {"train": [rows], "validation": [rows]} (step, seconds and the loss parts)."""
+    ``checkpoints``, else starts from ``init`` (a model to fine-tune; its config is used) or from scratch.
+    Stops after ``cfg.steps`` steps or ``max_seconds`` (then checkpoints). Returns ``(model, log)``:
+    log = {"train": [rows], "validation": [rows]} (step, seconds and the loss parts)."""
     cfg = cfg or TrainConfig()
-    model_config = model_config or ModelConfig()
+    model_config = init.config if init is not None else model_config or ModelConfig()
     data = load_dataset(data_folder)
     rng = np.random.default_rng(cfg.seed)
     order = rng.permutation(len(data.objects))
     held = max(1, int(round(cfg.validation * len(order)))) if len(order) > 1 else 0
     val, fit = data.subset(np.sort(order[:held])), data.subset(np.sort(order[held:]))
     optimizer = _optimizer(cfg)
-    model = GraspNet(model_config, jax.random.key(cfg.seed))
+    model = init if init is not None else GraspNet(model_config, jax.random.key(cfg.seed))
     state = optimizer.init(eqx.filter(model, eqx.is_inexact_array))
     checkpoints = Path(checkpoints)
     checkpoints.mkdir(parents=True, exist_ok=True)
