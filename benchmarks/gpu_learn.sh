@@ -14,8 +14,9 @@
 #   all N MIN1 MIN2  data (N, MIN1) with mjx beside it, then train MIN2 minutes; the small outputs (MJX
 #                tables, logs, weights, the training checkpoint) in $OUT/results.tar
 #   cell N SEC   benchmarks/bench_cell_timing.py on the GPU (TIMING=0 skips it), then `selgrasp ablation
-#                --trials N` (both generators, every variant) on all CPUs but one, the call's first SEC seconds
-#                in all (resumable: carry results/ablation back), REPEAT=1 then bench_repeatability.py in what
+#                --trials N` (every variant; GENERATORS="graspnet antipodal" one after the other, their records
+#                joined in results/ablation/records.jsonl) on all CPUs but one, the call's first SEC seconds
+#                in all (resumable: carry results/ablation-* back), REPEAT=1 then bench_repeatability.py in what
 #                is left; records and summaries to $OUT. Carry .gpu/sim, .gpu/ml, .gpu/seg, .gpu/cache, .gl
 #   seg TOTAL MIN  the Mask R-CNN segmenter on data/seg (carried: selgrasp make-dataset) for MIN minutes of a
 #                TOTAL-minute schedule (the first call times half a minute of steps to set it; later calls resume
@@ -80,8 +81,12 @@ cell() {
     --out "$OUT" 2>&1 | grep -v Warning | tail -12
   local workers=$(( $(nproc) - 1 )) left=$(( $2 - SECONDS ))
   export MUJOCO_GL=egl JAX_PLATFORMS=cpu OMP_NUM_THREADS=1 XLA_FLAGS="--xla_cpu_multi_thread_eigen=false"
-  timeout "$left" python3 -m selgrasp.cli ablation --objects all --trials "$1" --generators graspnet,antipodal \
-    --workers "$workers" --out results/ablation 2> "$OUT/ablation.log" | tail -3
+  for generator in ${GENERATORS:-graspnet antipodal}; do  # one after the other: the first is done first
+    left=$(( $2 - SECONDS ))
+    timeout "$left" python3 -m selgrasp.cli ablation --objects all --trials "$1" --generators "$generator" \
+      --workers "$workers" --out "results/ablation-$generator" 2>> "$OUT/ablation.log" | tail -3
+  done
+  mkdir -p results/ablation && cat results/ablation-*/records.jsonl > results/ablation/records.jsonl
   echo "ablation: $(wc -l < results/ablation/records.jsonl) records after ${SECONDS} s"
   if [ "${REPEAT:-0}" = 1 ]; then
     left=$(( $2 - SECONDS ))
@@ -89,7 +94,7 @@ cell() {
       2> "$OUT/repeatability.log" | tail -14
     mkdir -p "$OUT/repeatability" && cp results/repeatability/* "$OUT/repeatability/"
   fi
-  mkdir -p "$OUT/ablation" && cp results/ablation/* "$OUT/ablation/"
+  mkdir -p "$OUT/ablation" && cp results/ablation/* "$OUT/ablation/" && cp -r results/ablation-* "$OUT/"
 }
 case "${1:-mjx}" in
   mjx) mjx ;;

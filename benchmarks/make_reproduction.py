@@ -4,6 +4,9 @@
 
 Reads (what is missing is reported as missing, never invented):
   results/ablation/records.jsonl         `selgrasp ablation --out results/ablation` (Table I, Fig. 9, Fig. 11)
+  results/ablation-*/records.jsonl       the same trials on another machine
+  results/previous/*/records.jsonl       earlier runs of the ablation or repeatability (an older setup: its
+                                         folder's README.md says what differed)
   results/repeatability/records.jsonl    benchmarks/bench_repeatability.py (Fig. 12)
   results/cell-timing-*.json             benchmarks/bench_cell_timing.py, one per device (Fig. 10)
   results/collision-*.json               benchmarks/bench_collision.py, one per device (Fig. 7)
@@ -90,6 +93,18 @@ def other_runs(results: Path) -> list[str]:
             lines.append(f"- `{path.parent.name}`: {g} {v}, {len(group)} trials: "
                          f"{_pct(np.mean([r['success'] for r in group]))} "
                          f"(the same trial's outcome differs from the table's in {changed} of {len(mine)})")
+    return lines
+
+
+def previous_runs(results: Path) -> list[str]:
+    """Earlier runs kept for comparison (``results/previous/*/records.jsonl``, what differed in their
+    README.md): the success rate per generator and variant."""
+    lines = []
+    for path in sorted(results.glob("previous/*/records.jsonl")):
+        note = path.with_name("README.md")
+        lines.append(f"- `{path.parent.name}`" + (f": {note.read_text().strip()}" if note.is_file() else "") + " "
+                     + "; ".join(f"{g} {v} {_pct(np.mean([r['success'] for r in group]))} ({len(group)} trials)"
+                                 for (g, v), group in _groups(_records(path)).items()))
     return lines
 
 
@@ -210,6 +225,7 @@ def main() -> None:
         date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), trials=len(ablation),
         seeds=f"{seeds[0]}..{seeds[-1]}" if seeds else "none", variants=", ".join(VARIANTS),
         table_one="\n".join(table_one(ablation, figures)), other_runs="\n".join(other_runs(results)) or "none",
+        previous_runs="\n".join(previous_runs(results)) or "none",
         collision="\n".join(collision_figure(results, figures)),
         timing="\n".join(timing_tables(results)), budget="\n".join(budget_curve(ablation, figures)),
         repeatability="\n".join(repeatability(_records(results / "repeatability" / "records.jsonl"), figures)))

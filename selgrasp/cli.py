@@ -6,7 +6,7 @@
                                                    (or --target-pixel u,v, or --target NAME with weights)
                                                    the 13-stage pipeline on one RGB-D capture
     selgrasp example --out DIR                     write the bundled synthetic example scene
-    selgrasp demo [--object part3] [--variant full]    the experiment in the simulated printer cell
+    selgrasp demo [--object bar_clamp] [--variant full] the experiment in the simulated printer cell
     selgrasp ablation --objects all --trials 20 --out DIR   the paper's ablation in the cell (resumable)
     selgrasp make-dataset --per-object 150 --out DIR   synthetic segmentation data (COCO)
     selgrasp make-grasp-data --objects 400 --out DIR   labelled grasps on procedural objects (npz shards)
@@ -402,7 +402,7 @@ def main(argv: list[str] | None = None) -> int:
     from .sim.objects import OBJECTS  # data only: no simulator import
 
     demo = sub.add_parser("demo", help="the paper's experiment in the simulated printer cell (needs the sim extra)")
-    demo.add_argument("--object", default="part3", choices=OBJECTS)
+    demo.add_argument("--object", default="bar_clamp", choices=OBJECTS)
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--variant", default="full", choices=["full", "stages1-10", "stages1-6"])
     demo.add_argument("--generator", default="graspnet", choices=NAMED_GENERATORS, help="stage 9")

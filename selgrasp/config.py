@@ -33,7 +33,8 @@ class AntipodalConfig:
     the pads on the object (rubber on PLA, 0.7-1.0; Dex-Net's conservative 0.5 finds few level pairs on the
     paper's objects); width_clearance: opening beyond the contacts' distance, m; min_width: smallest contact
     distance, m; normal_neighbours: k of the PCA normals; max_approach_spread: rad; max_axis_tilt: rad, how
-    far from level the closing axis may be when the support's normal is known; depth_range: (low, high) m,
+    far from level the closing axis may be when the support's normal is known; min_approach_descent: rad, how
+    far below level every approach points then at least; depth_range: (low, high) m,
     the pads' centre goes this far past the contacts along the approach (negative: shallower, the contacts
     nearer the fingertips; the 2F-140's pads are 0.07 m long)."""
 
@@ -87,9 +88,10 @@ class FilterConfig:
 @dataclasses.dataclass(frozen=True)
 class CollisionConfig:
     """Stage 11. margin: clearance, m; backend: "auto" | "jax" | "warp" | "numpy"; plane: optional (a, b, c, d)
-    with free space a x + b y + c z + d > 0 (|(a, b, c)| = 1, metres) in ``plane_frame`` ("camera" or "base");
-    approach_checks: how many more hand poses, evenly spaced back along the approach up to the pre-grasp
-    (``robot.pregrasp_distance``), must be free too (0: the grasp pose only, as in the paper); path_margin:
+    with free space a x + b y + c z + d > 0 (|(a, b, c)| = 1, metres) in ``plane_frame`` ("camera" or "base"),
+    checked with the hand open along the approach and closed at the grasp; approach_checks: how many more hand
+    poses, evenly spaced back along the approach up to the pre-grasp (``robot.pregrasp_distance``), must be free
+    too (0: the grasp pose only, as in the paper); path_margin:
     clearance of the open hand on its way to the pre-grasp (stage 13), m (waypoints are 3 cm apart and a
     servoed arm lags its trajectory); arm_margin: clearance of the arm's links (capsules, ``robot.arm_clearance``)
     from the scene cloud and known obstacles at the grasp's poses and all along the path, m."""

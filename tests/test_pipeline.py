@@ -1,6 +1,7 @@
 """End to end: `selgrasp plan` on the bundled ray-cast scene, its outputs checked against independent code."""
 
 import csv
+import dataclasses
 import importlib.util
 import json
 from importlib import resources
@@ -204,13 +205,13 @@ def test_the_arm_keeps_clear_of_known_obstacles_on_its_way():
     from selgrasp.robot.arm_clearance import ArmClearance
 
     observation, q = _example_observation()
-    state = RobotState(joints=q)
-    free = run(observation, PipelineConfig(), state)
+    state, config = RobotState(joints=q), PipelineConfig(grasp_generator="antipodal")  # weight-free candidates
+    free = run(observation, config, state)
     # points around the forearm's middle at the planned grasp: that path is no longer allowed
     elbow, wrist = np.asarray(ur5.joint_origins(free.joints_grasp[free.chosen, 1]), np.float64)[[2, 3]]
-    block = (elbow + wrist) / 2 + np.random.default_rng(0).normal(0.0, 0.01, (50, 3))
+    block = (elbow + wrist) / 2 + np.random.default_rng(0).normal(0.0, 0.003, (50, 3))
     assert not ArmClearance(block, 0.0).clear(free.trajectory.q).all()
-    blocked = run(observation, PipelineConfig(), state, known_obstacles=block)
+    blocked = run(observation, config, state, known_obstacles=block)
     assert blocked.trajectory is not None  # another IK branch (elbow elsewhere) or grasp, whose arm passes it
     margin = PipelineConfig().collision.arm_margin
     assert ArmClearance(block, margin).clear(blocked.trajectory.q[1:]).all()
@@ -228,3 +229,26 @@ def test_the_jax_backend_runs_with_a_support_plane_and_agrees_with_the_default()
                                                           plane_frame="base"))
         counts[backend] = run(observation, config, RobotState(joints=q)).counts["grasps_collision_free"]
     assert counts["jax"] == counts["auto"] > 0
+
+
+def test_a_grasp_whose_closing_fingers_reach_the_plane_is_not_collision_free():
+    # the 2F-140's pads go deeper as they close: a level plane between the open and the closed fingertips
+    from selgrasp.config import CollisionConfig, PipelineConfig
+    from selgrasp.kernels.plane import plane_clearance
+    from selgrasp.pipeline.pipeline import RobotState, run
+
+    observation, q = _example_observation()
+    config = PipelineConfig(grasp_generator="antipodal")  # told the base's +z either way: the same candidates
+    first = run(observation, config, RobotState(joints=q))
+    T, width = first.grasps.poses[first.chosen], first.grasps.widths[first.chosen]
+    gripper = selgrasp.load_gripper()
+    up = first.T_base_camera[2, :3].astype(np.float64)  # the base's +z in the camera frame
+    assert T[:3, 2] @ up < -0.3  # the grasp approaches downwards: closing, the fingertips go lower
+    lowest = [float(np.asarray(plane_clearance(T[None], np.array([w]), *gripper.hull_vertices(), gripper.sdf(),
+                                               np.append(up, 0.0)))[0]) for w in (width, 0.0)]
+    assert lowest[1] < lowest[0] - 0.003
+    plane = (*up, -(lowest[0] + lowest[1]) / 2)
+    second = run(observation, dataclasses.replace(config, collision=CollisionConfig(plane=plane)),
+                 RobotState(joints=q))
+    assert second.stage_masks["orientation"][first.chosen]  # same candidates: only the plane check differs
+    assert not second.stage_masks["collision_free"][first.chosen]

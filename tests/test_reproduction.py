@@ -29,6 +29,9 @@ def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
     _write(results / "repeatability" / "records.jsonl",
            [dict(trial, seed=s, variant="full", pose=pose, success=s < 2, reason="held" if s < 2 else "dropped")
             for s in range(3)])
+    _write(results / "previous" / "old-weights" / "records.jsonl", [dict(trial, seed=0, variant="full", success=False,
+                                                                         reason="no grasp survived")])
+    (results / "previous" / "old-weights" / "README.md").write_text("the first weights.")
     monkeypatch.setattr(sys, "argv", ["make_reproduction.py", "--results", str(results), "--out",
                                       str(tmp_path / "docs")])
     make_reproduction.main()
@@ -37,5 +40,6 @@ def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
     assert "| vase | 0.67 (" in text  # repeatability: 2 of 3 at the centre pose
     assert "Not measured yet: run benchmarks/bench_cell_timing.py" in text  # no timing JSON was given
     assert "6 cell trials" in text
+    assert "- `old-weights`: the first weights. graspnet full 0 % (1 trials)" in text
     for name in ("ablation", "budget", "repeatability"):
         assert (tmp_path / "docs" / "figures" / f"{name}.png").stat().st_size > 0

@@ -13,8 +13,10 @@
                                     base's +z when the robot pose is known (an upright arm), else none
     10  score and orientation       score > min_score, orientation near the current gripper's
     11  collision check             no point of K_d (and of known obstacles) inside the gripper (the
-                                    engine), optional plane; also along the approach from the pre-grasp
-                                    (collision.approach_checks), and lifted clear of the known obstacles
+                                    engine), optional plane (the hand also closed: fingers that go deeper
+                                    as they close must not reach it); also along the approach from the
+                                    pre-grasp (collision.approach_checks), and lifted clear of the known
+                                    obstacles
     12  base frame                  T_base_grasp = T_base_camera T_camera_grasp
     13  reachability, trajectory    UR5 IK for pre-grasp, grasp and lift, the arm's links clear of the scene
                                     cloud and known obstacles there; quintic segments along straight lines
@@ -357,13 +359,16 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
         f.min_score, f.max_approach_angle, f.max_rotation_angle)
     path, path_widths = _approach_corridor(grasps.poses, grasps.widths, c.approach_checks,
                                            config.robot.pregrasp_distance)
-    hit = np.array(stage("11 collision check", check_collisions, path, scene_points, gripper, path_widths,
-                          c.margin, c.backend))
-    if plane is not None:
-        fixed_v, finger_v = gripper.hull_vertices()
-        hit |= np.asarray(stage("11 collision check (plane)", plane_collisions, path, path_widths, fixed_v,
-                                finger_v, gripper.sdf(), plane, c.margin))
+    hit = np.asarray(stage("11 collision check", check_collisions, path, scene_points, gripper, path_widths,
+                            c.margin, c.backend))
     free = ~hit.reshape(-1, len(grasps.poses)).any(axis=0)
+    if plane is not None:  # open along the approach; closed at the grasp (the 2F-140's pads go deeper closing)
+        fixed_v, finger_v = gripper.hull_vertices()
+        poses_plane = np.concatenate([path, grasps.poses])
+        widths_plane = np.concatenate([path_widths, np.zeros_like(grasps.widths)])
+        below = np.asarray(stage("11 collision check (plane)", plane_collisions, poses_plane, widths_plane, fixed_v,
+                                 finger_v, gripper.sdf(), plane, c.margin))
+        free &= ~below.reshape(-1, len(grasps.poses)).any(axis=0)
     if known_obstacles is not None:  # lifting, the object goes with the hand: only the fixtures can be hit
         free &= ~np.asarray(stage("11 collision check (lift)", check_collisions,
                                   _lifted(grasps.poses, T_base_camera, config.robot.lift_height), obstacles,

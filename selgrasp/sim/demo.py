@@ -181,7 +181,7 @@ class _ObjectMask:
             self.ms = 1000 * (time.perf_counter() - start)
 
 
-def run_demo(name: str = "part3", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,
+def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,
              progress=None, generator: str = "graspnet", segmentation: str | None = None,
              pose: tuple[float, float, float] | None = None, execute: bool = True) -> DemoResult:
     """The whole experiment for one object (see the module docstring); ``config`` defaults to the
