@@ -40,10 +40,12 @@ from ..pipeline import object_cloud
 from ..robot import ur5
 from ..robot.arm_clearance import ArmClearance
 from ..robot.grippers import load_gripper
+from ..robot.mount import HandEyeMount
 from ..transforms import invert_rigid, transform_points
 from ..types import Observation
 from .camera import orbit, render
-from .cell import build_cell, object_poses, settle
+from .cell import build_cell, default_robot_base, frame_points, object_poses, settle
+from .demo import ENTRY_DISTANCE
 from .objects import SimObject
 from .procedural import random_object
 from .trials import TrialConfig, TrialRunner
@@ -195,10 +197,6 @@ class _ArmReach:
     straight line between."""
 
     def __init__(self, cell, gripper, pregrasp_distance: float):
-        from ..robot.mount import HandEyeMount
-        from .cell import default_robot_base, frame_points
-        from .demo import ENTRY_DISTANCE
-
         self.gripper, self.pregrasp, self.entry = gripper, pregrasp_distance, ENTRY_DISTANCE
         self.frame = frame_points(cell).astype(np.float32)
         self.T_base_world = invert_rigid(default_robot_base())
@@ -217,8 +215,7 @@ class _ArmReach:
             T_base_flange = (self.T_base_world @ T @ self.gripper_to_flange).astype(np.float32)
             q, found = (np.asarray(a) for a in ur5.ik(T_base_flange, joint_limits=ur5.JOINT_LIMITS))
             ok &= (found & self.arm.clear(q)).any(axis=1)
-        path = np.concatenate([entry + s * (pre - entry) for s in np.linspace(0.0, 1.0, HAND_STEPS + 2)])
-        path[:, :3, :3] = np.tile(T_world_grasp[:, :3, :3], (HAND_STEPS + 2, 1, 1))
+        path = np.concatenate([entry + s * (pre - entry) for s in np.linspace(0.0, 1.0, HAND_STEPS + 2)])  # same R
         hit = np.asarray(check_collisions(path.astype(np.float32), self.frame, self.gripper, None, 0.0))
         return ok & ~hit.reshape(HAND_STEPS + 2, -1).any(axis=0)
 
