@@ -39,3 +39,9 @@ def test_out_of_reach_and_joint_space_moves():
     assert np.abs(np.diff(W, axis=0)).max() <= paths.TURN + 1e-9
     with pytest.raises(ValueError, match="T_goal"):
         paths.linear_waypoints(Q0, np.eye(3))
+
+
+def test_level_out_reverses_the_approach_s_horizontal_part():
+    approach = np.array([[np.cos(0.5), 0.0, -np.sin(0.5)], [0.0, 3.0, -1.0], [0.0, 0.0, -1.0]])
+    expected = [[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 0.0]]
+    np.testing.assert_allclose(paths.level_out(approach), expected, atol=1e-12)

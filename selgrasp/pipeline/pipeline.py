@@ -55,7 +55,7 @@ from ..robot.arm_clearance import ArmClearance
 from ..robot.gripper import GripperModel
 from ..robot.grippers import load_gripper
 from ..robot.mount import HandEyeMount
-from ..robot.paths import joint_waypoints, linear_waypoints
+from ..robot.paths import joint_waypoints, level_out, linear_waypoints
 from ..transforms import check_rigid_poses, invert_rigid, transform_points
 from ..types import Grasps, Observation
 
@@ -425,9 +425,8 @@ def plan_motion(ranking, motion: MotionInputs):
         goals = {name: np.asarray(ur5.fk(q), np.float64) for name, q in zip(("pregrasp", "grasp", "lift"),
                                                                             m.joints_grasp[index], strict=True)}
         if r.entry_distance > 0:
-            out = -(m.T_base_camera[:3, :3] @ m.poses_camera[index, :3, 2]) * [1.0, 1.0, 0.0]
             entry = goals["pregrasp"].copy()
-            entry[:3, 3] += r.entry_distance * out / max(np.linalg.norm(out), 1e-9)
+            entry[:3, 3] += r.entry_distance * level_out(m.T_base_camera[:3, :3] @ m.poses_camera[index, :3, 2])
             goals = {"entry": entry, **goals}
         legs, q = [], m.q_current
         for name, T in goals.items():

@@ -18,6 +18,13 @@ TURN = 0.2  # rad between waypoints
 MAX_JOINT_STEP = 0.5  # rad: a larger joint move between two close waypoints is a wrist flip (a singularity)
 
 
+def level_out(approach) -> np.ndarray:
+    """``(..., 3)`` unit, level vectors against the horizontal part of ``approach (..., 3)`` (any frame with z
+    up): the way back out of a machine the hand entered along it (zero where the approach is vertical)."""
+    out = -np.asarray(approach, np.float64) * [1.0, 1.0, 0.0]
+    return out / np.maximum(np.linalg.norm(out, axis=-1, keepdims=True), 1e-9)
+
+
 def linear_waypoints(q_start, T_goal, joint_limits=ur5.JOINT_LIMITS) -> np.ndarray | None:
     """Joints ``(K, 6)`` (rad; K >= 2, the first ``q_start``) along the straight line from the flange pose at
     ``q_start (6,)`` to ``T_goal (4, 4)`` (T_base_flange, metres), at most ``STEP`` m and ``TURN`` rad

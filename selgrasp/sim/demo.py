@@ -33,7 +33,7 @@ from ..pipeline.pipeline import MotionInputs, PlanResult, RobotState, plan_motio
 from ..robot import ur5
 from ..robot.grippers import load_gripper
 from ..robot.mount import HandEyeMount
-from ..robot.paths import linear_waypoints
+from ..robot.paths import level_out, linear_waypoints
 from ..transforms import invert_rigid, transform_points
 from ..types import Observation
 from .arm import SERVO_KP, SERVO_KV
@@ -278,9 +278,8 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
     if not executor.follow(trajectory, marks["grasp"], marks["lift"], watch=True):
         return fail("robot hit the printer")
     frames.append(("lifted", render(cell, observer).rgb))
-    back = -(plan.T_base_camera @ plan.grasps.poses[chosen])[:3, 2] * [1.0, 1.0, 0.0]  # out of the front
-    T_out = np.asarray(ur5.fk(trajectory.q[-1]), np.float64)
-    T_out[:3, 3] += RETREAT_DISTANCE * back / max(np.linalg.norm(back), 1e-9)
+    T_out = np.asarray(ur5.fk(trajectory.q[-1]), np.float64)  # out of the front
+    T_out[:3, 3] += RETREAT_DISTANCE * level_out((plan.T_base_camera @ plan.grasps.poses[chosen])[:3, 2])
     waypoints = linear_waypoints(trajectory.q[-1], T_out)
     if waypoints is None:
         return fail("no retreat path")  # held, no straight line out of the front (records before b5fd3f1

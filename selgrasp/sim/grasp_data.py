@@ -41,6 +41,7 @@ from ..robot import ur5
 from ..robot.arm_clearance import ArmClearance
 from ..robot.grippers import load_gripper
 from ..robot.mount import HandEyeMount
+from ..robot.paths import level_out
 from ..transforms import invert_rigid, transform_points
 from ..types import Observation
 from .camera import orbit, render
@@ -207,9 +208,8 @@ class _ArmReach:
         """``(G,)`` bool for ``T_world_grasp (G, 4, 4)``."""
         pre = T_world_grasp.copy()
         pre[:, :3, 3] -= self.pregrasp * T_world_grasp[:, :3, 2]
-        out = -T_world_grasp[:, :3, 2] * [1.0, 1.0, 0.0]
         entry = pre.copy()
-        entry[:, :3, 3] += self.entry * out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-9)
+        entry[:, :3, 3] += self.entry * level_out(T_world_grasp[:, :3, 2])
         ok = np.ones(len(T_world_grasp), bool)
         for T in (entry, pre, T_world_grasp):
             T_base_flange = (self.T_base_world @ T @ self.gripper_to_flange).astype(np.float32)
