@@ -13,6 +13,7 @@
 #                TRAIN_ARGS="--vae-max-approach 60" (or "--init selgrasp/assets/models/graspnet.eqx") go to it
 #   all N MIN1 MIN2  data (N, MIN1) with mjx beside it, then train MIN2 minutes; the small outputs (MJX
 #                tables, logs, weights, the training checkpoint) in $OUT/results.tar
+#   timing       benchmarks/bench_cell_timing.py --seeds 3 on the GPU (Warp too: ../shared/gpu/README.md)
 #   cell N SEC   benchmarks/bench_cell_timing.py on the GPU (TIMING=0 skips it), then `selgrasp ablation
 #                --trials N` (every variant; GENERATORS="graspnet antipodal" one after the other, their records
 #                joined in results/ablation/records.jsonl) on all CPUs but one, the call's first SEC seconds
@@ -75,10 +76,10 @@ print(f'probe: {rate:.2f} steps/s at batch 8 (its last 3/4)', flush=True); print
     python3 -m selgrasp.cli eval-segmenter --data data/seg-fresh --weights "$OUT/segmenter.pt" --out "$OUT/fresh"
   fi
 }
+timing() { gl; MUJOCO_GL=egl python3 benchmarks/bench_cell_timing.py --seeds 3 --out "$OUT" 2>&1 | grep -v Warning | tail -12; }
 cell() {
   gl
-  [ "${TIMING:-1}" != 0 ] && MUJOCO_GL=egl python3 benchmarks/bench_cell_timing.py --seeds 3 \
-    --out "$OUT" 2>&1 | grep -v Warning | tail -12
+  [ "${TIMING:-1}" != 0 ] && timing
   local workers=$(( $(nproc) - 1 )) left=$(( $2 - SECONDS ))
   export MUJOCO_GL=egl JAX_PLATFORMS=cpu OMP_NUM_THREADS=1 XLA_FLAGS="--xla_cpu_multi_thread_eigen=false"
   for generator in ${GENERATORS:-graspnet antipodal}; do  # one after the other: the first is done first
@@ -101,6 +102,7 @@ case "${1:-mjx}" in
   bench) python3 benchmarks/bench_generator.py --out "$OUT" ;;
   seg) seg "${2:-16}" "${3:-8}" ;;
   cell) cell "${2:-20}" "${3:-560}" ;;
+  timing) timing ;;
   data) data "${2:-600}" "${3:-8}" ;;
   train) train "${2:-8}" 2>&1 | tee "$OUT/train.log" | awk 'NR % 10 == 1' ;;
   all)

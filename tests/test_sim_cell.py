@@ -8,7 +8,15 @@ mujoco = pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
 import trimesh  # noqa: E402
 
 from selgrasp.sim.camera import Intrinsics, d435_noise, look_at, render  # noqa: E402
-from selgrasp.sim.cell import build_cell, object_poses, settle  # noqa: E402
+from selgrasp.sim.cell import (  # noqa: E402
+    NOSLIP_ITERATIONS,
+    build_cell,
+    in_hand_motion,
+    object_in_hand,
+    object_poses,
+    set_gripper_pose,
+    settle,
+)
 from selgrasp.sim.objects import OBJECTS, convex_parts, object_mass, object_mesh  # noqa: E402
 
 
@@ -118,3 +126,27 @@ def test_the_arms_joint_limits_are_in_radians_and_it_does_not_touch_itself():
         mujoco.mj_forward(m, d)
         bodies = {(m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]) for c in d.contact[: d.ncon]}
         assert not any(a in arm and b in arm for a, b in bodies)
+
+
+def test_the_object_in_the_hand_and_how_far_it_moved():
+    from scipy.spatial.transform import Rotation
+
+    import selgrasp
+
+    cell = build_cell(["vase"], free_gripper=selgrasp.load_gripper())
+    T_hand = np.eye(4)
+    T_hand[:3, :3], T_hand[:3, 3] = Rotation.from_rotvec([0.4, -0.2, 1.0]).as_matrix(), [0.05, 0.1, 0.3]
+    set_gripper_pose(cell, T_hand)
+    mujoco.mj_forward(cell.model, cell.data)
+    np.testing.assert_allclose(object_in_hand(cell), np.linalg.inv(T_hand) @ object_poses(cell)[0], atol=1e-9)
+    before, after = T_hand, T_hand.copy()  # turned 20 deg, shifted 5 cm
+    after[:3, :3] = Rotation.from_rotvec(np.radians(20) * np.array([0.6, 0.0, 0.8])).as_matrix() @ before[:3, :3]
+    after[:3, 3] += [0.03, 0.04, 0.0]
+    np.testing.assert_allclose(in_hand_motion(before, after), (0.05, np.radians(20)), atol=1e-9)
+
+
+def test_only_the_arm_cell_runs_the_noslip_solver():
+    import selgrasp
+
+    assert build_cell(["vase"], arm_gripper=selgrasp.load_gripper()).model.opt.noslip_iterations == NOSLIP_ITERATIONS
+    assert build_cell(["vase"], free_gripper=selgrasp.load_gripper()).model.opt.noslip_iterations == 0

@@ -1,5 +1,6 @@
 """`selgrasp demo` end to end: the cell is rendered, the pipeline runs on it, the grasp is executed."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -73,3 +74,25 @@ def test_a_trial_whose_object_is_never_found_keeps_the_record_shape(monkeypatch)
     assert record["reason"] == "object not found" and record["timings_ms"] == {"segmentation": 12.5}
     assert record["grasp"] is None and record["counts"] == {} and record["path_rejections"] == {}
     assert record["planning_s"] == 0.4 and record["views"] == 0 and not record["success"]
+
+
+def test_a_cell_trial_counts_a_turn_or_shift_in_the_hand_as_a_slip():
+    from selgrasp.sim.demo import verdict
+
+    assert verdict(True, 0.01, np.radians(5), True) == "held"
+    assert verdict(True, 0.01, np.radians(20), True) == "slipped"
+    assert verdict(True, 0.06, 0.0, True) == "slipped"
+    assert verdict(True, 0.0, 0.0, False) == "not lifted out"  # still in the printer, or resting on something
+    assert verdict(False, 0.0, 0.0, True) == "dropped"
+
+
+def test_a_views_second_try_draws_other_and_more_candidates():
+    from selgrasp.config import PipelineConfig
+    from selgrasp.sim.demo import RESAMPLE, resampled
+
+    config = PipelineConfig(seed=4)
+    again = resampled(config)
+    assert again.seed == 5 and RESAMPLE > 1
+    assert again.graspnet.num_candidates == RESAMPLE * config.graspnet.num_candidates
+    assert again.generator.num_candidates == RESAMPLE * config.generator.num_candidates
+    assert dataclasses.replace(again, seed=4, graspnet=config.graspnet, generator=config.generator) == config

@@ -22,12 +22,20 @@ from scipy.spatial.transform import Rotation
 
 from ..robot.gripper import GripperModel
 from ..robot.mount import HandEyeMount
+from ..transforms import invert_rigid
 from .arm import add_ur5
 from .gripper import add_free_gripper
 from .objects import SimObject, as_sim_object
 
 VISUAL, COLLISION = 2, 3  # geom groups
 LEAN_PARTS, LEAN_HULL = 3, 16  # convex parts per object and vertices per part in the lean (MJX) cell
+# MuJoCo's soft friction lets a squeezed object creep in the pads (grasped parts turned 10-35 deg in the hand as
+# the arm carried them out of the printer for seconds); its noslip solver removes that drift. Cells with the arm
+# only: the free-floating trials (2 s of lift and shake, the training data's labels) ran 3.4x slower with it
+NOSLIP_ITERATIONS = 10
+NOSLIP_ARENA = 128 << 20  # bytes: the solver's dense matrix is (constraint rows)^2, over MuJoCo's default 14 MB
+# "Still held" (FACTS.md section 5): the object moved less than this in the hand since the fingers closed
+MAX_SLIP, MAX_TILT = 0.05, np.radians(15.0)  # m, rad
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,11 +141,11 @@ def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: in
     ``free_gripper``: also add that gripper free-floating (``selgrasp.sim.gripper``), parked above the
     printer. ``arm_gripper``: add the UR5 (``selgrasp.sim.arm``) at ``T_world_base`` (default
     ``default_robot_base()``) carrying that gripper and the camera through ``mount`` (default
-    ``HandEyeMount()``). ``lean``: the cell for MJX (which compiles every possible contact pair into its
-    step): no printer frame or enclosure (the bed stays), each object's convex parts merged into
-    ``LEAN_PARTS`` (``SimObject.merged``) of at most ``LEAN_HULL`` vertices (else 64, FACTS.md), the hand's
-    boxes as box geoms. ``frame``: False leaves out the printer's frame and enclosure (bed only; the
-    training-data cell, seen from every side)."""
+    ``HandEyeMount()``), with MuJoCo's noslip solver on (``NOSLIP_ITERATIONS``). ``lean``: the cell for MJX
+    (which compiles every possible contact pair into its step): no printer frame or enclosure (the bed
+    stays), each object's convex parts merged into ``LEAN_PARTS`` (``SimObject.merged``) of at most
+    ``LEAN_HULL`` vertices (else 64, FACTS.md), the hand's boxes as box geoms. ``frame``: False leaves out
+    the printer's frame and enclosure (bed only; the training-data cell, seen from every side)."""
     printer = printer or PrinterConfig()
     spec = mujoco.MjSpec()
     spec.modelname = "selgrasp_cell"
@@ -145,6 +153,8 @@ def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: in
     spec.option.timestep = 0.002
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10.0
+    if arm_gripper is not None:
+        spec.option.noslip_iterations, spec.memory = NOSLIP_ITERATIONS, NOSLIP_ARENA
     spec.visual.global_.offwidth, spec.visual.global_.offheight = 1280, 720
     world = spec.worldbody
     world.add_light(pos=[-0.6, 0.0, 1.2], dir=[0.5, 0.0, -1.0], diffuse=[0.8, 0.8, 0.8], castshadow=False)
@@ -273,3 +283,18 @@ def object_poses(cell: Cell) -> np.ndarray:
     T[:, :3, :3] = cell.data.xmat[cell.object_bodies].reshape(-1, 3, 3)
     T[:, :3, 3] = cell.data.xpos[cell.object_bodies]
     return T
+
+
+def object_in_hand(cell: Cell, index: int = 0) -> np.ndarray:
+    """``(4, 4)`` T_hand_object: object ``index`` in the frame of the hand (body "gripper", free or on the
+    arm)."""
+    hand = cell.model.body("gripper").id
+    T_hand = np.eye(4)
+    T_hand[:3, :3], T_hand[:3, 3] = cell.data.xmat[hand].reshape(3, 3), cell.data.xpos[hand]
+    return invert_rigid(T_hand) @ object_poses(cell)[index]
+
+
+def in_hand_motion(before: np.ndarray, after: np.ndarray) -> tuple[float, float]:
+    """How far an object moved in the hand between two ``object_in_hand`` poses: (shift m, turn rad)."""
+    turn = np.arccos(np.clip((np.trace(before[:3, :3].T @ after[:3, :3]) - 1) / 2, -1.0, 1.0))
+    return float(np.linalg.norm(after[:3, 3] - before[:3, 3])), float(turn)

@@ -2,8 +2,9 @@
 
 1. build the cell with the object at a random place on the bed (seeded) and let it settle;
 2. put the arm where the wrist camera looks into the printer at the object from the open front (IK, at least
-   ``VIEW_CLEARANCE`` from the printer); when the pipeline (step 4) finds nothing to pick from there, the
-   next of ``VIEW_OFFSETS`` (the arm is placed there: motion between views is not simulated);
+   ``VIEW_CLEARANCE`` from the printer); when the pipeline (step 4) finds nothing to pick from there, it
+   runs once more with ``resampled`` stage 9 candidates, then the view moves to the next of ``VIEW_OFFSETS``
+   (the arm is placed there: motion between views is not simulated);
 3. render RGB-D (D435 noise) and segment the object by name with the bundled Mask R-CNN
    (``segmentation="model"``, the default when the torch extra is installed; a view where it finds no such
    object counts as one with nothing to pick) or take its mask from the simulator (``"truth"``);
@@ -15,7 +16,9 @@
 5. execute the pipeline's trajectory with the arm (the hand turns outside the printer, goes in level, then
    along the approach; any contact of the arm or hand with the printer fails the trial), open to the grasp's
    width at the pre-grasp, close, lift ``LIFT_HEIGHT`` (clear of the bed) and retreat out of the printer;
-   success = the object is held by both pads, raised and out of the printer. ``OUTCOMES`` lists the reasons.
+   success = the object is out of the front, held by both pads, touching nothing but the robot, and moved
+   less than ``cell.MAX_SLIP`` / ``cell.MAX_TILT`` in the hand since the fingers closed (the field's "still
+   held", FACTS.md section 5). ``OUTCOMES`` lists the reasons.
 """
 
 from __future__ import annotations
@@ -38,12 +41,24 @@ from ..transforms import invert_rigid, transform_points
 from ..types import Observation
 from .arm import SERVO_KP, SERVO_KV
 from .camera import look_at, render
-from .cell import Cell, build_cell, default_robot_base, frame_points, object_poses, place_object, settle
+from .cell import (
+    MAX_SLIP,
+    MAX_TILT,
+    Cell,
+    build_cell,
+    default_robot_base,
+    frame_points,
+    in_hand_motion,
+    object_in_hand,
+    object_poses,
+    place_object,
+    settle,
+)
 from .objects import object_mesh
 
 VARIANTS = ("full", "stages1-10", "stages1-6")
-OUTCOMES = ("held", "dropped", "not lifted out", "robot hit the printer", "no grasp survived", "no safe path",
-            "no retreat path", "object not found")
+OUTCOMES = ("held", "dropped", "slipped", "not lifted out", "robot hit the printer", "no grasp survived",
+            "no safe path", "no retreat path", "object not found")
 SEGMENTATIONS = ("model", "truth")
 # Camera positions tried, relative to the object (world frame, m), until the arm reaches one clear of the
 # printer: in front of it, below the gantry, looking down at 27 deg, then 20 deg, then from either side.
@@ -55,10 +70,13 @@ ENTRY_DISTANCE = 0.15  # m: the hand turns to the grasp's orientation this far o
 # (horizontally, towards the open front), goes in level under the gantry, then along the approach
 LIFT_HEIGHT = 0.02  # m: clear of the bed, then out through the open front (5 cm put the wrist of most grasps
 # into the gantry, 0.25 m above the bed)
-RETREAT_DISTANCE = 0.35  # m, horizontally back along the approach
+RETREAT_DISTANCES = (0.35, 0.30, 0.25)  # m, horizontally back along the approach: the longest with a straight
+# path (near the robot's base the arm folds up: 0.35 m left a few reaches short of it)
 LEAD = SERVO_KV / SERVO_KP  # s: velocity feed-forward of the joint servos
 HAND_MARGIN = 0.002  # m: stage 11's clearance (the servoed hand strays a few mm from its trajectory)
 LINK_HEIGHT = 0.08  # m: the arm's joints stay this high above the table (links up to 0.06 m in radius)
+RESAMPLE = 2  # x stage 9's candidates on a view's second try (17 scenes where 1 000 learned candidates left
+# nothing to pick: 9 held with 2 000 more)
 VIEW_CLEARANCE = 0.02  # m, between the robot at the viewing pose and the printer (the arm sags when servoed)
 
 
@@ -88,6 +106,15 @@ def _set_arm(cell: Cell, q: np.ndarray) -> None:
         d.qpos[m.joint(f"ur5_q{k + 1}").qposadr[0]] = q[k]
         d.ctrl[m.actuator(f"ur5_q{k + 1}").id] = q[k]
     mujoco.mj_forward(m, d)
+
+
+def resampled(config: PipelineConfig) -> PipelineConfig:
+    """``config`` with the next seed and ``RESAMPLE`` x stage 9's candidates (either generator): the demo's
+    second try on a view where nothing could be picked."""
+    return dataclasses.replace(
+        config, seed=config.seed + 1,
+        generator=dataclasses.replace(config.generator, num_candidates=RESAMPLE * config.generator.num_candidates),
+        graspnet=dataclasses.replace(config.graspnet, num_candidates=RESAMPLE * config.graspnet.num_candidates))
 
 
 def _ranking(plan: PlanResult, variant: str) -> np.ndarray:
@@ -233,10 +260,13 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
             planning += time.perf_counter() - start
             continue
         observation = Observation(rgbd.rgb, rgbd.depth, rgbd.K.astype(np.float32), mask)
-        plan = run(observation, config, RobotState(joints=q_view), progress=progress, known_obstacles=fixtures)
+        for attempt in (config, resampled(config)):  # a second, larger sample when nothing could be picked
+            plan = run(observation, attempt, RobotState(joints=q_view), progress=progress, known_obstacles=fixtures)
+            ranking = _ranking(plan, variant)
+            if picked := len(ranking) and (variant != "full" or plan.chosen is not None):
+                break
         planning, views = planning + time.perf_counter() - start, views + 1
-        ranking = _ranking(plan, variant)
-        if len(ranking) and (variant != "full" or plan.chosen is not None):
+        if picked:
             break
     result = functools.partial(DemoResult, name, variant, segmentation=object_mask.segmentation,
                                segmentation_ms=object_mask.ms, planning_s=planning, views=views)
@@ -274,13 +304,17 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
     frames.append(("grasp", render(cell, observer).rgb))
     cell.data.ctrl[executor.close] = -open_x
     executor.wait(0.6)
-    z_before = float(cell.data.xipos[cell.object_bodies[0], 2])
+    in_hand = object_in_hand(cell)
     if not executor.follow(trajectory, marks["grasp"], marks["lift"], watch=True):
         return fail("robot hit the printer")
     frames.append(("lifted", render(cell, observer).rgb))
-    T_out = np.asarray(ur5.fk(trajectory.q[-1]), np.float64)  # out of the front
-    T_out[:3, 3] += RETREAT_DISTANCE * level_out((plan.T_base_camera @ plan.grasps.poses[chosen])[:3, 2])
-    waypoints = linear_waypoints(trajectory.q[-1], T_out)
+    T_lifted = np.asarray(ur5.fk(trajectory.q[-1]), np.float64)
+    out = level_out((plan.T_base_camera @ plan.grasps.poses[chosen])[:3, 2])  # out of the front
+    for distance in RETREAT_DISTANCES:
+        T_out = T_lifted.copy()
+        T_out[:3, 3] += distance * out
+        if (waypoints := linear_waypoints(trajectory.q[-1], T_out)) is not None:
+            break
     if waypoints is None:
         return fail("no retreat path")  # held, no straight line out of the front (records before b5fd3f1
         # said "no safe path" here too; theirs have an executed grasp)
@@ -290,10 +324,18 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
         return fail("robot hit the printer")
     executor.wait(0.5)
     frames.append(("out", render(cell, observer).rgb))
-    position = cell.data.xipos[cell.object_bodies[0]]
     held = all(executor.touching([pad], executor.object_geoms) for pad in executor.pads)
-    lifted = float(position[2]) - z_before > 0.5 * r.lift_height
-    outside = float(position[0]) < -cell.printer.frame[0] / 2
-    success = held and lifted and outside
-    reason = "held" if success else ("dropped" if not held else "not lifted out")
-    return result(success, reason, chosen, plan, observation, frames)
+    outside = float(cell.data.xipos[cell.object_bodies[0], 0]) < -cell.printer.frame[0] / 2
+    carried = outside and not executor.touching(executor.object_geoms, executor.printer_geoms)
+    reason = verdict(held, *in_hand_motion(in_hand, object_in_hand(cell)), carried)
+    return result(reason == "held", reason, chosen, plan, observation, frames)
+
+
+def verdict(held: bool, shift: float, turn: float, carried: bool) -> str:
+    """A cell trial's outcome once the arm is out: ``held`` by both pads, moved ``shift`` m and ``turn`` rad in
+    the hand since the fingers closed, ``carried`` out of the front touching nothing but the robot."""
+    if not held:
+        return "dropped"
+    if shift >= MAX_SLIP or turn >= MAX_TILT:
+        return "slipped"
+    return "held" if carried else "not lifted out"

@@ -16,7 +16,18 @@ import mujoco
 import numpy as np
 
 from ..robot.grippers import load_gripper
-from .cell import Cell, build_cell, object_poses, place_object, set_gripper_pose, settle
+from .cell import (
+    MAX_SLIP,
+    MAX_TILT,
+    Cell,
+    build_cell,
+    in_hand_motion,
+    object_in_hand,
+    object_poses,
+    place_object,
+    set_gripper_pose,
+    settle,
+)
 from .demo import NoViewingPose, default_segmentation, run_demo
 from .gripper import set_finger_opening
 
@@ -33,8 +44,8 @@ class TrialConfig:
     shake_amplitude: float = 0.03
     shake_cycles: int = 2
     shake_time: float = 0.6
-    max_slip: float = 0.05
-    max_tilt: float = np.radians(15.0)
+    max_slip: float = MAX_SLIP
+    max_tilt: float = MAX_TILT
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,7 +85,7 @@ class TrialRunner:
         self.pad_geoms = [m.geom("gripper_plus_part0").id, m.geom("gripper_minus_part0").id]
         self.object_geoms = _geoms_of(m, [cell.object_bodies[object_index]])
         self.printer_geoms = _geoms_of(m, [0])
-        self.hand, self.mocap = hand, m.body_mocapid[m.body("gripper_target").id]
+        self.mocap = m.body_mocapid[m.body("gripper_target").id]
         self.actuator = m.actuator("gripper_close").id
         self.open_x = -m.actuator_ctrlrange[self.actuator][0]  # the +x finger's travel, fully open = 0
 
@@ -136,7 +147,7 @@ class TrialRunner:
             mujoco.mj_step(m, d)
         if not all(self._touching([pad], self.object_geoms) for pad in self.pad_geoms):
             return TrialResult(False, "nothing grasped")
-        before = self._object_in_hand()
+        before = object_in_hand(self.cell, self.object)
         top = T[:3, 3] + [0.0, 0.0, cfg.lift_height]
         self._move(T[:3, 3], top, cfg.lift_time)
         sideways = np.cross(approach, [0.0, 0.0, 1.0])
@@ -147,17 +158,9 @@ class TrialRunner:
             self._move(top, left, quarter)
             self._move(left, right, 2 * quarter)
             self._move(right, top, quarter)
-        after = self._object_in_hand()
-        slip = float(np.linalg.norm(after[:3, 3] - before[:3, 3]))
-        tilt = float(np.arccos(np.clip((np.trace(before[:3, :3].T @ after[:3, :3]) - 1) / 2, -1, 1)))
+        slip, tilt = in_hand_motion(before, object_in_hand(self.cell, self.object))
         held = all(self._touching([pad], self.object_geoms) for pad in self.pad_geoms)
         return verdict(cfg, held, slip, tilt)
-
-    def _object_in_hand(self) -> np.ndarray:
-        d = self.cell.data
-        T_hand = np.eye(4)
-        T_hand[:3, :3], T_hand[:3, 3] = d.xmat[self.hand].reshape(3, 3), d.xpos[self.hand]
-        return np.linalg.inv(T_hand) @ object_poses(self.cell)[self.object]
 
 
 def topdown_grasp(cell: Cell, gripper, index: int = 0, yaw: float = 0.0, offset: float = 0.0,
