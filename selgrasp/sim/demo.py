@@ -336,6 +336,6 @@ def verdict(held: bool, shift: float, turn: float, carried: bool) -> str:
     the hand since the fingers closed, ``carried`` out of the front touching nothing but the robot."""
     if not held:
         return "dropped"
-    if shift >= MAX_SLIP or turn >= MAX_TILT:
+    if shift > MAX_SLIP or turn > MAX_TILT:  # as the free-floating trials (trials.verdict)
         return "slipped"
     return "held" if carried else "not lifted out"
