@@ -158,6 +158,17 @@ def test_bad_input_to_penetration_cost_and_loaders():
         gripper.collision_parts(0.2)
 
 
+def test_a_float32_width_at_the_limit_is_the_limit():
+    gripper = selgrasp.load_gripper()
+    assert float(np.float32(gripper.max_width)) > gripper.max_width  # 0.14 in float32: 0.14 + 6e-10
+    assert gripper.check_width(np.float32(gripper.max_width)) == gripper.max_width
+    assert len(gripper.collision_parts(np.float32(gripper.max_width))) == len(gripper.collision_parts(0.1))
+    with pytest.raises(ValueError, match="width: expected 0 <= width"):
+        gripper.check_width(gripper.max_width + 1e-4)
+    with pytest.raises(ValueError, match="width: expected 0 <= width"):
+        gripper.check_width(-1e-4)
+
+
 def test_backend_environment_variable(monkeypatch, case):
     from selgrasp.backend import resolve_backend
 

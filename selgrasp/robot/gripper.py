@@ -19,6 +19,7 @@ import trimesh
 from ..types import GripperSDF
 
 FINGER_TABLE_SIZE = 65  # widths at which finger_offset is tabulated for the kernels
+WIDTH_ROUNDING = 1e-6  # m: a width this close outside [0, max_width] is rounding, clipped (check_width)
 MIRROR_X = np.diag([-1.0, 1.0, 1.0, 1.0])
 
 
@@ -119,10 +120,12 @@ class GripperModel:
     # -- geometry ------------------------------------------------------------------------------------------
 
     def check_width(self, width: float) -> float:
+        """``width`` (m) as a float in [0, max_width]; within ``WIDTH_ROUNDING`` of a bound it is clipped to it
+        (the generators' float32 widths: 0.14 in float32 is 0.14 + 6e-10)."""
         width = float(width)
-        if not 0.0 <= width <= self.max_width:
+        if not -WIDTH_ROUNDING <= width <= self.max_width + WIDTH_ROUNDING:
             raise ValueError(f"width: expected 0 <= width <= max_width = {self.max_width}, got {width}")
-        return width
+        return min(max(width, 0.0), self.max_width)
 
     def finger_transforms(self, width: float) -> tuple[np.ndarray, np.ndarray]:
         """``(T_grasp_finger_plus, T_grasp_finger_minus)`` at opening ``width`` (the second one mirrors x)."""
