@@ -294,6 +294,12 @@ def object_in_hand(cell: Cell, index: int = 0) -> np.ndarray:
     return invert_rigid(T_hand) @ object_poses(cell)[index]
 
 
+def slipped(shift: float, turn: float, max_slip: float = MAX_SLIP, max_tilt: float = MAX_TILT) -> bool:
+    """Whether an object that moved ``shift`` m and turned ``turn`` rad in the hand since the fingers closed
+    (``in_hand_motion``) has slipped: past either limit (m, rad)."""
+    return shift > max_slip or turn > max_tilt
+
+
 def in_hand_motion(before: np.ndarray, after: np.ndarray) -> tuple[float, float]:
     """How far an object moved in the hand between two ``object_in_hand`` poses: (shift m, turn rad)."""
     turn = np.arccos(np.clip((np.trace(before[:3, :3].T @ after[:3, :3]) - 1) / 2, -1.0, 1.0))

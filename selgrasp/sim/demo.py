@@ -42,8 +42,6 @@ from ..types import Observation
 from .arm import SERVO_KP, SERVO_KV
 from .camera import look_at, render
 from .cell import (
-    MAX_SLIP,
-    MAX_TILT,
     Cell,
     build_cell,
     default_robot_base,
@@ -53,6 +51,7 @@ from .cell import (
     object_poses,
     place_object,
     settle,
+    slipped,
 )
 from .objects import object_mesh
 
@@ -76,7 +75,7 @@ LEAD = SERVO_KV / SERVO_KP  # s: velocity feed-forward of the joint servos
 HAND_MARGIN = 0.002  # m: stage 11's clearance (the servoed hand strays a few mm from its trajectory)
 LINK_HEIGHT = 0.08  # m: the arm's joints stay this high above the table (links up to 0.06 m in radius)
 RESAMPLE = 2  # x stage 9's candidates on a view's second try (17 scenes where 1 000 learned candidates left
-# nothing to pick: 9 held with 2 000 more)
+# nothing to pick: 9 held with a second try of 2 000)
 VIEW_CLEARANCE = 0.02  # m, between the robot at the viewing pose and the printer (the arm sags when servoed)
 
 
@@ -336,6 +335,6 @@ def verdict(held: bool, shift: float, turn: float, carried: bool) -> str:
     the hand since the fingers closed, ``carried`` out of the front touching nothing but the robot."""
     if not held:
         return "dropped"
-    if shift > MAX_SLIP or turn > MAX_TILT:  # as the free-floating trials (trials.verdict)
+    if slipped(shift, turn):
         return "slipped"
     return "held" if carried else "not lifted out"

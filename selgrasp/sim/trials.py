@@ -27,6 +27,7 @@ from .cell import (
     place_object,
     set_gripper_pose,
     settle,
+    slipped,
 )
 from .demo import NoViewingPose, default_segmentation, run_demo
 from .gripper import set_finger_opening
@@ -61,7 +62,7 @@ def verdict(cfg: TrialConfig, held: bool, slip: float, tilt: float) -> TrialResu
     moved in the hand (``slip`` m, ``tilt`` rad) against the config's limits."""
     if not held:
         return TrialResult(False, "dropped", slip, tilt)
-    if slip > cfg.max_slip or tilt > cfg.max_tilt:
+    if slipped(slip, tilt, cfg.max_slip, cfg.max_tilt):
         return TrialResult(False, "slipped", slip, tilt)
     return TrialResult(True, "held", slip, tilt)
 
