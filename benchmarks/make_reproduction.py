@@ -81,6 +81,29 @@ def table_one(records: list[dict], figures: Path) -> list[str]:
     return lines
 
 
+def stage_ten(records: list[dict]) -> list[str]:
+    """What the orientation filter (stage 10) changed: over the full pipeline's records (each holds the counts
+    of the view it ended on), how many grasps scored > 0.8 and how many of those it rejected; and in how many
+    scenes stages 1-6 and 1-10 executed different grasps (and how those ended)."""
+    lines = []
+    for g in [g for g in NAMED_GENERATORS[::-1] if any(r["generator"] == g for r in records)]:
+        counts = [r["counts"] for r in records if r["generator"] == g and r["variant"] == "full" and r.get("counts")]
+        generated, scored, kept = (sum(c.get(k, 0) for c in counts)
+                                   for k in ("grasps_generated", "grasps_score", "grasps_orientation"))
+        picks = {v: {(r["object"], r["seed"]): r for r in records if r["generator"] == g and r["variant"] == v}
+                 for v in ("stages1-6", "stages1-10")}
+        differ = [k for k, r in picks["stages1-6"].items() if k in picks["stages1-10"]
+                  and (r.get("grasp") or {}).get("T_base_grasp")
+                  != (picks["stages1-10"][k].get("grasp") or {}).get("T_base_grasp")]
+        held = {v: sum(picks[v][k]["success"] for k in differ) for v in picks}
+        lines.append(f"- {g}: of the {generated:,} grasps generated in the last view of {len(counts)} "
+                     f"full-pipeline trials, {scored:,} scored > 0.8 and the orientation filter rejected "
+                     f"{scored - kept:,} of those ({100 * (scored - kept) / max(scored, 1):.1f} %); stages 1-6 "
+                     f"and 1-10 executed different grasps in {len(differ)} of {len(picks['stages1-6'])} scenes "
+                     f"(held there: 1-6 {held['stages1-6']}, 1-10 {held['stages1-10']})")
+    return lines or ["*Not measured yet (needs the ablation's records).*"]
+
+
 def other_runs(results: Path) -> list[str]:
     """The same trials measured elsewhere (``results/ablation-*/records.jsonl``): how much a machine changes."""
     main = {_trial(r): r for r in _records(results / "ablation" / "records.jsonl")}
@@ -224,7 +247,8 @@ def main() -> None:
     text = template.format(
         date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), trials=len(ablation),
         seeds=f"{seeds[0]}..{seeds[-1]}" if seeds else "none", variants=", ".join(VARIANTS),
-        table_one="\n".join(table_one(ablation, figures)), other_runs="\n".join(other_runs(results)) or "none",
+        table_one="\n".join(table_one(ablation, figures)), stage_ten="\n".join(stage_ten(ablation)),
+        other_runs="\n".join(other_runs(results)) or "none",
         previous_runs="\n".join(previous_runs(results)) or "none",
         collision="\n".join(collision_figure(results, figures)),
         timing="\n".join(timing_tables(results)), budget="\n".join(budget_curve(ablation, figures)),

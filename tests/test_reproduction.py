@@ -24,7 +24,9 @@ def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
     trial = dict(object="vase", generator="graspnet", planning_s=1.2)
     _write(results / "ablation" / "records.jsonl",
            [dict(trial, seed=s, variant=v, success=(v == "full" and s == 0), reason="held" if v == "full" and s == 0
-                 else "robot hit the printer") for s in range(2) for v in ("stages1-6", "stages1-10", "full")])
+                 else "robot hit the printer", grasp=dict(T_base_grasp=[[float(s == 1 and v == "stages1-10")]]),
+                 counts=dict(grasps_generated=1000, grasps_score=10, grasps_orientation=9))
+            for s in range(2) for v in ("stages1-6", "stages1-10", "full")])
     pose = list(POSES["centre"])
     _write(results / "repeatability" / "records.jsonl",
            [dict(trial, seed=s, variant="full", pose=pose, success=s < 2, reason="held" if s < 2 else "dropped")
@@ -40,6 +42,9 @@ def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
     assert "| vase | 0.67 (" in text  # repeatability: 2 of 3 at the centre pose
     assert "Not measured yet: run benchmarks/bench_cell_timing.py" in text  # no timing JSON was given
     assert "6 cell trials" in text
+    assert ("of the 2,000 grasps generated in the last view of 2 full-pipeline trials, 20 scored > 0.8 and the "
+            "orientation filter rejected 2 of those (10.0 %); stages 1-6 and 1-10 executed different grasps in 1 "
+            "of 2 scenes (held there: 1-6 0, 1-10 0)") in text
     assert "- `old-weights`: the first weights. graspnet full 0 % (1 trials)" in text
     for name in ("ablation", "budget", "repeatability"):
         assert (tmp_path / "docs" / "figures" / f"{name}.png").stat().st_size > 0
