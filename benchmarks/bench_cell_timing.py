@@ -4,7 +4,8 @@
 
 For each object and seed 0..N-1: the demo up to a planned grasp (``run_demo(execute=False)``: the wrist
 camera's views, the bundled segmenter on the GPU when there is one, the pipeline with the printer's frame as
-known obstacles), never executed. One untimed run first loads the model and compiles every kernel. Per view:
+known obstacles), never executed. Untimed first: a run that loads the model and compiles every kernel, and the
+pipeline once more with a view's second try's sample size (``demo.resampled``). Per view:
 segmentation + the pipeline's stages (image to trajectory); per grasp: every view the demo needed until a
 grasp had a path (``planning_s``). Prints medians; writes cell-timing-<device>.json/.md/.png.
 """
@@ -22,7 +23,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bench_collision import device_label  # noqa: E402
 
 from selgrasp.backend import package_versions  # noqa: E402
-from selgrasp.sim.demo import run_demo  # noqa: E402
+from selgrasp.config import PipelineConfig  # noqa: E402
+from selgrasp.pipeline import RobotState, run  # noqa: E402
+from selgrasp.sim.demo import resampled, run_demo  # noqa: E402
 from selgrasp.sim.objects import OBJECTS  # noqa: E402
 
 GROUPS = {"segmentation": ("segmentation",), "perception (1-8)": ("1 ", "4-5", "6 ", "7 ", "8 "),
@@ -53,6 +56,15 @@ def figure(table: dict, path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def warm_up(generator: str, seed: int) -> None:
+    """Load the models and compile every kernel: one demo and, on its last view, the pipeline with a view's
+    second try's sample size (stage 9 on, compiled for its own number of candidates)."""
+    demo = run_demo(OBJECTS[0], seed=seed, generator=generator, execute=False)
+    plan = demo.plan
+    if plan is not None and plan.config.seed == PipelineConfig().seed:  # a first try's: compile the second's
+        run(demo.observation, resampled(plan.config), RobotState(joints=plan.joints_current))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--seeds", type=int, default=3)
@@ -60,7 +72,7 @@ def main() -> None:
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = parser.parse_args()
     name, label = device_label()
-    run_demo(OBJECTS[0], seed=args.seeds, generator=args.generator, execute=False)  # warm-up, untimed
+    warm_up(args.generator, args.seeds)
     table, runs = {}, []
     for obj in OBJECTS:
         per_view, per_grasp, stages = [], [], []
@@ -79,7 +91,8 @@ def main() -> None:
                           stages_ms={g: statistics.median(s[g] for s in stages) for g in GROUPS})
     lines = [f"Device: {name}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
              + ", ".join(f"{k} {v}" for k, v in package_versions().items()),
-             f"Generator: {args.generator}; seeds 0..{args.seeds - 1}; warm (one untimed run first).", "",
+             f"Generator: {args.generator}; seeds 0..{args.seeds - 1}; warm (untimed first: one demo, and "
+             "the pipeline with the second try's sample size).", "",
              "| object | " + " | ".join(GROUPS) + " | per view (image to trajectory), median / max s "
              "| per grasp (all views tried), median / max s |", "|---|" + "---:|" * (len(GROUPS) + 2)]
     for obj, row in table.items():

@@ -94,3 +94,34 @@ def test_joint_origins_end_at_the_flange_and_follow_the_dh_table():
     np.testing.assert_allclose(origins[1], [0.0, 0.0, ur5.DH_D[0]], atol=1e-7)
     np.testing.assert_allclose(origins[-1], np.asarray(ur5.fk(q))[:3, 3], atol=1e-6)
     assert np.asarray(ur5.joint_origins(np.stack([q, q]))).shape == (2, 7, 3)
+
+
+def test_eager_batches_are_padded_so_new_sizes_reuse_a_compiled_kernel(joints):
+    ur5.fk(joints[:9])  # compiles the bucket of 16
+    before = ur5._fk._cache_size()
+    for n in range(9, 17):
+        T = np.asarray(ur5.fk(joints[:n]))
+        assert T.shape == (n, 4, 4)
+        np.testing.assert_allclose(T[-1], dh_reference(joints[n - 1]), atol=2e-6)  # the padding is cut off
+    assert ur5._fk._cache_size() == before
+    assert np.asarray(ur5.fk(joints[:0])).shape == (0, 4, 4)
+    assert np.asarray(ur5.joint_origins(joints[:6].reshape(2, 3, 6))).shape == (2, 3, 7, 3)
+
+
+def test_traced_calls_match_eager_ones(joints):
+    import jax
+
+    T = np.asarray(ur5.fk(joints[:5]))
+    q_all, valid = ur5.ik(T, q_near=joints[:5])
+    q, found, _ = ur5.closest(q_all, valid, joints[:5])
+
+    @jax.jit
+    def plan(T, q_near):
+        q_all, valid = ur5.ik(T, q_near=q_near)
+        return ur5.closest(q_all, valid, q_near)[:2] + (ur5.fk(q_near), ur5.joint_origins(q_near))
+
+    q_jit, found_jit, T_jit, origins_jit = plan(T, joints[:5].astype(np.float32))
+    np.testing.assert_allclose(np.asarray(q_jit), np.asarray(q), atol=1e-5)
+    assert np.array_equal(np.asarray(found_jit), np.asarray(found)) and np.asarray(found).all()
+    np.testing.assert_allclose(np.asarray(T_jit), T, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(origins_jit), np.asarray(ur5.joint_origins(joints[:5])), atol=1e-6)

@@ -11,6 +11,10 @@ turned by pi about z), ``flange`` is the tool flange (DH frame 6: z out of the f
 the joint limits; a branch is valid when it exists (the wrist centre is outside the d4 cylinder, the elbow can
 reach), every joint has an alias inside the limits and ``T`` is rigid; then ``fk(q) = T`` (tested). At the
 wrist singularity (sin q5 = 0) q6 is free and set to ``q_near[5]``.
+
+Called eagerly (not inside a jit), each function pads its batch to the next power of two, so that a planner's
+ever-changing batch sizes compile a few kernels rather than one per size; inside a caller's jit it traces
+unpadded.
 """
 
 from __future__ import annotations
@@ -81,27 +85,64 @@ def _to_matrix(A, like):
     return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
+def _bucket(n: int) -> int:
+    """The padded batch size for ``n``: the next power of two."""
+    return 1 if n <= 1 else 1 << (n - 1).bit_length()
+
+
+def _batched(fn, batch: tuple, batched, *fixed):
+    """``fn(*flat, *fixed)``, ``fn`` jitted over one leading batch axis, ``batched``: (array, core shape) pairs
+    each broadcast to ``batch`` + core and flattened to (B, *core); eagerly B is padded to ``_bucket`` (the
+    last entry repeated) and the outputs cut back. Returns the outputs reshaped to ``batch`` + their core."""
+    if any(isinstance(x, jax.core.Tracer) for x, _ in batched):
+        flat = [jnp.broadcast_to(x, batch + core).reshape((-1,) + core) for x, core in batched]
+        return tuple(y.reshape(batch + y.shape[1:]) for y in fn(*flat, *fixed))
+    n = int(np.prod(batch, dtype=int))
+    flat = [np.broadcast_to(np.asarray(x), batch + core).reshape((-1,) + core) for x, core in batched]
+    rows = np.minimum(np.arange(_bucket(n)), max(n - 1, 0))  # row n - 1 repeated (a row of zeros when n = 0)
+    flat = [f[rows] if n else np.zeros((len(rows),) + f.shape[1:], f.dtype) for f in flat]
+    return tuple(jax.device_put(np.asarray(y)[:n].reshape(batch + y.shape[1:])) for y in fn(*flat, *fixed))
+
+
+def _as_array(x):
+    """A JAX array (or a tracer) as it is, anything else as a NumPy array (no trip to the device and back)."""
+    return x if isinstance(x, jax.Array) else np.asarray(x)
+
+
+def _batch(x, core_ndim: int, name: str, core: str) -> tuple:
+    shape = jnp.shape(x)
+    if len(shape) < core_ndim:
+        raise ValueError(f"{name}: expected shape (..., {core}), got {shape}")
+    return tuple(shape[:len(shape) - core_ndim])
+
+
 @jax.jit
-def joint_origins(q):
-    """``(..., 7, 3)`` origins of DH frames 0..6 in the base frame (the base, each joint, the flange), metres,
-    for ``q (..., 6)`` rad: the arm's links run between consecutive origins."""
-    q = jnp.asarray(q)
+def _joint_origins(q):
     T, origins = None, [jnp.zeros(q.shape[:-1] + (3,), q.dtype)]
     for i in range(6):
         T = _dh(q[..., i], i) if T is None else _compose(T, _dh(q[..., i], i))
         origins.append(jnp.stack([jnp.broadcast_to(jnp.asarray(T[k][3], q.dtype), q.shape[:-1]) for k in range(3)],
                                  axis=-1))
-    return jnp.stack(origins, axis=-2)
+    return (jnp.stack(origins, axis=-2),)
+
+
+def joint_origins(q):
+    """``(..., 7, 3)`` origins of DH frames 0..6 in the base frame (the base, each joint, the flange), metres,
+    for ``q (..., 6)`` rad: the arm's links run between consecutive origins."""
+    return _batched(_joint_origins, _batch(q, 1, "q", "6"), [(q, (6,))])[0]
 
 
 @jax.jit
-def fk(q):
-    """``T_base_flange (..., 4, 4)`` for joint angles ``q (..., 6)`` in radians."""
-    q = jnp.asarray(q)
+def _fk(q):
     T = _dh(q[..., 0], 0)
     for i in range(1, 6):
         T = _compose(T, _dh(q[..., i], i))
-    return _to_matrix(T, q[..., 0])
+    return (_to_matrix(T, q[..., 0]),)
+
+
+def fk(q):
+    """``T_base_flange (..., 4, 4)`` for joint angles ``q (..., 6)`` in radians."""
+    return _batched(_fk, _batch(q, 1, "q", "6"), [(q, (6,))])[0]
 
 
 def _wrap(angle):
@@ -167,14 +208,10 @@ def _nearest_alias(q, q_near, lower, upper):
 
 @jax.jit
 def _ik(T, q_near, limits):
-    batch = T.shape[:-2]
-    T_flat = T.reshape(-1, 4, 4)
-    q_near_flat = jnp.broadcast_to(q_near, batch + (6,)).reshape(-1, 6)
-    q, exists = _branches(jnp.transpose(T_flat, (1, 2, 0)), q_near_flat[:, 5])  # (8, 6, B), (8, B)
-    q, inside = _nearest_alias(q, q_near_flat.T, limits[:, :1], limits[:, 1:])
-    valid = (exists & inside & _is_rigid(T_flat)).T
-    q = jnp.transpose(q, (2, 0, 1))
-    return q.reshape(batch + (8, 6)), valid.reshape(batch + (8,))
+    """``T (B, 4, 4)``, ``q_near (B, 6)`` -> q (B, 8, 6), valid (B, 8)."""
+    q, exists = _branches(jnp.transpose(T, (1, 2, 0)), q_near[:, 5])  # (8, 6, B), (8, B)
+    q, inside = _nearest_alias(q, q_near.T, limits[:, :1], limits[:, 1:])
+    return jnp.transpose(q, (2, 0, 1)), (exists & inside & _is_rigid(T)).T
 
 
 def ik(T_base_flange, q_near=None, joint_limits=JOINT_LIMITS):
@@ -185,26 +222,31 @@ def ik(T_base_flange, q_near=None, joint_limits=JOINT_LIMITS):
 
     Returns ``q (..., 8, 6)`` in radians and ``valid (..., 8)`` bool (see the module docstring).
     """
-    T = jnp.asarray(T_base_flange)
+    T = _as_array(T_base_flange)
     if T.ndim < 2 or T.shape[-2:] != (4, 4):
         raise ValueError(f"T_base_flange: expected shape (..., 4, 4), got {T.shape}")
-    q_near = jnp.zeros(6, T.dtype) if q_near is None else jnp.asarray(q_near, T.dtype)
+    q_near = np.zeros(6, T.dtype) if q_near is None else _as_array(q_near)
     if q_near.shape[-1:] != (6,):
         raise ValueError(f"q_near: expected shape (..., 6), got {q_near.shape}")
-    limits = jnp.asarray(joint_limits, T.dtype)
+    limits = np.asarray(joint_limits, T.dtype)
     if limits.shape != (6, 2):
         raise ValueError(f"joint_limits: expected shape (6, 2), got {limits.shape}")
-    return _ik(T, q_near, limits)
+    return _batched(_ik, T.shape[:-2], [(T, (4, 4)), (q_near, (6,))], limits)
 
 
-@jax.jit
 def closest(q, valid, q_current):
     """The valid solution nearest ``q_current`` (max-norm joint distance, the time a move takes).
 
     q: ``(..., 8, 6)`` and valid ``(..., 8)`` from ``ik``; q_current ``(6,)`` or ``(..., 6)`` rad.
     Returns ``q (..., 6)``, ``found (...)`` bool and ``cost (...)`` (rad; inf where none is valid).
     """
-    distance = jnp.abs(q - jnp.asarray(q_current)[..., None, :]).max(axis=-1)
+    batch = _batch(q, 2, "q", "8, 6")
+    return _batched(_closest, batch, [(q, (8, 6)), (valid, (8,)), (q_current, (6,))])
+
+
+@jax.jit
+def _closest(q, valid, q_current):
+    distance = jnp.abs(q - q_current[..., None, :]).max(axis=-1)
     distance = jnp.where(valid, distance, jnp.inf)
     best = jnp.argmin(distance, axis=-1)
     q_best = jnp.take_along_axis(q, best[..., None, None], axis=-2)[..., 0, :]
