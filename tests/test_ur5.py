@@ -96,8 +96,8 @@ def test_joint_origins_end_at_the_flange_and_follow_the_dh_table():
     assert np.asarray(ur5.joint_origins(np.stack([q, q]))).shape == (2, 7, 3)
 
 
-def test_eager_batches_are_padded_so_new_sizes_reuse_a_compiled_kernel(joints):
-    ur5.fk(joints[:9])  # compiles the bucket of 16
+def test_numpy_batches_are_padded_so_new_sizes_reuse_a_compiled_kernel(joints):
+    assert isinstance(ur5.fk(joints[:9]), np.ndarray)  # compiles the bucket of 16
     before = ur5._fk._cache_size()
     for n in range(9, 17):
         T = np.asarray(ur5.fk(joints[:n]))
@@ -108,10 +108,11 @@ def test_eager_batches_are_padded_so_new_sizes_reuse_a_compiled_kernel(joints):
     assert np.asarray(ur5.joint_origins(joints[:6].reshape(2, 3, 6))).shape == (2, 3, 7, 3)
 
 
-def test_traced_calls_match_eager_ones(joints):
+def test_jax_and_traced_calls_match_numpy_ones(joints):
     import jax
 
-    T = np.asarray(ur5.fk(joints[:5]))
+    T = ur5.fk(joints[:5])
+    assert isinstance(ur5.fk(jax.numpy.asarray(joints[:5])), jax.Array)  # JAX in, JAX out (unpadded)
     q_all, valid = ur5.ik(T, q_near=joints[:5])
     q, found, _ = ur5.closest(q_all, valid, joints[:5])
 

@@ -297,8 +297,8 @@ def _reachability(poses_camera, T_base_camera, q_current, mount, config, scene_p
     for T in targets:
         q_all, ok = (np.asarray(a) for a in ur5.ik(T.astype(np.float32), q_near=q_prev,
                                                     joint_limits=ur5.JOINT_LIMITS))
-        free = np.zeros_like(ok)
-        free[candidates] = ok[candidates] & arm.clear(q_all[candidates])
+        free = ok & candidates[:, None]  # the arm is checked at existing solutions of candidates only
+        free[free] = arm.clear(q_all[free])
         q, found, move = (np.asarray(a) for a in ur5.closest(q_all, np.where(free.any(1, keepdims=True), free, ok),
                                                              q_prev))
         cost = move.astype(np.float64) if cost is None else cost

@@ -57,6 +57,7 @@ class ArmClearance:
         origins = np.asarray(ur5.joint_origins(q.reshape(-1, 6)), np.float64)  # (C, 7, 3)
         start, end = origins[:, _LINK], origins[:, _LINK + 1]
         centres = start + _WHERE[:, None] * (end - start)  # (C, S, 3)
-        distance, _ = self.tree.query(centres.reshape(-1, 3), distance_upper_bound=float(self.query_radius.max()))
+        distance, _ = self.tree.query(centres.reshape(-1, 3), distance_upper_bound=float(self.query_radius.max()),
+                                      workers=-1)
         hit = (distance.reshape(centres.shape[:2]) <= self.query_radius).any(axis=1)
         return ~hit.reshape(q.shape[:-1])

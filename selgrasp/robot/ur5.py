@@ -12,9 +12,9 @@ the joint limits; a branch is valid when it exists (the wrist centre is outside 
 reach), every joint has an alias inside the limits and ``T`` is rigid; then ``fk(q) = T`` (tested). At the
 wrist singularity (sin q5 = 0) q6 is free and set to ``q_near[5]``.
 
-Called eagerly (not inside a jit), each function pads its batch to the next power of two, so that a planner's
-ever-changing batch sizes compile a few kernels rather than one per size; inside a caller's jit it traces
-unpadded.
+NumPy in, NumPy out: on NumPy input (or lists) each function pads its batch to the next power of two, so that
+a planner's ever-changing batch sizes compile a few kernels rather than one per size, and returns NumPy arrays.
+JAX arrays in (device-resident or traced inside a caller's jit), JAX arrays out, unpadded.
 """
 
 from __future__ import annotations
@@ -92,16 +92,17 @@ def _bucket(n: int) -> int:
 
 def _batched(fn, batch: tuple, batched, *fixed):
     """``fn(*flat, *fixed)``, ``fn`` jitted over one leading batch axis, ``batched``: (array, core shape) pairs
-    each broadcast to ``batch`` + core and flattened to (B, *core); eagerly B is padded to ``_bucket`` (the
-    last entry repeated) and the outputs cut back. Returns the outputs reshaped to ``batch`` + their core."""
-    if any(isinstance(x, jax.core.Tracer) for x, _ in batched):
+    each broadcast to ``batch`` + core and flattened to (B, *core). Returns the outputs reshaped to ``batch`` +
+    their core: JAX arrays when any input is one, else NumPy arrays, B padded to ``_bucket`` (the last entry
+    repeated) and cut back."""
+    if any(isinstance(x, jax.Array) for x, _ in batched):
         flat = [jnp.broadcast_to(x, batch + core).reshape((-1,) + core) for x, core in batched]
         return tuple(y.reshape(batch + y.shape[1:]) for y in fn(*flat, *fixed))
     n = int(np.prod(batch, dtype=int))
     flat = [np.broadcast_to(np.asarray(x), batch + core).reshape((-1,) + core) for x, core in batched]
     rows = np.minimum(np.arange(_bucket(n)), max(n - 1, 0))  # row n - 1 repeated (a row of zeros when n = 0)
     flat = [f[rows] if n else np.zeros((len(rows),) + f.shape[1:], f.dtype) for f in flat]
-    return tuple(jax.device_put(np.asarray(y)[:n].reshape(batch + y.shape[1:])) for y in fn(*flat, *fixed))
+    return tuple(np.asarray(y)[:n].reshape(batch + y.shape[1:]) for y in fn(*flat, *fixed))
 
 
 def _as_array(x):
