@@ -22,7 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_collision import device_label  # noqa: E402
 
-from selgrasp.backend import package_versions  # noqa: E402
+from selgrasp.backend import package_versions, resolve_backend  # noqa: E402
 from selgrasp.config import PipelineConfig  # noqa: E402
 from selgrasp.pipeline import RobotState, run  # noqa: E402
 from selgrasp.sim.demo import resampled, run_demo  # noqa: E402
@@ -89,7 +89,8 @@ def main() -> None:
         table[obj] = dict(view_s=statistics.median(per_view), max_view_s=max(per_view),
                           grasp_s=statistics.median(per_grasp), max_grasp_s=max(per_grasp),
                           stages_ms={g: statistics.median(s[g] for s in stages) for g in GROUPS})
-    lines = [f"Device: {name}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
+    lines = [f"Device: {name}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; collision backend "
+             f"{resolve_backend()}; "
              + ", ".join(f"{k} {v}" for k, v in package_versions().items()),
              f"Generator: {args.generator}; seeds 0..{args.seeds - 1}; warm (untimed first: one demo, and "
              "the pipeline with the second try's sample size).", "",

@@ -95,3 +95,16 @@ def test_nearest_points_and_the_cost_against_them():
     _, short = _collision_jax.nearest_points(sdf, f32(poses), f32(widths), f32(points[:10]), 10,
                                              jnp.asarray(valid[:10]))
     assert np.all(np.asarray(short).sum(axis=1) == valid[:10].sum())  # fewer valid than k: flagged
+
+
+def test_jax_backend_pads_varying_sizes_into_one_compiled_kernel():
+    from selgrasp.kernels import _collision_jax
+
+    gripper, poses, points, widths = _case(16, 1024, seed=5)
+    selgrasp.check_collisions(poses[:9], points[:800], gripper, widths[:9], backend="jax")  # 16 x 1024 compiled
+    before = _collision_jax.collision_mask._cache_size()
+    for g, n in ((10, 801), (13, 930), (16, 1024)):
+        got = selgrasp.check_collisions(poses[:g], points[:n], gripper, widths[:g], backend="jax")
+        want = selgrasp.check_collisions(poses[:g], points[:n], gripper, widths[:g], backend="numpy")
+        assert got.shape == (g,) and np.array_equal(got, want)
+    assert _collision_jax.collision_mask._cache_size() == before

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..backend import resolve_backend, warp_device
 from ..robot.gripper import GripperModel
+from ..shapes import padded_size
 from ..transforms import as_float_array, check_rigid_poses
 from . import _collision_jax, _collision_numpy
 
@@ -80,9 +81,18 @@ def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: 
         return _collision_numpy.collision_mask(gripper.sdf(), poses, widths, points, margin)
     if backend == "warp":
         return _warp_gripper(gripper, warp_device()).collision_mask(poses, widths, points, margin)
-    f32 = functools.partial(jnp.asarray, dtype=jnp.float32)
-    return np.asarray(_collision_jax.collision_mask(_jax_sdf(gripper), f32(poses), f32(widths), f32(points),
-                                                    margin))
+    # padded (masked out) to a bucket of sizes: a planner's varying grasps and clouds compile a few kernels
+    G, N = len(poses), len(points)
+    G_pad, N_pad = padded_size(G), padded_size(N, per_octave=2)
+    hit = _collision_jax.collision_mask(
+        _jax_sdf(gripper), _padded(poses, G_pad, np.eye(4)), _padded(widths, G_pad, 0.0),
+        _padded(points, N_pad, 0.0), margin, np.arange(G_pad) < G, np.arange(N_pad) < N)
+    return np.asarray(hit)[:G]
+
+
+def _padded(a: np.ndarray, size: int, fill) -> np.ndarray:
+    """float32 ``a`` with ``fill`` rows appended up to ``size`` rows."""
+    return np.concatenate([a, np.broadcast_to(fill, (size - len(a),) + a.shape[1:])]).astype(np.float32)
 
 
 def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: float = 0.0,

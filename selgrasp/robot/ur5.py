@@ -23,6 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..shapes import padded_size
+
 # Standard DH (a [m], d [m], alpha [rad]) of the UR5 CB3; FACTS.md section 3.
 DH_A = (0.0, -0.42500, -0.39225, 0.0, 0.0, 0.0)
 DH_D = (0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823)
@@ -85,22 +87,17 @@ def _to_matrix(A, like):
     return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
-def _bucket(n: int) -> int:
-    """The padded batch size for ``n``: the next power of two."""
-    return 1 if n <= 1 else 1 << (n - 1).bit_length()
-
-
 def _batched(fn, batch: tuple, batched, *fixed):
     """``fn(*flat, *fixed)``, ``fn`` jitted over one leading batch axis, ``batched``: (array, core shape) pairs
     each broadcast to ``batch`` + core and flattened to (B, *core). Returns the outputs reshaped to ``batch`` +
-    their core: JAX arrays when any input is one, else NumPy arrays, B padded to ``_bucket`` (the last entry
-    repeated) and cut back."""
+    their core: JAX arrays when any input is one, else NumPy arrays, B padded to a power of two (the last
+    entry repeated) and cut back."""
     if any(isinstance(x, jax.Array) for x, _ in batched):
         flat = [jnp.broadcast_to(x, batch + core).reshape((-1,) + core) for x, core in batched]
         return tuple(y.reshape(batch + y.shape[1:]) for y in fn(*flat, *fixed))
     n = int(np.prod(batch, dtype=int))
     flat = [np.broadcast_to(np.asarray(x), batch + core).reshape((-1,) + core) for x, core in batched]
-    rows = np.minimum(np.arange(_bucket(n)), max(n - 1, 0))  # row n - 1 repeated (a row of zeros when n = 0)
+    rows = np.minimum(np.arange(padded_size(n)), max(n - 1, 0))  # row n - 1 repeated (a row of zeros when n = 0)
     flat = [f[rows] if n else np.zeros((len(rows),) + f.shape[1:], f.dtype) for f in flat]
     return tuple(np.asarray(y)[:n].reshape(batch + y.shape[1:]) for y in fn(*flat, *fixed))
 
