@@ -13,7 +13,7 @@
 #                TRAIN_ARGS="--vae-max-approach 60" (or "--init selgrasp/assets/models/graspnet.eqx") go to it
 #   all N MIN1 MIN2  data (N, MIN1) with mjx beside it, then train MIN2 minutes; the small outputs (MJX
 #                tables, logs, weights, the training checkpoint) in $OUT/results.tar
-#   timing       benchmarks/bench_cell_timing.py --seeds 3 on the GPU (Warp too: ../shared/gpu/README.md)
+#   timing       benchmarks/bench_cell_timing.py --seeds ${SEEDS:-3} on the GPU (Warp too: ../shared/gpu/README.md)
 #   cell N SEC   benchmarks/bench_cell_timing.py on the GPU (TIMING=0 skips it), then `selgrasp ablation
 #                --trials N` (every variant; GENERATORS="graspnet antipodal" one after the other, their records
 #                joined in results/ablation/records.jsonl) on all CPUs but one, the call's first SEC seconds
@@ -76,7 +76,7 @@ print(f'probe: {rate:.2f} steps/s at batch 8 (its last 3/4)', flush=True); print
     python3 -m selgrasp.cli eval-segmenter --data data/seg-fresh --weights "$OUT/segmenter.pt" --out "$OUT/fresh"
   fi
 }
-timing() { gl; MUJOCO_GL=egl python3 benchmarks/bench_cell_timing.py --seeds 3 --out "$OUT" 2>&1 | grep -v Warning | tail -12; }
+timing() { gl; MUJOCO_GL=egl python3 benchmarks/bench_cell_timing.py --seeds "${SEEDS:-3}" --out "$OUT" 2>&1 | grep -v Warning | tail -12; }
 cell() {
   gl
   [ "${TIMING:-1}" != 0 ] && timing
