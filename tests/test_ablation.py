@@ -8,12 +8,14 @@ import pytest
 pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
 
 from selgrasp.cli import main  # noqa: E402
-from selgrasp.sim import trials  # noqa: E402
+from selgrasp.sim import ablation, trials  # noqa: E402
 from selgrasp.sim.ablation import run_ablation, summarise  # noqa: E402
 
 
-def _record(obj, seed, variant, generator="graspnet", success=False, reason="no grasp survived"):
-    return dict(object=obj, seed=seed, variant=variant, generator=generator, success=success, reason=reason)
+def _record(obj, seed, variant, generator="graspnet", success=False, reason="no grasp survived",
+            segmentation="model"):
+    return dict(object=obj, seed=seed, variant=variant, generator=generator, segmentation=segmentation,
+                success=success, reason=reason)
 
 
 def test_summary_rates_intervals_and_reasons():
@@ -35,10 +37,11 @@ def test_summary_rates_intervals_and_reasons():
 def test_ablation_writes_the_documented_json_and_resumes(tmp_path, monkeypatch):
     calls = []
 
-    def fake_trial(name, seed, variant, generator):  # the full pipeline holds on even seeds only
+    def fake_trial(name, seed, variant, generator, segmentation):  # the full pipeline holds on even seeds only
         calls.append((name, seed, variant, generator))
         success = variant == "full" and seed % 2 == 0
-        return _record(name, seed, variant, generator, success, "held" if success else "no grasp survived")
+        return _record(name, seed, variant, generator, success, "held" if success else "no grasp survived",
+                       segmentation)
 
     monkeypatch.setattr(trials, "cell_trial", fake_trial)
     monkeypatch.setattr(trials, "_warm_up", lambda: None)
@@ -57,6 +60,11 @@ def test_ablation_writes_the_documented_json_and_resumes(tmp_path, monkeypatch):
                                    for v in ("stages1-6", "stages1-10", "full"))
     assert by_generator["graspnet"]["full"]["trials"] == 6
     assert run_ablation(["vase"], 1, out)["graspnet"]["full"]["trials"] == 1 and len(calls) == 6
+    # records made with another segmentation (the weights gone, say) are not mixed into a resumed run
+    monkeypatch.setattr(ablation, "default_segmentation", lambda: "truth")
+    with pytest.raises(ValueError, match="6 of its records were made with segmentation 'model', these trials use "
+                                         "'truth'"):
+        run_ablation(["vase", "nozzle"], 1, out)
 
 
 def test_bad_ablation_inputs_are_named(tmp_path):
@@ -73,10 +81,10 @@ def test_bad_ablation_inputs_are_named(tmp_path):
 
 
 def test_a_trial_that_raises_is_a_failed_record_not_the_end_of_the_run(tmp_path, monkeypatch):
-    def fake_trial(name, seed, variant, generator):
+    def fake_trial(name, seed, variant, generator, segmentation):
         if seed == 1:
             raise ValueError("T_base_grasp: not a rigid pose")
-        return _record(name, seed, variant, generator, True, "held")
+        return _record(name, seed, variant, generator, True, "held", segmentation)
 
     monkeypatch.setattr(trials, "cell_trial", fake_trial)
     monkeypatch.setattr(trials, "_warm_up", lambda: None)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import NAMED_GENERATORS
-from .demo import VARIANTS
+from .demo import VARIANTS, default_segmentation
 from .eval_generator import wilson
 from .objects import OBJECTS
 from .trials import run_cell_trials
@@ -35,11 +35,20 @@ def _job_key(job: tuple) -> tuple:
 
 
 def run_records(jobs, log, workers: int = 1, progress=None) -> list[dict]:
-    """The records of the cell-trial ``jobs`` (``trials.run_cell_trials``'s, with a generator), those already
-    in the JSON-lines file ``log`` read from it, the rest run by ``workers`` processes and appended to it as
-    each finishes (so a rerun resumes); ``progress`` is called with each new record."""
+    """The records of the cell-trial ``jobs`` (``trials.run_cell_trials``'s, with a generator; a job without
+    a segmentation gets ``demo.default_segmentation()``, decided once here), those already in the JSON-lines
+    file ``log`` read from it, the rest run by ``workers`` processes and appended to it as each finishes (so a
+    rerun resumes; one whose records were made with another segmentation is refused); ``progress`` is called
+    with each new record."""
+    segmentation = default_segmentation()
+    jobs = [(*job[:4], job[4] if len(job) > 4 and job[4] else segmentation, *job[5:]) for job in jobs]
     log = Path(log)
     records = [json.loads(line) for line in log.read_text().splitlines() if line] if log.is_file() else []
+    wanted = {_job_key(job): job[4] for job in jobs}
+    if other := [r for r in records if _key(r) in wanted and r.get("segmentation") != wanted[_key(r)]]:
+        raise ValueError(f"{log}: {len(other)} of its records were made with segmentation "
+                         f"{other[0].get('segmentation')!r}, these trials use {wanted[_key(other[0])]!r} (torch or "
+                         "the segmenter's weights changed?): remove those records or write to another folder")
     done = {_key(r) for r in records}
     with log.open("a") as f:
         for record in run_cell_trials([job for job in jobs if _job_key(job) not in done], workers):
@@ -48,7 +57,6 @@ def run_records(jobs, log, workers: int = 1, progress=None) -> list[dict]:
             records.append(record)
             if progress:
                 progress(record)
-    wanted = {_job_key(job) for job in jobs}
     return [r for r in records if _key(r) in wanted]
 
 
