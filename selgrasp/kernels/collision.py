@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..backend import resolve_backend, warp_device
-from ..robot.gripper import GripperModel
+from ..robot.gripper import WIDTH_ROUNDING, GripperModel
 from ..shapes import padded_size
 from ..transforms import as_float_array, check_rigid_poses
 from . import _collision_jax, _collision_numpy
@@ -37,7 +37,7 @@ def _check_inputs(poses, points, gripper, widths, margin):
     if widths is None:
         widths = np.full(len(poses), gripper.max_width)
     widths = as_float_array(widths, "widths", (len(poses),), allow_empty=True)
-    widest = gripper.max_width + 1e-6  # m: max_width rounded to float32 is still the widest opening
+    widest = gripper.max_width + WIDTH_ROUNDING  # max_width rounded to float32 is still the widest opening
     if len(widths) and (widths.min() < 0 or widths.max() > widest):
         bad = widths[(widths < 0) | (widths > widest)][0]
         raise ValueError(f"widths: expected values in [0, max_width = {gripper.max_width}] m, got {bad}")
