@@ -139,7 +139,7 @@ def _plan(args) -> int:
         raise SystemExit(f"selgrasp: {err}") from None
     written = write_outputs(args.out, result, observation, load_gripper(config.gripper))
     funnel = " -> ".join(f"{name} {int(mask.sum())}" for name, mask in result.stage_masks.items())
-    print(f"{result.counts['candidates']} candidates: {funnel}")
+    print(f"{result.counts['candidates']} candidates from {result.config.grasp_generator}: {funnel}")
     if result.chosen is None:
         print("no grasp survived every stage (an answer, not an error): see summary.json for where they went")
     else:

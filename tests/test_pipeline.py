@@ -86,7 +86,8 @@ def test_camera_pose_input_and_an_empty_answer(tmp_path, capsys):
     (tmp_path / "strict.yaml").write_text("filters:\n  min_score: 1.0\n")
     assert main(plan_args(tmp_path / "a", "--camera-pose", str(EXAMPLE / "camera_pose.json"), "--config",
                           str(tmp_path / "strict.yaml"), "--backend", "jax")) == 0
-    assert "no grasp survived" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "no grasp survived" in out and "candidates from graspnet" in out  # "auto" with a pose: the learned one
     summary = json.loads((tmp_path / "a" / "summary.json").read_text())
     assert summary["chosen"] is None and summary["counts"]["grasps_score"] == 0
     assert not (tmp_path / "a" / "trajectory.csv").exists()
@@ -97,7 +98,9 @@ def test_the_target_can_be_a_pixel_instead_of_a_mask(tmp_path, capsys):
     (tmp_path / "strict.yaml").write_text("filters:\n  min_score: 1.0\n")
     args = [a for a in plan_args(tmp_path / "a", "--config", str(tmp_path / "strict.yaml")) if "mask" not in a]
     assert main([*args, "--target-pixel", "310,207"]) == 0
-    assert "the one at (310, 207) has" in capsys.readouterr().err
+    printed = capsys.readouterr()
+    assert "the one at (310, 207) has" in printed.err
+    assert "candidates from antipodal" in printed.out  # "auto" without a pose or plane: the weight-free sampler
     assert json.loads((tmp_path / "a" / "summary.json").read_text())["counts"]["object_points"] == 2048
     with pytest.raises(SystemExit, match="--target-pixel: expected u,v"):
         main([*args, "--target-pixel", "310"])
