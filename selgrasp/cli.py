@@ -193,6 +193,7 @@ def _make_dataset(args) -> int:
 
 
 def _ablation(args) -> int:
+    from .config import yaml_mapping
     from .sim.ablation import run_ablation
     from .sim.objects import OBJECTS
 
@@ -207,8 +208,10 @@ def _ablation(args) -> int:
 
     show.count = 0
     try:
-        by_generator = run_ablation(objects, args.trials, args.out, generators, variants, args.workers, show)
-    except ValueError as err:
+        overrides = yaml_mapping(args.config) if args.config else None
+        by_generator = run_ablation(objects, args.trials, args.out, generators, variants, args.workers, show,
+                                    overrides)
+    except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"selgrasp: {err}") from None
     for generator, summary in by_generator.items():
         rates = (f"{v} {s['overall']:.2f} ({s['trials']} trials)" for v, s in summary.items())
@@ -417,6 +420,8 @@ def main(argv: list[str] | None = None) -> int:
     ablation.add_argument("--variants", default="stages1-6,stages1-10,full", help="comma-separated")
     ablation.add_argument("--generators", default="graspnet", help="comma-separated, of antipodal,graspnet")
     ablation.add_argument("--workers", type=int, default=1, help="processes")
+    ablation.add_argument("--config", help="YAML of PipelineConfig fields set over the cell's config in every "
+                          "trial (say generator: {max_approach_spread: 3.1416}); kept in the records")
     ablation.add_argument("--out", required=True, help="output folder (records.jsonl there is resumed)")
     ablation.set_defaults(run=_ablation)
 

@@ -158,8 +158,10 @@ class PipelineConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> PipelineConfig:
-        return _build(cls, data, "config")
+    def from_dict(cls, data: dict, base: PipelineConfig | None = None) -> PipelineConfig:
+        """The config ``data`` (nested mappings of field names) gives; fields it leaves out keep ``base``'s
+        values (default ``PipelineConfig()``)."""
+        return _build(cls, data, "config", base)
 
     def to_yaml(self, path: str | Path) -> None:
         import yaml
@@ -167,16 +169,22 @@ class PipelineConfig:
         Path(path).write_text(yaml.safe_dump(_plain(self.to_dict()), sort_keys=False))
 
     @classmethod
-    def from_yaml(cls, path: str | Path) -> PipelineConfig:
-        import yaml
+    def from_yaml(cls, path: str | Path, base: PipelineConfig | None = None) -> PipelineConfig:
+        """``from_dict`` of the mapping in the YAML file ``path``."""
+        return cls.from_dict(yaml_mapping(path), base)
 
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"config: file not found: {path}")
-        data = yaml.safe_load(path.read_text()) or {}
-        if not isinstance(data, dict):
-            raise ValueError(f"config: {path} must hold a mapping, got {type(data).__name__}")
-        return cls.from_dict(data)
+
+def yaml_mapping(path: str | Path) -> dict:
+    """The mapping a config YAML file holds (empty file: {})."""
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"config: file not found: {path}")
+    data = yaml.safe_load(path.read_text()) or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"config: {path} must hold a mapping, got {type(data).__name__}")
+    return data
 
 
 def _plain(value):
@@ -191,18 +199,19 @@ def _tuples(value):
     return tuple(_tuples(v) for v in value) if isinstance(value, list | tuple) else value
 
 
-def _build(cls, data: dict, where: str):
+def _build(cls, data: dict, where: str, base=None):
     if not isinstance(data, dict):
         raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
     if unknown:
         raise ValueError(f"{where}: unknown keys {unknown}; expected some of {sorted(fields)}")
+    base = cls() if base is None else base
     values = {}
     for name, value in data.items():
-        default = getattr(cls(), name)
+        default = getattr(base, name)
         if dataclasses.is_dataclass(default):
-            values[name] = _build(type(default), value, f"{where}.{name}")
+            values[name] = _build(type(default), value, f"{where}.{name}", default)
         else:
             values[name] = _tuples(value)
-    return cls(**values)
+    return dataclasses.replace(base, **values)

@@ -13,9 +13,9 @@ from selgrasp.sim.ablation import run_ablation, summarise  # noqa: E402
 
 
 def _record(obj, seed, variant, generator="graspnet", success=False, reason="no grasp survived",
-            segmentation="model"):
+            segmentation="model", overrides=None):
     return dict(object=obj, seed=seed, variant=variant, generator=generator, segmentation=segmentation,
-                success=success, reason=reason)
+                success=success, reason=reason, **({"overrides": overrides} if overrides else {}))
 
 
 def test_summary_rates_intervals_and_reasons():
@@ -62,9 +62,33 @@ def test_ablation_writes_the_documented_json_and_resumes(tmp_path, monkeypatch):
     assert run_ablation(["vase"], 1, out)["graspnet"]["full"]["trials"] == 1 and len(calls) == 6
     # records made with another segmentation (the weights gone, say) are not mixed into a resumed run
     monkeypatch.setattr(ablation, "default_segmentation", lambda: "truth")
-    with pytest.raises(ValueError, match="6 of its records were made with segmentation 'model', these trials use "
-                                         "'truth'"):
+    with pytest.raises(ValueError, match="6 of its records were made with {'segmentation': 'model', 'overrides': "
+                                         "None}, these trials with {'segmentation': 'truth'"):
         run_ablation(["vase", "nozzle"], 1, out)
+
+
+def test_ablation_config_overrides_reach_every_trial_and_guard_the_resume(tmp_path, monkeypatch):
+    seen = []
+
+    def fake_trial(name, seed, variant, generator, segmentation, pose=None, overrides=None):
+        seen.append(overrides)
+        return _record(name, seed, variant, generator, True, "held", segmentation, overrides)
+
+    monkeypatch.setattr(trials, "cell_trial", fake_trial)
+    monkeypatch.setattr(trials, "_warm_up", lambda: None)
+    (tmp_path / "wide.yaml").write_text("generator:\n  max_approach_spread: 3.1416\n")
+    out = tmp_path / "wide"
+    assert main(["ablation", "--objects", "vase", "--trials", "2", "--variants", "full", "--config",
+                 str(tmp_path / "wide.yaml"), "--out", str(out)]) == 0
+    assert seen == [{"generator": {"max_approach_spread": 3.1416}}] * 2
+    records = [json.loads(line) for line in (out / "records.jsonl").read_text().splitlines()]
+    assert [r["overrides"] for r in records] == seen
+    assert run_ablation(["vase"], 2, out, variants=("full",), overrides=seen[0]) and len(seen) == 2  # resumed
+    with pytest.raises(ValueError, match="made with .*'overrides': {'generator': {'max_approach_spread': 3.1416}}"):
+        run_ablation(["vase"], 2, out, variants=("full",))  # the same folder without the overrides
+    (tmp_path / "typo.yaml").write_text("generator:\n  max_approach_sprad: 3.0\n")
+    with pytest.raises(SystemExit, match=r"config.generator: unknown keys \['max_approach_sprad'\]"):
+        main(["ablation", "--objects", "vase", "--config", str(tmp_path / "typo.yaml"), "--out", str(tmp_path)])
 
 
 def test_bad_ablation_inputs_are_named(tmp_path):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from selgrasp.config import PipelineConfig
+from selgrasp.config import CollisionConfig, PipelineConfig
 from selgrasp.pipeline.inputs import load_intrinsics, load_observation
 
 K = [[616.4, 0.0, 310.3], [0.0, 616.2, 236.6], [0.0, 0.0, 1.0]]
@@ -109,3 +109,14 @@ def test_config_yaml_round_trip_and_unknown_keys(tmp_path):
     (tmp_path / "bad.yaml").write_text("filters:\n  min_scor: 0.5\n")
     with pytest.raises(ValueError, match=r"config.filters: unknown keys \['min_scor'\]"):
         PipelineConfig.from_yaml(tmp_path / "bad.yaml")
+
+
+def test_config_fields_left_out_keep_the_base_values():
+    base = PipelineConfig(seed=3, grasp_generator="antipodal",
+                          collision=CollisionConfig(plane=(0.0, 0.0, 1.0, -0.1), margin=0.004))
+    config = PipelineConfig.from_dict({"generator": {"max_approach_spread": 3.0}, "collision": {"margin": 0.0}},
+                                      base)
+    assert config.generator.max_approach_spread == 3.0 and config.collision.margin == 0.0
+    assert config.generator.friction == base.generator.friction and config.seed == 3
+    assert config.collision.plane == (0.0, 0.0, 1.0, -0.1) and config.grasp_generator == "antipodal"
+    assert PipelineConfig.from_dict({"seed": 5}).collision == PipelineConfig().collision  # default base

@@ -28,12 +28,15 @@ def test_demo_writes_its_report(tmp_path):
 
 
 def test_a_full_cell_trial_is_a_record():
+    from selgrasp.sim.demo import RESAMPLE
     from selgrasp.sim.trials import cell_trial
 
-    record = cell_trial("gearbox", 0, "full", pose=(0.02, -0.03, 0.5))  # placed there, not at the seed's place
-    assert set(record) == {"object", "seed", "variant", "generator", "segmentation", "pose", "success", "reason",
-                           "grasp", "counts", "timings_ms", "planning_s", "views", "path_rejections"}
+    overrides = {"graspnet": {"num_candidates": 600}}  # over the demo's config (its bed plane, margins) only
+    record = cell_trial("gearbox", 0, "full", pose=(0.02, -0.03, 0.5), overrides=overrides)  # placed there
+    assert set(record) == {"object", "seed", "variant", "generator", "segmentation", "pose", "overrides", "success",
+                           "reason", "grasp", "counts", "timings_ms", "planning_s", "views", "path_rejections"}
     assert record["pose"] == [0.02, -0.03, 0.5] and 1 <= record["views"] <= 4 and record["planning_s"] > 0
+    assert record["overrides"] == overrides and record["counts"]["candidates"] in (600, 600 * RESAMPLE)
     assert record["reason"] in OUTCOMES and record["success"] == (record["reason"] == "held")
     if record["grasp"] is not None:
         T = np.asarray(record["grasp"]["T_base_grasp"])

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import NAMED_GENERATORS
+from ..config import NAMED_GENERATORS, PipelineConfig
 from .demo import VARIANTS, default_segmentation
 from .eval_generator import wilson
 from .objects import OBJECTS
@@ -34,21 +34,28 @@ def _job_key(job: tuple) -> tuple:
     return (*job[:4], tuple(job[5]) if len(job) > 5 and job[5] is not None else ())
 
 
+def _made_with(segmentation, overrides) -> dict:
+    return {"segmentation": segmentation, "overrides": overrides or None}
+
+
 def run_records(jobs, log, workers: int = 1, progress=None) -> list[dict]:
     """The records of the cell-trial ``jobs`` (``trials.run_cell_trials``'s, with a generator; a job without
     a segmentation gets ``demo.default_segmentation()``, decided once here), those already in the JSON-lines
     file ``log`` read from it, the rest run by ``workers`` processes and appended to it as each finishes (so a
-    rerun resumes; one whose records were made with another segmentation is refused); ``progress`` is called
-    with each new record."""
+    rerun resumes; one whose records were made with another segmentation or other config overrides is
+    refused); ``progress`` is called with each new record."""
     segmentation = default_segmentation()
     jobs = [(*job[:4], job[4] if len(job) > 4 and job[4] else segmentation, *job[5:]) for job in jobs]
     log = Path(log)
     records = [json.loads(line) for line in log.read_text().splitlines() if line] if log.is_file() else []
-    wanted = {_job_key(job): job[4] for job in jobs}
-    if other := [r for r in records if _key(r) in wanted and r.get("segmentation") != wanted[_key(r)]]:
-        raise ValueError(f"{log}: {len(other)} of its records were made with segmentation "
-                         f"{other[0].get('segmentation')!r}, these trials use {wanted[_key(other[0])]!r} (torch or "
-                         "the segmenter's weights changed?): remove those records or write to another folder")
+    wanted = {_job_key(job): _made_with(job[4], json.loads(json.dumps(job[6])) if len(job) > 6 else None)
+              for job in jobs}
+    if other := [r for r in records if _key(r) in wanted
+                 and _made_with(r.get("segmentation"), r.get("overrides")) != wanted[_key(r)]]:
+        raise ValueError(f"{log}: {len(other)} of its records were made with "
+                         f"{_made_with(other[0].get('segmentation'), other[0].get('overrides'))}, these trials "
+                         f"with {wanted[_key(other[0])]} (torch, the segmenter's weights or --config changed?): "
+                         "remove those records or write to another folder")
     done = {_key(r) for r in records}
     with log.open("a") as f:
         for record in run_cell_trials([job for job in jobs if _job_key(job) not in done], workers):
@@ -78,10 +85,12 @@ def summarise(records: list[dict], variants=VARIANTS) -> dict:
 
 
 def run_ablation(objects, trials: int, out, generators=("graspnet",), variants=("stages1-6", "stages1-10", "full"),
-                 workers: int = 1, progress=None) -> dict:
+                 workers: int = 1, progress=None, overrides: dict | None = None) -> dict:
     """Run (or finish) the ablation into ``out`` (see the module docstring); returns ``{generator: summary}``
     (the first generator's is ``out/ablation.json``). ``objects``: names from ``OBJECTS``; ``trials``: seeds per object;
-    ``progress``: called with each new record."""
+    ``progress``: called with each new record; ``overrides``: ``PipelineConfig`` fields over the demo's config
+    in every trial (``demo.run_demo``; kept in the records)."""
+    PipelineConfig.from_dict(overrides or {})  # unknown keys fail here, not in every trial
     if trials < 1:
         raise ValueError(f"trials: expected >= 1, got {trials}")
     if unknown := [o for o in objects if o not in OBJECTS]:
@@ -92,7 +101,8 @@ def run_ablation(objects, trials: int, out, generators=("graspnet",), variants=(
         raise ValueError(f"variants: {unknown} are not among {list(VARIANTS)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(o, seed, v, g) for g in generators for v in variants for o in objects for seed in range(trials)]
+    given = (None, None, overrides) if overrides else ()  # segmentation (decided in run_records), pose
+    jobs = [(o, seed, v, g, *given) for g in generators for v in variants for o in objects for seed in range(trials)]
     records = run_records(jobs, out / "records.jsonl", workers, progress)
     by_generator = {g: summarise([r for r in records if r["generator"] == g], variants) for g in generators}
     (out / "ablation.json").write_text(json.dumps(by_generator[generators[0]], indent=1))

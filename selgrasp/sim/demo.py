@@ -209,14 +209,16 @@ class _ObjectMask:
 
 def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,
              progress=None, generator: str = "graspnet", segmentation: str | None = None,
-             pose: tuple[float, float, float] | None = None, execute: bool = True) -> DemoResult:
+             pose: tuple[float, float, float] | None = None, execute: bool = True,
+             overrides: dict | None = None) -> DemoResult:
     """The whole experiment for one object (see the module docstring); ``config`` defaults to the
     pipeline's with the printer bed as the collision plane, ``HAND_MARGIN``, the robot's ``LIFT_HEIGHT``,
     ``ENTRY_DISTANCE`` and ``LINK_HEIGHT``, and stage 9's ``generator`` ("antipodal" or "graspnet");
     ``segmentation``: "model" or "truth" (default: ``default_segmentation()``); ``pose``: (x, y, yaw) of the
     object on the bed (world m, rad; ``cell.place_object``) instead of the seed's random one (the seed still
     draws the camera noise); ``execute``: False stops once a grasp and its path are planned (reason
-    "planned"; timing studies)."""
+    "planned"; timing studies); ``overrides``: a ``PipelineConfig.from_dict`` mapping over that config (say
+    ``{"generator": {"max_approach_spread": 3.14}}``)."""
     if variant not in VARIANTS:
         raise ValueError(f"variant: expected one of {list(VARIANTS)}, got {variant!r}")
     object_mask = _ObjectMask(name, segmentation or default_segmentation())
@@ -232,10 +234,10 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
     centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
     executor = _Executor(cell)
     bed_in_base = (0.0, 0.0, 1.0, -cell.printer.bed_top + float(T_world_base[2, 3]))
-    config = config or PipelineConfig(
+    config = PipelineConfig.from_dict(overrides or {}, config or PipelineConfig(
         grasp_generator=generator,
         collision=CollisionConfig(plane=bed_in_base, plane_frame="base", margin=HAND_MARGIN),
-        robot=RobotConfig(lift_height=LIFT_HEIGHT, entry_distance=ENTRY_DISTANCE, min_link_height=LINK_HEIGHT))
+        robot=RobotConfig(lift_height=LIFT_HEIGHT, entry_distance=ENTRY_DISTANCE, min_link_height=LINK_HEIGHT)))
     fixtures = transform_points(invert_rigid(T_world_base), frame_points(cell))  # the printer's CAD, base frame
     frames, rng, plan, observation = [], np.random.default_rng(seed), None, None
     planning, views = 0.0, 0  # s of segmentation and pipeline; views the pipeline ran on

@@ -233,21 +233,23 @@ class TrialPool:
 
 
 def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "graspnet",
-               segmentation: str | None = None, pose: tuple[float, float, float] | None = None) -> dict:
+               segmentation: str | None = None, pose: tuple[float, float, float] | None = None,
+               overrides: dict | None = None) -> dict:
     """One full-cell trial (``selgrasp.sim.demo.run_demo``: the UR5 follows the pipeline's trajectory inside
     the printer, stage 9 by ``generator``, the mask by ``segmentation``, "model" or "truth", default
-    ``demo.default_segmentation()``; ``pose``: the object's (x, y, yaw) instead of the seed's) as a record:
-    object, seed, variant, generator, segmentation, pose (when given), success, reason (``demo.OUTCOMES`` or
+    ``demo.default_segmentation()``; ``pose``: the object's (x, y, yaw) instead of the seed's; ``overrides``:
+    ``PipelineConfig`` fields over the demo's config) as a record: object, seed, variant, generator,
+    segmentation, pose and overrides (when given), success, reason (``demo.OUTCOMES`` or
     "no viewing pose"), planning_s (segmentation and pipeline over the views tried, s), views,
     the executed grasp (``T_base_grasp`` 4x4 m, width m, score; None when none was executed), the funnel
     counts, the stage timings (ms) and stage 13's ``path_rejections`` ({reason: grasps}; empty when it did not
     run)."""
     segmentation = segmentation or default_segmentation()
     trial = dict(object=name, seed=seed, variant=variant, generator=generator, segmentation=segmentation,
-                 **({} if pose is None else {"pose": list(pose)}))
+                 **({} if pose is None else {"pose": list(pose)}), **({"overrides": overrides} if overrides else {}))
     try:
         result = run_demo(name, seed=seed, variant=variant, generator=generator, segmentation=segmentation,
-                          pose=pose)
+                          pose=pose, overrides=overrides)
     except NoViewingPose:
         return _failed(trial, "no viewing pose")
     trial.update(planning_s=round(result.planning_s, 3), views=result.views)
@@ -275,7 +277,7 @@ def _cell_trial(job):
     try:
         return cell_trial(*job)
     except Exception as e:  # one broken trial must not end a run of hundreds
-        keys = ("object", "seed", "variant", "generator", "segmentation", "pose")
+        keys = ("object", "seed", "variant", "generator", "segmentation", "pose", "overrides")
         return _failed(dict(zip(keys, job, strict=False)), "error", error=f"{type(e).__name__}: {e}")
 
 
@@ -290,8 +292,8 @@ def _warm_up() -> None:
 
 def run_cell_trials(jobs, workers: int = 1):
     """Yield the records of ``cell_trial(*job)`` for every ``job = (name, seed, variant[, generator[,
-    segmentation[, pose]]])`` of ``jobs``, in order, run by ``workers`` processes (each builds its own cells and
-    first runs ``_warm_up``); a trial that raises yields a record with reason "error" and ``error`` (its
+    segmentation[, pose[, overrides]]]])`` of ``jobs``, in order, run by ``workers`` processes (each builds its
+    own cells and first runs ``_warm_up``); a trial that raises yields a record with reason "error" and ``error`` (its
     exception) instead of ending the run."""
     jobs = [tuple(j) for j in jobs]
     if not jobs:
