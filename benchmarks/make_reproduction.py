@@ -5,6 +5,7 @@
 Reads (what is missing is reported as missing, never invented):
   results/ablation/records.jsonl         `selgrasp ablation --out results/ablation` (Table I, Fig. 9, Fig. 11)
   results/ablation-*/records.jsonl       the same trials on another machine
+  results/every-side/records.jsonl       the ablation with benchmarks/configs/approach-every-side.yaml
   results/previous/*/records.jsonl       earlier runs of the ablation or repeatability (an older setup: its
                                          folder's README.md says what differed)
   results/repeatability/records.jsonl    benchmarks/bench_repeatability.py (Fig. 12)
@@ -102,6 +103,22 @@ def stage_ten(records: list[dict]) -> list[str]:
                      f"and 1-10 executed different grasps in {len(differ)} of {len(picks['stages1-6'])} scenes "
                      f"(held there: 1-6 {held['stages1-6']}, 1-10 {held['stages1-10']})")
     return lines or ["*Not measured yet (needs the ablation's records).*"]
+
+
+def every_side(results: Path) -> list[str]:
+    """The ablation with approaches from every side (``results/every-side/records.jsonl``, made with
+    ``benchmarks/configs/approach-every-side.yaml``): each variant's success and outcomes, and stage 10's counts."""
+    records = _records(results / "every-side" / "records.jsonl")
+    if not records:
+        return ["*Not measured yet: run the command in `benchmarks/configs/approach-every-side.yaml`.*"]
+    lines = ["| generator | variant | success (95 % CI, trials) | outcomes |", "|---|---|---:|---|"]
+    for g in [g for g in NAMED_GENERATORS[::-1] if any(r["generator"] == g for r in records)]:
+        summary = summarise([r for r in records if r["generator"] == g],
+                            [v for v in ORDER if any(r["variant"] == v for r in records)])
+        for v, row in summary.items():
+            lines.append(f"| {g} | {v} | {_pct(row['overall'])} ({_ci(row['overall_ci'])}, {row['trials']}) | "
+                         + ", ".join(f"{k} {n}" for k, n in row["reasons"].items()) + " |")
+    return [*lines, "", *stage_ten(records)]
 
 
 def other_runs(results: Path) -> list[str]:
@@ -248,7 +265,8 @@ def main() -> None:
         date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), trials=len(ablation),
         seeds=f"{seeds[0]}..{seeds[-1]}" if seeds else "none", variants=", ".join(VARIANTS),
         table_one="\n".join(table_one(ablation, figures)), stage_ten="\n".join(stage_ten(ablation)),
-        other_runs="\n".join(other_runs(results)) or "none",
+        every_side="\n".join(every_side(results)),
+        every_side_trials=len(_records(results / "every-side" / "records.jsonl")), other_runs="\n".join(other_runs(results)) or "none",
         previous_runs="\n".join(previous_runs(results)) or "none",
         collision="\n".join(collision_figure(results, figures)),
         timing="\n".join(timing_tables(results)), budget="\n".join(budget_curve(ablation, figures)),

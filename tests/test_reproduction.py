@@ -34,6 +34,10 @@ def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
     _write(results / "previous" / "old-weights" / "records.jsonl", [dict(trial, seed=0, variant="full", success=False,
                                                                          reason="no grasp survived")])
     (results / "previous" / "old-weights" / "README.md").write_text("the first weights.")
+    _write(results / "every-side" / "records.jsonl",
+           [dict(trial, generator="antipodal", seed=s, variant=v, success=v != "stages1-6",
+                 reason="robot hit the printer" if v == "stages1-6" else "held", grasp=None, counts={})
+            for s in range(2) for v in ("stages1-6", "stages1-10")])
     monkeypatch.setattr(sys, "argv", ["make_reproduction.py", "--results", str(results), "--out",
                                       str(tmp_path / "docs")])
     make_reproduction.main()
@@ -45,6 +49,8 @@ def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
     assert ("of the 2,000 grasps generated in the last view of 2 full-pipeline trials, 20 scored > 0.8 and the "
             "orientation filter rejected 2 of those (10.0 %); stages 1-6 and 1-10 executed different grasps in 1 "
             "of 2 scenes (held there: 1-6 0, 1-10 0)") in text
+    assert "| antipodal | stages1-6 | 0 % (0-66 %, 2) | robot hit the printer 2 |" in text  # every-side run
+    assert "| antipodal | stages1-10 | 100 % (34-100 %, 2) | held 2 |" in text
     assert "- `old-weights`: the first weights. graspnet full 0 % (1 trials)" in text
     for name in ("ablation", "budget", "repeatability"):
         assert (tmp_path / "docs" / "figures" / f"{name}.png").stat().st_size > 0

@@ -99,3 +99,21 @@ def test_a_views_second_try_draws_other_and_more_candidates():
     assert again.graspnet.num_candidates == RESAMPLE * config.graspnet.num_candidates
     assert again.generator.num_candidates == RESAMPLE * config.generator.num_candidates
     assert dataclasses.replace(again, seed=4, graspnet=config.graspnet, generator=config.generator) == config
+
+
+def test_the_ablation_variants_try_their_best_grasp_even_one_the_arm_cannot_reach(monkeypatch):
+    """Stages 1-6 and 1-10 have no stage 13 to pass over an unreachable grasp: theirs fails as "no IK solution"."""
+    from selgrasp.sim import demo
+
+    real, tops = demo.run, []
+
+    def top_unreachable(*args, **kwargs):  # the real plan, with no IK solution for its best-scoring grasp
+        plan = real(*args, **kwargs)
+        tops.append(int(np.argmax(np.where(plan.stage_masks["generated"], plan.grasps.scores, -np.inf))))
+        plan.ik_cost[tops[-1]] = np.inf
+        return plan
+
+    monkeypatch.setattr(demo, "run", top_unreachable)
+    result = demo.run_demo("gearbox", seed=0, variant="stages1-6", generator="antipodal", execute=False)
+    assert (result.reason, result.chosen, len(tops)) == ("no IK solution", None, 1)  # no fallback to the next
+    assert np.isfinite(result.plan.ik_cost).any()  # though other grasps were reachable

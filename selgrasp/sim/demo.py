@@ -10,9 +10,11 @@
    object counts as one with nothing to pick) or take its mask from the simulator (``"truth"``);
 4. run the pipeline (``selgrasp.pipeline.run``) with the arm's joints, the bed as the collision plane and the
    printer's frame (its CAD: posts, gantry, top bars; the camera does not see them all) as known obstacles;
-   ``variant`` picks the grasp as the paper's ablation does: "full" (all 13 stages), "stages1-10" (score +
-   orientation filters, no collision check), "stages1-6" (the best-scoring grasp, no filter, no collision
-   check), always a reachable one;
+   ``variant`` picks the grasp as the paper's ablation does: "full" (all 13 stages), "stages1-10" (the
+   best-scoring grasp that passed the score + orientation filters, no collision check), "stages1-6" (the
+   best-scoring grasp, no filter, no collision check); those two have no stage 13 to pass over a grasp the
+   arm cannot reach or move to in straight lines: their grasp is tried, and fails as "no IK solution" or
+   "no safe path";
 5. execute the pipeline's trajectory with the arm (the hand turns outside the printer, goes in level, then
    along the approach; any contact of the arm or hand with the printer fails the trial), open to the grasp's
    width at the pre-grasp, close, lift ``LIFT_HEIGHT`` (clear of the bed) and retreat out of the printer;
@@ -57,7 +59,7 @@ from .objects import object_mesh
 
 VARIANTS = ("full", "stages1-10", "stages1-6")
 OUTCOMES = ("held", "dropped", "slipped", "not lifted out", "robot hit the printer", "no grasp survived",
-            "no safe path", "no retreat path", "object not found")
+            "no IK solution", "no safe path", "no retreat path", "object not found")
 SEGMENTATIONS = ("model", "truth")
 # Camera positions tried, relative to the object (world frame, m), until the arm reaches one clear of the
 # printer: in front of it, below the gantry, looking down at 27 deg, then 20 deg, then from either side.
@@ -117,12 +119,11 @@ def resampled(config: PipelineConfig) -> PipelineConfig:
 
 
 def _ranking(plan: PlanResult, variant: str) -> np.ndarray:
-    """The variant's candidates, best first: the pipeline's ranking ("full"), or every reachable grasp that
-    passed stage 10 ("stages1-10") or was generated ("stages1-6"), by score."""
+    """The variant's candidates, best first: the pipeline's ranking ("full"), or every grasp that passed
+    stage 10 ("stages1-10") or was generated ("stages1-6"), by score, reachable or not."""
     if variant == "full":
         return plan.ranking
-    keep = plan.stage_masks["orientation" if variant == "stages1-10" else "generated"] & np.isfinite(plan.ik_cost)
-    candidates = np.flatnonzero(keep)
+    candidates = np.flatnonzero(plan.stage_masks["orientation" if variant == "stages1-10" else "generated"])
     return candidates[np.argsort(-plan.grasps.scores[candidates], kind="stable")]
 
 
@@ -279,10 +280,12 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
         return result(False, "no grasp survived", None, plan, observation, frames)
     if variant == "full":
         chosen, trajectory, marks = plan.chosen, plan.trajectory, plan.trajectory_marks
-    else:  # the ablation's variants pick their own grasp; its path is planned the same way
+    elif not np.isfinite(plan.ik_cost[ranking[0]]):  # the variant's grasp: the arm cannot reach it
+        return result(False, "no IK solution", None, plan, observation, frames)
+    else:  # its path is planned as stage 13 plans one, for that grasp alone and with no collision check
         motion = MotionInputs(config, gripper, mount, None, plan.grasps.poses, plan.joints_grasp,
-                              plan.T_base_camera, q_view)  # no collision check: none in the paper's variants
-        chosen, trajectory, marks, _, plan.path_rejections = plan_motion(ranking, motion)
+                              plan.T_base_camera, q_view)
+        chosen, trajectory, marks, _, plan.path_rejections = plan_motion(ranking[:1], motion)
     if chosen is None:
         return result(False, "no safe path", None, plan, observation, frames)
     if not execute:
