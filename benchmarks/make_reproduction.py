@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -82,6 +83,12 @@ def table_one(records: list[dict], figures: Path) -> list[str]:
     return lines
 
 
+def sign_test(a: int, b: int) -> float:
+    """Two-sided exact sign test (McNemar's, exact) of ``a`` against ``b`` discordant pairs."""
+    n = a + b
+    return min(1.0, 2 * sum(math.comb(n, k) for k in range(min(a, b) + 1)) / 2**n) if n else 1.0
+
+
 def stage_ten(records: list[dict]) -> list[str]:
     """What the orientation filter (stage 10) changed: over the full pipeline's records (each holds the counts
     of the view it ended on), how many grasps scored > 0.8 and how many of those it rejected; and in how many
@@ -97,11 +104,14 @@ def stage_ten(records: list[dict]) -> list[str]:
                   and (r.get("grasp") or {}).get("T_base_grasp")
                   != (picks["stages1-10"][k].get("grasp") or {}).get("T_base_grasp")]
         held = {v: sum(picks[v][k]["success"] for k in differ) for v in picks}
+        only = [sum(r["success"] and not picks[other][k]["success"] for k, r in picks[v].items()
+                    if k in picks[other]) for v, other in (("stages1-6", "stages1-10"), ("stages1-10", "stages1-6"))]
         lines.append(f"- {g}: of the {generated:,} grasps generated in the last view of {len(counts)} "
                      f"full-pipeline trials, {scored:,} scored > 0.8 and the orientation filter rejected "
                      f"{scored - kept:,} of those ({100 * (scored - kept) / max(scored, 1):.1f} %); stages 1-6 "
                      f"and 1-10 executed different grasps in {len(differ)} of {len(picks['stages1-6'])} scenes "
-                     f"(held there: 1-6 {held['stages1-6']}, 1-10 {held['stages1-10']})")
+                     f"(held there: 1-6 {held['stages1-6']}, 1-10 {held['stages1-10']}); scenes only 1-6 / only "
+                     f"1-10 succeeded in: {only[0]} / {only[1]} (sign test p = {sign_test(*only):.2g})")
     return lines or ["*Not measured yet (needs the ablation's records).*"]
 
 
@@ -266,7 +276,8 @@ def main() -> None:
         seeds=f"{seeds[0]}..{seeds[-1]}" if seeds else "none", variants=", ".join(VARIANTS),
         table_one="\n".join(table_one(ablation, figures)), stage_ten="\n".join(stage_ten(ablation)),
         every_side="\n".join(every_side(results)),
-        every_side_trials=len(_records(results / "every-side" / "records.jsonl")), other_runs="\n".join(other_runs(results)) or "none",
+        every_side_trials=len(_records(results / "every-side" / "records.jsonl")),
+        other_runs="\n".join(other_runs(results)) or "none",
         previous_runs="\n".join(previous_runs(results)) or "none",
         collision="\n".join(collision_figure(results, figures)),
         timing="\n".join(timing_tables(results)), budget="\n".join(budget_curve(ablation, figures)),

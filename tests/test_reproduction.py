@@ -48,7 +48,9 @@ def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
     assert "6 cell trials" in text
     assert ("of the 2,000 grasps generated in the last view of 2 full-pipeline trials, 20 scored > 0.8 and the "
             "orientation filter rejected 2 of those (10.0 %); stages 1-6 and 1-10 executed different grasps in 1 "
-            "of 2 scenes (held there: 1-6 0, 1-10 0)") in text
+            "of 2 scenes (held there: 1-6 0, 1-10 0); scenes only 1-6 / only 1-10 succeeded in: 0 / 0 (sign test "
+            "p = 1)") in text
+    assert make_reproduction.sign_test(0, 8) == pytest.approx(2 / 2**8) and make_reproduction.sign_test(3, 1) == 0.625
     assert "| antipodal | stages1-6 | 0 % (0-66 %, 2) | robot hit the printer 2 |" in text  # every-side run
     assert "| antipodal | stages1-10 | 100 % (34-100 %, 2) | held 2 |" in text
     assert "- `old-weights`: the first weights. graspnet full 0 % (1 trials)" in text
