@@ -86,6 +86,8 @@ def main() -> None:
             per_grasp.append(result.planning_s)
             runs.append(dict(object=obj, seed=seed, reason=result.reason, views=result.views,
                              planning_s=result.planning_s, timings_ms=timings))
+            print(f"  {obj} seed {seed}: {per_view[-1]:.2f} s per view, {result.planning_s:.2f} s over "
+                  f"{result.views} views ({result.reason})", flush=True)  # what a cut-short run still shows
         table[obj] = dict(view_s=statistics.median(per_view), max_view_s=max(per_view),
                           grasp_s=statistics.median(per_grasp), max_grasp_s=max(per_grasp),
                           stages_ms={g: statistics.median(s[g] for s in stages) for g in GROUPS})

@@ -76,7 +76,8 @@ print(f'probe: {rate:.2f} steps/s at batch 8 (its last 3/4)', flush=True); print
     python3 -m selgrasp.cli eval-segmenter --data data/seg-fresh --weights "$OUT/segmenter.pt" --out "$OUT/fresh"
   fi
 }
-timing() { gl; MUJOCO_GL=egl python3 benchmarks/bench_cell_timing.py --seeds "${SEEDS:-3}" --out "$OUT" 2>&1 | grep -v Warning | tail -12; }
+timing() { gl; MUJOCO_GL=egl python3 benchmarks/bench_cell_timing.py --seeds "${SEEDS:-3}" --out "$OUT" 2>&1 |
+  grep --line-buffered -v Warning | tee "$OUT/timing.log" | tail -12; }
 cell() {
   gl
   [ "${TIMING:-1}" != 0 ] && timing
