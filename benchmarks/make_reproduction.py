@@ -6,6 +6,7 @@ Reads (what is missing is reported as missing, never invented):
   results/ablation/records.jsonl         `selgrasp ablation --out results/ablation` (Table I, Fig. 9, Fig. 11)
   results/ablation-*/records.jsonl       the same trials on another machine
   results/every-side/records.jsonl       the ablation with benchmarks/configs/approach-every-side.yaml
+  results/orientation-filter-*.json      benchmarks/bench_orientation_filter.py (what stage 10 removes)
   results/previous/*/records.jsonl       earlier runs of the ablation or repeatability (an older setup: its
                                          folder's README.md says what differed)
   results/repeatability/records.jsonl    benchmarks/bench_repeatability.py (Fig. 12)
@@ -129,6 +130,19 @@ def every_side(results: Path) -> list[str]:
             lines.append(f"| {g} | {v} | {_pct(row['overall'])} ({_ci(row['overall_ci'])}, {row['trials']}) | "
                          + ", ".join(f"{k} {n}" for k, n in row["reasons"].items()) + " |")
     return [*lines, "", *stage_ten(records)]
+
+
+def filter_reach(results: Path) -> list[str]:
+    """``results/orientation-filter-*.json`` (``bench_orientation_filter.py``): of the grasps scoring > 0.8,
+    how many stage 10 kept and rejected, and how many of each the arm could reach."""
+    lines = []
+    for path in sorted(results.glob("orientation-filter-*.json")):
+        run = json.loads(path.read_text())
+        t = run["total"]
+        lines.append(f"- `{path.stem.removeprefix('orientation-filter-')}` ({len(run['views'])} views): kept "
+                     f"{t['kept']:,} ({t['kept_reachable']:,} reachable), rejected {t['rejected']:,} "
+                     f"({t['rejected_reachable']:,} reachable)")
+    return lines or ["*Not measured yet: run benchmarks/bench_orientation_filter.py.*"]
 
 
 def other_runs(results: Path) -> list[str]:
@@ -277,6 +291,7 @@ def main() -> None:
         table_one="\n".join(table_one(ablation, figures)), stage_ten="\n".join(stage_ten(ablation)),
         every_side="\n".join(every_side(results)),
         every_side_trials=len(_records(results / "every-side" / "records.jsonl")),
+        filter_reach="\n".join(filter_reach(results)),
         other_runs="\n".join(other_runs(results)) or "none",
         previous_runs="\n".join(previous_runs(results)) or "none",
         collision="\n".join(collision_figure(results, figures)),

@@ -40,6 +40,8 @@ def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
             for s in range(2) for v in ("stages1-6", "stages1-10")])
     monkeypatch.setattr(sys, "argv", ["make_reproduction.py", "--results", str(results), "--out",
                                       str(tmp_path / "docs")])
+    (results / "orientation-filter-antipodal.json").write_text(json.dumps(dict(views=[{}, {}], total=dict(
+        kept=5, kept_reachable=5, rejected=1200, rejected_reachable=3))))
     make_reproduction.main()
     text = (tmp_path / "docs" / "REPRODUCTION.md").read_text()
     assert "| full | 62 % | 50 % (" in text and "| stages1-6 | 7 % | 0 % (" in text  # ours next to the paper's
@@ -53,6 +55,7 @@ def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
     assert make_reproduction.sign_test(0, 8) == pytest.approx(2 / 2**8) and make_reproduction.sign_test(3, 1) == 0.625
     assert "| antipodal | stages1-6 | 0 % (0-66 %, 2) | robot hit the printer 2 |" in text  # every-side run
     assert "| antipodal | stages1-10 | 100 % (34-100 %, 2) | held 2 |" in text
+    assert "- `antipodal` (2 views): kept 5 (5 reachable), rejected 1,200 (3 reachable)" in text
     assert "- `old-weights`: the first weights. graspnet full 0 % (1 trials)" in text
     for name in ("ablation", "budget", "repeatability"):
         assert (tmp_path / "docs" / "figures" / f"{name}.png").stat().st_size > 0
