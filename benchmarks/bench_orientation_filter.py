@@ -49,7 +49,7 @@ def main() -> None:
                 rows.append(dict(object=obj, seed=seed, **filter_counts(demo.plan)))
                 print(f"  {obj} seed {seed}: {rows[-1]}", flush=True)
     total = {k: sum(r[k] for r in rows) for k in ("kept", "kept_reachable", "rejected", "rejected_reachable")}
-    name = f"{args.generator}" + (f"-{Path(args.config).stem}" if args.config else "")
+    name = args.generator + (f"-{Path(args.config).stem}" if args.config else "")
     print(f"\n{name}, {len(rows)} views: stage 10 kept {total['kept']} of the grasps scoring > 0.8 "
           f"({total['kept_reachable']} reachable) and rejected {total['rejected']} "
           f"({total['rejected_reachable']} reachable)")

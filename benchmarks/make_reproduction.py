@@ -116,10 +116,9 @@ def stage_ten(records: list[dict]) -> list[str]:
     return lines or ["*Not measured yet (needs the ablation's records).*"]
 
 
-def every_side(results: Path) -> list[str]:
+def every_side(records: list[dict]) -> list[str]:
     """The ablation with approaches from every side (``results/every-side/records.jsonl``, made with
     ``benchmarks/configs/approach-every-side.yaml``): each variant's success and outcomes, and stage 10's counts."""
-    records = _records(results / "every-side" / "records.jsonl")
     if not records:
         return ["*Not measured yet: run the command in `benchmarks/configs/approach-every-side.yaml`.*"]
     lines = ["| generator | variant | success (95 % CI, trials) | outcomes |", "|---|---|---:|---|"]
@@ -283,14 +282,14 @@ def main() -> None:
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     ablation = _records(results / "ablation" / "records.jsonl")
+    every = _records(results / "every-side" / "records.jsonl")
     seeds = sorted({r["seed"] for r in ablation})
     template = (Path(__file__).parent / "reproduction_template.md").read_text()
     text = template.format(
         date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), trials=len(ablation),
         seeds=f"{seeds[0]}..{seeds[-1]}" if seeds else "none", variants=", ".join(VARIANTS),
         table_one="\n".join(table_one(ablation, figures)), stage_ten="\n".join(stage_ten(ablation)),
-        every_side="\n".join(every_side(results)),
-        every_side_trials=len(_records(results / "every-side" / "records.jsonl")),
+        every_side="\n".join(every_side(every)), every_side_trials=len(every),
         filter_reach="\n".join(filter_reach(results)),
         other_runs="\n".join(other_runs(results)) or "none",
         previous_runs="\n".join(previous_runs(results)) or "none",
