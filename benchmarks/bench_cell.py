@@ -23,7 +23,7 @@ from bench_collision import device_label  # noqa: E402
 from selgrasp.backend import package_versions  # noqa: E402
 from selgrasp.sim.demo import VARIANTS  # noqa: E402
 from selgrasp.sim.objects import OBJECTS  # noqa: E402
-from selgrasp.sim.trials import run_cell_trials  # noqa: E402
+from selgrasp.sim.trials import CellJob, run_cell_trials  # noqa: E402
 
 
 def main() -> None:
@@ -36,7 +36,7 @@ def main() -> None:
     args = parser.parse_args()
     rows = [(v, g) for v in args.variants.split(",") for g in args.generators.split(",")]
     name, label = device_label()
-    jobs = [(obj, seed, v, g) for v, g in rows for obj in OBJECTS for seed in range(args.seeds)]
+    jobs = [CellJob(obj, seed, v, g) for v, g in rows for obj in OBJECTS for seed in range(args.seeds)]
     start, records = time.perf_counter(), []
     for record in run_cell_trials(jobs, args.workers):
         records.append(record)

@@ -24,6 +24,7 @@ import numpy as np
 from selgrasp.sim.ablation import run_records
 from selgrasp.sim.eval_generator import wilson
 from selgrasp.sim.objects import OBJECTS
+from selgrasp.sim.trials import CellJob
 
 # (x, y, yaw) on the bed (world m, rad): its centre; and 4 cm towards the back and the left, turned a quarter
 POSES = {"centre": (0.0, 0.0, 0.0), "back-left": (0.04, 0.04, float(np.pi / 2))}
@@ -77,7 +78,7 @@ def main() -> None:
         raise SystemExit(f"--objects: {unknown} are not among {list(OBJECTS)}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(o, seed, "full", args.generator, None, pose) for o in objects for pose in POSES.values()
+    jobs = [CellJob(o, seed, "full", args.generator, pose=pose) for o in objects for pose in POSES.values()
             for seed in range(args.attempts)]
 
     def show(record):

@@ -37,9 +37,9 @@ def test_summary_rates_intervals_and_reasons():
 def test_ablation_writes_the_documented_json_and_resumes(tmp_path, monkeypatch):
     calls = []
 
-    def fake_trial(name, seed, variant, generator, segmentation):  # the full pipeline holds on even seeds only
+    def fake_trial(name, seed, variant, generator, segmentation, pose=None, overrides=None):
         calls.append((name, seed, variant, generator))
-        success = variant == "full" and seed % 2 == 0
+        success = variant == "full" and seed % 2 == 0  # the full pipeline holds on even seeds only
         return _record(name, seed, variant, generator, success, "held" if success else "no grasp survived",
                        segmentation)
 
@@ -105,7 +105,7 @@ def test_bad_ablation_inputs_are_named(tmp_path):
 
 
 def test_a_trial_that_raises_is_a_failed_record_not_the_end_of_the_run(tmp_path, monkeypatch):
-    def fake_trial(name, seed, variant, generator, segmentation):
+    def fake_trial(name, seed, variant, generator, segmentation, pose=None, overrides=None):
         if seed == 1:
             raise ValueError("T_base_grasp: not a rigid pose")
         return _record(name, seed, variant, generator, True, "held", segmentation)

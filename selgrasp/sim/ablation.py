@@ -22,7 +22,7 @@ from ..config import NAMED_GENERATORS, PipelineConfig
 from .demo import VARIANTS, default_segmentation
 from .eval_generator import wilson
 from .objects import OBJECTS
-from .trials import run_cell_trials
+from .trials import CellJob, run_cell_trials
 
 
 def _key(record: dict) -> tuple:
@@ -30,8 +30,8 @@ def _key(record: dict) -> tuple:
     return record["object"], record["seed"], record["variant"], record["generator"], tuple(record.get("pose") or ())
 
 
-def _job_key(job: tuple) -> tuple:
-    return (*job[:4], tuple(job[5]) if len(job) > 5 and job[5] is not None else ())
+def _job_key(job: CellJob) -> tuple:
+    return job.name, job.seed, job.variant, job.generator, tuple(job.pose or ())
 
 
 def _made_with(segmentation, overrides) -> dict:
@@ -39,17 +39,17 @@ def _made_with(segmentation, overrides) -> dict:
 
 
 def run_records(jobs, log, workers: int = 1, progress=None) -> list[dict]:
-    """The records of the cell-trial ``jobs`` (``trials.run_cell_trials``'s, with a generator; a job without
+    """The records of the cell-trial ``jobs`` (``trials.CellJob`` or tuples of its fields; a job without
     a segmentation gets ``demo.default_segmentation()``, decided once here), those already in the JSON-lines
     file ``log`` read from it, the rest run by ``workers`` processes and appended to it as each finishes (so a
     rerun resumes; one whose records were made with another segmentation or other config overrides is
     refused); ``progress`` is called with each new record."""
     segmentation = default_segmentation()
-    jobs = [(*job[:4], job[4] if len(job) > 4 and job[4] else segmentation, *job[5:]) for job in jobs]
+    jobs = [CellJob(*job) for job in jobs]
+    jobs = [job._replace(segmentation=job.segmentation or segmentation) for job in jobs]
     log = Path(log)
     records = [json.loads(line) for line in log.read_text().splitlines() if line] if log.is_file() else []
-    wanted = {_job_key(job): _made_with(job[4], json.loads(json.dumps(job[6])) if len(job) > 6 else None)
-              for job in jobs}
+    wanted = {_job_key(job): _made_with(job.segmentation, json.loads(json.dumps(job.overrides))) for job in jobs}
     if other := [r for r in records if _key(r) in wanted
                  and _made_with(r.get("segmentation"), r.get("overrides")) != wanted[_key(r)]]:
         raise ValueError(f"{log}: {len(other)} of its records were made with "
@@ -101,8 +101,8 @@ def run_ablation(objects, trials: int, out, generators=("graspnet",), variants=(
         raise ValueError(f"variants: {unknown} are not among {list(VARIANTS)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    given = (None, None, overrides) if overrides else ()  # segmentation (decided in run_records), pose
-    jobs = [(o, seed, v, g, *given) for g in generators for v in variants for o in objects for seed in range(trials)]
+    jobs = [CellJob(o, seed, v, g, overrides=overrides)
+            for g in generators for v in variants for o in objects for seed in range(trials)]
     records = run_records(jobs, out / "records.jsonl", workers, progress)
     by_generator = {g: summarise([r for r in records if r["generator"] == g], variants) for g in generators}
     (out / "ablation.json").write_text(json.dumps(by_generator[generators[0]], indent=1))

@@ -11,6 +11,7 @@ approach) opened to the grasp's width; it approaches along +z, closes with the f
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -232,6 +233,18 @@ class TrialPool:
         self.pool.shutdown()
 
 
+class CellJob(NamedTuple):
+    """One full-cell trial to run: ``cell_trial(*job)``'s arguments (a plain tuple of them works too)."""
+
+    name: str
+    seed: int
+    variant: str = "full"
+    generator: str = "graspnet"
+    segmentation: str | None = None
+    pose: tuple[float, float, float] | None = None
+    overrides: dict | None = None
+
+
 def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "graspnet",
                segmentation: str | None = None, pose: tuple[float, float, float] | None = None,
                overrides: dict | None = None) -> dict:
@@ -272,13 +285,13 @@ def _failed(trial: dict, reason: str, **fields) -> dict:
             "path_rejections": {}, **fields}
 
 
-def _cell_trial(job):
+def _cell_trial(job: CellJob):
     """``cell_trial(*job)``; a trial that raises is a failed record with reason "error" and the exception."""
     try:
         return cell_trial(*job)
     except Exception as e:  # one broken trial must not end a run of hundreds
-        keys = ("object", "seed", "variant", "generator", "segmentation", "pose", "overrides")
-        return _failed(dict(zip(keys, job, strict=False)), "error", error=f"{type(e).__name__}: {e}")
+        trial = {"object" if k == "name" else k: v for k, v in job._asdict().items()}
+        return _failed(trial, "error", error=f"{type(e).__name__}: {e}")
 
 
 def _warm_up() -> None:
@@ -291,11 +304,11 @@ def _warm_up() -> None:
 
 
 def run_cell_trials(jobs, workers: int = 1):
-    """Yield the records of ``cell_trial(*job)`` for every ``job = (name, seed, variant[, generator[,
-    segmentation[, pose[, overrides]]]])`` of ``jobs``, in order, run by ``workers`` processes (each builds its
-    own cells and first runs ``_warm_up``); a trial that raises yields a record with reason "error" and ``error`` (its
-    exception) instead of ending the run."""
-    jobs = [tuple(j) for j in jobs]
+    """Yield the records of ``cell_trial(*job)`` for every ``job`` (a ``CellJob`` or a tuple of its fields) of
+    ``jobs``, in order, run by ``workers`` processes (each builds its own cells and first runs ``_warm_up``); a
+    trial that raises yields a record with reason "error" and ``error`` (its exception) instead of ending the
+    run."""
+    jobs = [CellJob(*j) for j in jobs]
     if not jobs:
         return
     if workers <= 1:
