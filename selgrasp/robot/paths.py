@@ -41,11 +41,13 @@ def linear_waypoints(q_start, T_goal, joint_limits=ur5.JOINT_LIMITS) -> np.ndarr
     T[:, :3, :3] = Slerp([0.0, 1.0], rotations)(s).as_matrix()
     T[:, :3, 3] = (1 - s)[:, None] * T0[:3, 3] + s[:, None] * T1[:3, 3]
     q_all, ok = (np.asarray(a) for a in ur5.ik(T, q_near=q_start, joint_limits=joint_limits))
+    # each waypoint the solution nearest the one before (ur5.closest's rule, in NumPy: a device call per
+    # waypoint would cost more than the arithmetic)
     waypoints = [q_start]
     for q_k, ok_k in zip(q_all, ok, strict=True):
-        q, found, _ = ur5.closest(q_k, ok_k, waypoints[-1])
-        if not bool(found):
+        if not ok_k.any():
             return None
+        q = q_k[np.argmin(np.where(ok_k, np.abs(q_k - waypoints[-1]).max(axis=-1), np.inf))]
         q = waypoints[-1] + (np.asarray(q, np.float64) - waypoints[-1] + np.pi) % (2 * np.pi) - np.pi  # no 2 pi jump
         if np.any(q < joint_limits[:, 0]) or np.any(q > joint_limits[:, 1]):
             return None
