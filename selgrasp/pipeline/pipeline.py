@@ -422,8 +422,8 @@ def plan_motion(ranking, motion: MotionInputs):
     camera_base = invert_rigid(m.T_base_camera)
     rejections = Counter()
     for index in ranking[:MOTION_ATTEMPTS]:
-        goals = {name: np.asarray(ur5.fk(q), np.float64) for name, q in zip(("pregrasp", "grasp", "lift"),
-                                                                            m.joints_grasp[index], strict=True)}
+        goals = dict(zip(("pregrasp", "grasp", "lift"), np.asarray(ur5.fk(m.joints_grasp[index]), np.float64),
+                         strict=True))
         if r.entry_distance > 0:
             entry = goals["pregrasp"].copy()
             entry[:3, 3] += r.entry_distance * level_out(m.T_base_camera[:3, :3] @ m.poses_camera[index, :3, 2])
