@@ -39,6 +39,8 @@ def test_batched_configurations_and_an_empty_scene():
     q = np.stack([Q, Q + [1.5, 0, 0, 0, 0, 0]])[None]  # (1, 2, 6): the second turns the arm away
     assert ArmClearance(point[None], 0.0).clear(q).tolist() == [[False, True]]
     assert ArmClearance(np.zeros((0, 3)), 0.01).clear(q).tolist() == [[True, True]]
+    origins = np.asarray(ur5.joint_origins(q[0]), np.float64)  # what stage 13 has already
+    assert ArmClearance(point[None], 0.0).clear_at(origins).tolist() == [False, True]
 
 
 def test_bad_inputs_name_the_argument():
@@ -48,3 +50,5 @@ def test_bad_inputs_name_the_argument():
         ArmClearance(np.zeros((4, 3)), -0.01)
     with pytest.raises(ValueError, match="q: expected"):
         ArmClearance(np.zeros((4, 3)), 0.01).clear(np.zeros(5))
+    with pytest.raises(ValueError, match="origins: expected"):
+        ArmClearance(np.zeros((4, 3)), 0.01).clear_at(np.zeros((2, 6, 3)))

@@ -441,11 +441,11 @@ def plan_motion(ranking, motion: MotionInputs):
         else:
             waypoints = np.concatenate(legs)
             ends = dict(zip(goals, np.cumsum([len(leg) for leg in legs]) - 1, strict=True))  # last waypoint of each
-            if r.min_link_height is not None and \
-                    np.asarray(ur5.joint_origins(waypoints))[:, 2:, 2].min() < r.min_link_height:
+            origins = np.asarray(ur5.joint_origins(waypoints), np.float64)
+            if r.min_link_height is not None and origins[:, 2:, 2].min() < r.min_link_height:
                 rejections["arm below robot.min_link_height"] += 1
                 continue
-            if m.arm is not None and not m.arm.clear(waypoints[1:]).all():
+            if m.arm is not None and not m.arm.clear_at(origins[1:]).all():
                 rejections["arm meets the scene"] += 1
                 continue
             if m.scene_points is not None:

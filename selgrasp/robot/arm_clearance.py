@@ -54,10 +54,18 @@ class ArmClearance:
             raise ValueError(f"q: expected joints (..., 6) in rad, got shape {q.shape}")
         if self.tree is None:
             return np.ones(q.shape[:-1], bool)
-        origins = np.asarray(ur5.joint_origins(q.reshape(-1, 6)), np.float64)  # (C, 7, 3)
+        return self.clear_at(ur5.joint_origins(q.reshape(-1, 6))).reshape(q.shape[:-1])
+
+    def clear_at(self, origins) -> np.ndarray:
+        """``(C,)`` bool, as ``clear`` for the arm whose DH origins are ``origins (C, 7, 3)`` (``ur5.
+        joint_origins``, base frame, m): for callers that have them already."""
+        origins = np.asarray(origins, np.float64)
+        if origins.ndim != 3 or origins.shape[1:] != (7, 3):
+            raise ValueError(f"origins: expected (C, 7, 3) joint origins in metres, got shape {origins.shape}")
+        if self.tree is None:
+            return np.ones(len(origins), bool)
         start, end = origins[:, _LINK], origins[:, _LINK + 1]
         centres = start + _WHERE[:, None] * (end - start)  # (C, S, 3)
         distance, _ = self.tree.query(centres.reshape(-1, 3), distance_upper_bound=float(self.query_radius.max()),
                                       workers=-1)
-        hit = (distance.reshape(centres.shape[:2]) <= self.query_radius).any(axis=1)
-        return ~hit.reshape(q.shape[:-1])
+        return ~(distance.reshape(centres.shape[:2]) <= self.query_radius).any(axis=1)
