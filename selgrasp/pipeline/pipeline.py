@@ -298,7 +298,8 @@ def _reachability(poses_camera, T_base_camera, q_current, mount, config, scene_p
         q_all, ok = (np.asarray(a) for a in ur5.ik(T.astype(np.float32), q_near=q_prev,
                                                     joint_limits=ur5.JOINT_LIMITS))
         free = ok & candidates[:, None]  # the arm is checked at existing solutions of candidates only
-        free[free] = arm.clear(q_all[free])
+        origins = np.asarray(ur5.joint_origins(q_all), np.float64)  # all (G, 8): one kernel per sample size
+        free[free] = arm.clear_at(origins[free])
         q, found, move = (np.asarray(a) for a in ur5.closest(q_all, np.where(free.any(1, keepdims=True), free, ok),
                                                              q_prev))
         cost = move.astype(np.float64) if cost is None else cost
