@@ -22,7 +22,7 @@ from ..config import NAMED_GENERATORS, PipelineConfig
 from .demo import VARIANTS, default_segmentation
 from .eval_generator import wilson
 from .objects import OBJECTS
-from .trials import CellJob, run_cell_trials
+from .trials import CellJob, run_cell_trials, trial_fields
 
 
 def _key(record: dict) -> tuple:
@@ -31,7 +31,7 @@ def _key(record: dict) -> tuple:
 
 
 def _job_key(job: CellJob) -> tuple:
-    return job.name, job.seed, job.variant, job.generator, tuple(job.pose or ())
+    return _key(trial_fields(job))  # the key its record will have
 
 
 def _made_with(segmentation, overrides) -> dict:

@@ -258,7 +258,7 @@ def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "gr
     counts, the stage timings (ms) and stage 13's ``path_rejections`` ({reason: grasps}; empty when it did not
     run)."""
     segmentation = segmentation or default_segmentation()
-    trial = _trial(CellJob(name, seed, variant, generator, segmentation, pose, overrides))
+    trial = trial_fields(CellJob(name, seed, variant, generator, segmentation, pose, overrides))
     try:
         result = run_demo(name, seed=seed, variant=variant, generator=generator, segmentation=segmentation,
                           pose=pose, overrides=overrides)
@@ -278,7 +278,7 @@ def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "gr
                 path_rejections=plan.path_rejections)
 
 
-def _trial(job: CellJob) -> dict:
+def trial_fields(job: CellJob) -> dict:
     """The fields of a record that name its trial (pose and overrides only when given)."""
     return dict(object=job.name, seed=job.seed, variant=job.variant, generator=job.generator,
                 segmentation=job.segmentation, **({} if job.pose is None else {"pose": list(job.pose)}),
@@ -296,7 +296,7 @@ def _cell_trial(job: CellJob):
     try:
         return cell_trial(*job)
     except Exception as e:  # one broken trial must not end a run of hundreds
-        return _failed(_trial(job), "error", error=f"{type(e).__name__}: {e}")
+        return _failed(trial_fields(job), "error", error=f"{type(e).__name__}: {e}")
 
 
 def _warm_up() -> None:
