@@ -32,7 +32,7 @@ from bench_repeatability import figure as repeatability_figure  # noqa: E402
 from bench_repeatability import summarise as summarise_repeatability  # noqa: E402
 
 from selgrasp.config import NAMED_GENERATORS  # noqa: E402
-from selgrasp.sim.ablation import ablation_figure, summarise  # noqa: E402
+from selgrasp.sim.ablation import ablation_figure, record_key, summarise  # noqa: E402
 from selgrasp.sim.demo import VARIANTS  # noqa: E402
 from selgrasp.sim.objects import OBJECTS  # noqa: E402
 
@@ -146,12 +146,12 @@ def filter_reach(results: Path) -> list[str]:
 
 def other_runs(results: Path) -> list[str]:
     """The same trials measured elsewhere (``results/ablation-*/records.jsonl``): how much a machine changes."""
-    main = {_trial(r): r for r in _records(results / "ablation" / "records.jsonl")}
+    main = {record_key(r): r for r in _records(results / "ablation" / "records.jsonl")}
     lines = []
     for path in sorted(results.glob("ablation-*/records.jsonl")):
         records = _records(path)
-        mine = [r for r in records if _trial(r) in main]
-        changed = sum(r["reason"] != main[_trial(r)]["reason"] for r in mine)
+        mine = [r for r in records if record_key(r) in main]
+        changed = sum(r["reason"] != main[record_key(r)]["reason"] for r in mine)
         for (g, v), group in _groups(records).items():
             lines.append(f"- `{path.parent.name}`: {g} {v}, {len(group)} trials: "
                          f"{_pct(np.mean([r['success'] for r in group]))} "
@@ -169,10 +169,6 @@ def previous_runs(results: Path) -> list[str]:
                      + "; ".join(f"{g} {v} {_pct(np.mean([r['success'] for r in group]))} ({len(group)} trials)"
                                  for (g, v), group in _groups(_records(path)).items()))
     return lines
-
-
-def _trial(record: dict) -> tuple:
-    return record["object"], record["seed"], record["variant"], record["generator"]
 
 
 def _groups(records: list[dict]) -> dict:

@@ -25,13 +25,13 @@ from .objects import OBJECTS
 from .trials import CellJob, run_cell_trials, trial_fields
 
 
-def _key(record: dict) -> tuple:
+def record_key(record: dict) -> tuple:
     """The job a record answers: object, seed, variant, generator, pose (() when at the seed's random one)."""
     return record["object"], record["seed"], record["variant"], record["generator"], tuple(record.get("pose") or ())
 
 
 def _job_key(job: CellJob) -> tuple:
-    return _key(trial_fields(job))  # the key its record will have
+    return record_key(trial_fields(job))  # the key its record will have
 
 
 def _made_with(segmentation, overrides) -> dict:
@@ -50,13 +50,13 @@ def run_records(jobs, log, workers: int = 1, progress=None) -> list[dict]:
     log = Path(log)
     records = [json.loads(line) for line in log.read_text().splitlines() if line] if log.is_file() else []
     wanted = {_job_key(job): _made_with(job.segmentation, json.loads(json.dumps(job.overrides))) for job in jobs}
-    if other := [r for r in records if _key(r) in wanted
-                 and _made_with(r.get("segmentation"), r.get("overrides")) != wanted[_key(r)]]:
+    if other := [r for r in records if record_key(r) in wanted
+                 and _made_with(r.get("segmentation"), r.get("overrides")) != wanted[record_key(r)]]:
         raise ValueError(f"{log}: {len(other)} of its records were made with "
                          f"{_made_with(other[0].get('segmentation'), other[0].get('overrides'))}, these trials "
-                         f"with {wanted[_key(other[0])]} (torch, the segmenter's weights or --config changed?): "
+                         f"with {wanted[record_key(other[0])]} (torch, the segmenter's weights or --config changed?): "
                          "remove those records or write to another folder")
-    done = {_key(r) for r in records}
+    done = {record_key(r) for r in records}
     with log.open("a") as f:
         for record in run_cell_trials([job for job in jobs if _job_key(job) not in done], workers):
             f.write(json.dumps(record) + "\n")
@@ -64,7 +64,7 @@ def run_records(jobs, log, workers: int = 1, progress=None) -> list[dict]:
             records.append(record)
             if progress:
                 progress(record)
-    return [r for r in records if _key(r) in wanted]
+    return [r for r in records if record_key(r) in wanted]
 
 
 def summarise(records: list[dict], variants=VARIANTS) -> dict:
