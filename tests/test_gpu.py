@@ -35,3 +35,21 @@ def test_warp_and_jax_on_cuda_match_the_oracle():
     got = f(*(jnp.asarray(a, jnp.float32) for a in (poses, widths, points)), jnp.ones(len(points), bool))
     np.testing.assert_array_equal(np.asarray(got)[sure], want[sure])
     assert jax.devices()[0].platform == "gpu"
+
+
+def test_small_numpy_kinematics_run_on_the_cpu_beside_a_gpu(monkeypatch):
+    from selgrasp.robot import ur5
+
+    devices = []
+
+    def spied(q):
+        out = fk_kernel(q)
+        devices.append(next(iter(out[0].devices())).platform)
+        return out
+
+    fk_kernel = ur5._fk
+    monkeypatch.setattr(ur5, "_fk", spied)
+    q = np.random.default_rng(0).uniform(-3, 3, (ur5.HOST_ROWS + 1, 6))
+    few, many = ur5.fk(q[:5]), ur5.fk(q)
+    assert devices == ["cpu", "gpu"]
+    np.testing.assert_allclose(few, many[:5], atol=1e-5)
