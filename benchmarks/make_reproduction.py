@@ -216,9 +216,10 @@ def timing_tables(results: Path) -> list[str]:
     lines = []
     for path in sorted(results.glob("cell-timing-*.json")):
         data = json.loads(path.read_text())
-        lines += [f"**{data['device']}** (`{path.name}`; " + ", ".join(f"{k} {v}" for k, v in data["versions"].items())
-                  + ")", "", (path.with_suffix(".md")).read_text().split("\n\n", 1)[-1].strip(), "",
-                  f"![time per view by stage, {data['device']}](../benchmarks/results/{path.stem}.png)", ""]
+        header, table = path.with_suffix(".md").read_text().split("\n\n", 1)  # device, date, backend, versions
+        figure = f"![time per view by stage, {data['device']}](../benchmarks/results/{path.stem}.png)"
+        lines += [f"**{data['device']}** (`{path.name}`): " + header.removeprefix(f"Device: {data['device']}; "), "",
+                  table.strip(), "", figure, ""]
     return lines or ["*Not measured yet: run benchmarks/bench_cell_timing.py.*"]
 
 
