@@ -13,7 +13,8 @@
 #                TRAIN_ARGS="--vae-max-approach 60" (or "--init selgrasp/assets/models/graspnet.eqx") go to it
 #   all N MIN1 MIN2  data (N, MIN1) with mjx beside it, then train MIN2 minutes; the small outputs (MJX
 #                tables, logs, weights, the training checkpoint) in $OUT/results.tar
-#   timing       benchmarks/bench_cell_timing.py --seeds ${SEEDS:-3} on the GPU (Warp too: ../shared/gpu/README.md)
+#   timing       benchmarks/bench_cell_timing.py --seeds ${SEEDS:-3} on the GPU (Warp too: ../shared/gpu/README.md);
+#                PROFILE=part3 then benchmarks/profile_view.py --object part3 to $OUT/profile.txt
 #   cell N SEC   benchmarks/bench_cell_timing.py on the GPU (TIMING=0 skips it), then `selgrasp ablation
 #                --trials N` (every variant; GENERATORS="graspnet antipodal" one after the other, their records
 #                joined in results/ablation/records.jsonl) on all CPUs but one, the call's first SEC seconds
@@ -77,7 +78,10 @@ print(f'probe: {rate:.2f} steps/s at batch 8 (its last 3/4)', flush=True); print
   fi
 }
 timing() { gl; MUJOCO_GL=egl python3 benchmarks/bench_cell_timing.py --seeds "${SEEDS:-3}" --out "$OUT" 2>&1 |
-  grep --line-buffered -v Warning | tee "$OUT/timing.log" | tail -12; }
+  grep --line-buffered -v Warning | tee "$OUT/timing.log" | tail -12
+  if [ -n "${PROFILE:-}" ]; then  # the same machine, the compilation cache warm
+    MUJOCO_GL=egl python3 benchmarks/profile_view.py --object "$PROFILE" 2>&1 | grep -v Warning > "$OUT/profile.txt"
+  fi; }
 cell() {
   gl
   [ "${TIMING:-1}" != 0 ] && timing
