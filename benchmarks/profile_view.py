@@ -5,7 +5,8 @@
 Runs the demo up to a planned grasp twice (``run_demo(execute=False)``; the first loads the models and
 compiles), profiles the second with cProfile and prints its stage timings, then the ``--top`` functions of
 selgrasp by cumulative time with their call counts (``ur5._batched`` and ``check_collisions`` count the
-kinematics and collision calls that go to JAX's device). A development tool: it writes nothing.
+kinematics and collision calls, one JAX dispatch each: on the CPU up to ``ur5.HOST_ROWS`` rows, else on JAX's
+default device). A development tool: it writes nothing.
 """
 
 from __future__ import annotations
