@@ -3,6 +3,8 @@ view's cloud): each size padded up to a bucket compiles one kernel per bucket in
 
 from __future__ import annotations
 
+import numpy as np
+
 
 def padded_size(n: int, per_octave: int = 1) -> int:
     """The smallest ``m >= n`` of the form ``k * 2**e`` with ``per_octave <= k < 2 * per_octave`` (a power of
@@ -13,3 +15,8 @@ def padded_size(n: int, per_octave: int = 1) -> int:
         return per_octave
     step = 1 << (n.bit_length() - per_octave.bit_length())
     return -(-n // step) * step
+
+
+def pad_rows(a: np.ndarray, size: int, fill) -> np.ndarray:
+    """``a`` with rows equal to ``fill`` (broadcast to a row) appended up to ``size`` rows; ``a``'s dtype."""
+    return np.concatenate([a, np.broadcast_to(np.asarray(fill, a.dtype), (size - len(a),) + a.shape[1:])])

@@ -121,9 +121,12 @@ def test_plan_rejects_both_robot_poses_and_bad_files(tmp_path):
 
 def test_the_bundled_example_is_what_the_generator_makes(tmp_path):
     paths = write_example(tmp_path)
-    for name in ("rgb", "depth", "mask"):
-        ours, bundled = Image.open(paths[name]), Image.open(EXAMPLE / f"{name}.png")
-        np.testing.assert_array_equal(np.asarray(ours), np.asarray(bundled))
+    for name in ("rgb", "depth", "mask"):  # Open3D's ray casts differ in the last bit between processors:
+        ours, bundled = (np.asarray(Image.open(p), np.int64) for p in (paths[name], EXAMPLE / f"{name}.png"))
+        differ = np.any(ours != bundled, axis=-1) if ours.ndim == 3 else ours != bundled
+        assert ours.shape == bundled.shape and differ.mean() < 1e-4  # a few pixels, on an edge or 1 mm off
+        if name == "depth":
+            assert np.abs(ours - bundled).max() <= 1
     for name in ("intrinsics", "joints", "camera_pose"):
         assert json.loads(paths[name].read_text()) == json.loads((EXAMPLE / f"{name}.json").read_text())
 
@@ -182,6 +185,23 @@ def test_known_obstacles_and_the_approach_corridor_reject_grasps():
         run(observation, PipelineConfig(), state, known_obstacles=block[:, :2])
     with pytest.raises(ValueError, match="robot pose"):
         run(observation, PipelineConfig(), None, known_obstacles=block)
+
+
+def test_stage_11_keeps_the_orientation_survivors_whose_approach_is_free():
+    from selgrasp.config import PipelineConfig
+    from selgrasp.pipeline.pipeline import RobotState, run
+
+    observation, q = _example_observation()
+    result = run(observation, PipelineConfig(), RobotState(joints=q))
+    c, g, gripper = result.config.collision, result.grasps, selgrasp.load_gripper()
+    hit = np.zeros(len(g.poses), bool)  # every candidate, backed off along its approach (+z)
+    for back in np.linspace(0.0, result.config.robot.pregrasp_distance, c.approach_checks + 1):
+        poses = g.poses.copy()
+        poses[:, :3, 3] -= back * g.poses[:, :3, 2]
+        hit |= selgrasp.check_collisions(poses, result.scene_points, gripper, g.widths, c.margin, c.backend)
+    kept = result.stage_masks["orientation"]
+    assert 0 < np.sum(kept & ~hit) < kept.sum()
+    np.testing.assert_array_equal(result.stage_masks["collision_free"], kept & ~hit)
 
 
 def test_an_arm_that_must_stay_too_high_has_no_path():

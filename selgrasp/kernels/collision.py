@@ -23,7 +23,7 @@ import numpy as np
 
 from ..backend import resolve_backend, warp_device
 from ..robot.gripper import WIDTH_ROUNDING, GripperModel
-from ..shapes import padded_size
+from ..shapes import pad_rows, padded_size
 from ..transforms import as_float_array, check_rigid_poses
 from . import _collision_jax, _collision_numpy
 
@@ -84,15 +84,11 @@ def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: 
     # padded (masked out) to a bucket of sizes: a planner's varying grasps and clouds compile a few kernels
     G, N = len(poses), len(points)
     G_pad, N_pad = padded_size(G), padded_size(N, per_octave=2)
+    poses, widths, points = (a.astype(np.float32) for a in (poses, widths, points))
     hit = _collision_jax.collision_mask(
-        _jax_sdf(gripper), _padded(poses, G_pad, np.eye(4)), _padded(widths, G_pad, 0.0),
-        _padded(points, N_pad, 0.0), margin, np.arange(G_pad) < G, np.arange(N_pad) < N)
+        _jax_sdf(gripper), pad_rows(poses, G_pad, np.eye(4)), pad_rows(widths, G_pad, 0.0),
+        pad_rows(points, N_pad, 0.0), margin, np.arange(G_pad) < G, np.arange(N_pad) < N)
     return np.asarray(hit)[:G]
-
-
-def _padded(a: np.ndarray, size: int, fill) -> np.ndarray:
-    """float32 ``a`` with ``fill`` rows appended up to ``size`` rows."""
-    return np.concatenate([a, np.broadcast_to(fill, (size - len(a),) + a.shape[1:])]).astype(np.float32)
 
 
 def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: float = 0.0,

@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
+from ..shapes import pad_rows, padded_size
 from .sdf_grid import finger_offset
 
 
@@ -38,8 +40,11 @@ def plane_clearance(poses, widths, fixed_vertices, finger_vertices, sdf, plane):
     return height0 + lowest
 
 
-@jax.jit
 def plane_collisions(poses, widths, fixed_vertices, finger_vertices, sdf, plane, margin: float = 0.0):
     """``(G,)`` bool: some gripper point lies below ``plane`` (or within ``margin`` m above it); arguments as
-    ``plane_clearance``."""
-    return plane_clearance(poses, widths, fixed_vertices, finger_vertices, sdf, plane) < margin
+    ``plane_clearance``, NumPy; returns NumPy. G is padded to a power of two: varying G compile few kernels."""
+    poses, widths = np.asarray(poses), np.asarray(widths)
+    size = padded_size(len(poses))
+    clearance = plane_clearance(pad_rows(poses, size, np.eye(4)), pad_rows(widths, size, 0.0), fixed_vertices,
+                                finger_vertices, sdf, plane)
+    return np.asarray(clearance)[: len(poses)] < margin

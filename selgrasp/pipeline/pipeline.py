@@ -358,22 +358,25 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     keep, score_ok, _, approach, rotation = stage(
         "10 score and orientation filter", stage10_mask, grasps.valid, grasps.scores, grasps.poses, R_current,
         f.min_score, f.max_approach_angle, f.max_rotation_angle)
-    path, path_widths = _approach_corridor(grasps.poses, grasps.widths, c.approach_checks,
-                                           config.robot.pregrasp_distance)
+    kept = np.flatnonzero(np.asarray(keep))  # stage 11 checks stage 10's survivors only
+    poses_kept, widths_kept = grasps.poses[kept], grasps.widths[kept]
+    path, path_widths = _approach_corridor(poses_kept, widths_kept, c.approach_checks, config.robot.pregrasp_distance)
     hit = np.asarray(stage("11 collision check", check_collisions, path, scene_points, gripper, path_widths,
                             c.margin, c.backend))
-    free = ~hit.reshape(-1, len(grasps.poses)).any(axis=0)
+    free_kept = ~hit.reshape(c.approach_checks + 1, len(kept)).any(axis=0)
     if plane is not None:  # open along the approach; closed at the grasp (the 2F-140's pads go deeper closing)
         fixed_v, finger_v = gripper.hull_vertices()
-        poses_plane = np.concatenate([path, grasps.poses])
-        widths_plane = np.concatenate([path_widths, np.zeros_like(grasps.widths)])
+        poses_plane = np.concatenate([path, poses_kept])
+        widths_plane = np.concatenate([path_widths, np.zeros_like(widths_kept)])
         below = np.asarray(stage("11 collision check (plane)", plane_collisions, poses_plane, widths_plane, fixed_v,
                                  finger_v, gripper.sdf(), plane, c.margin))
-        free &= ~below.reshape(-1, len(grasps.poses)).any(axis=0)
+        free_kept &= ~below.reshape(c.approach_checks + 2, len(kept)).any(axis=0)
     if known_obstacles is not None:  # lifting, the object goes with the hand: only the fixtures can be hit
-        free &= ~np.asarray(stage("11 collision check (lift)", check_collisions,
-                                  _lifted(grasps.poses, T_base_camera, config.robot.lift_height), obstacles,
-                                  gripper, grasps.widths, c.margin, c.backend))
+        free_kept &= ~np.asarray(stage("11 collision check (lift)", check_collisions,
+                                       _lifted(poses_kept, T_base_camera, config.robot.lift_height), obstacles,
+                                       gripper, widths_kept, c.margin, c.backend))
+    free = np.zeros(len(grasps.poses), bool)
+    free[kept] = free_kept
     masks = {"generated": grasps.valid, "score": np.asarray(score_ok), "orientation": np.asarray(keep)}
     masks["collision_free"] = masks["orientation"] & free
 
