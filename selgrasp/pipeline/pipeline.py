@@ -358,25 +358,26 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     keep, score_ok, _, approach, rotation = stage(
         "10 score and orientation filter", stage10_mask, grasps.valid, grasps.scores, grasps.poses, R_current,
         f.min_score, f.max_approach_angle, f.max_rotation_angle)
-    kept = np.flatnonzero(np.asarray(keep))  # stage 11 checks stage 10's survivors only
-    poses_kept, widths_kept = grasps.poses[kept], grasps.widths[kept]
-    path, path_widths = _approach_corridor(poses_kept, widths_kept, c.approach_checks, config.robot.pregrasp_distance)
+    kept = np.flatnonzero(np.asarray(keep))  # the hand's grids are checked for stage 10's survivors only
+    path, path_widths = _approach_corridor(grasps.poses[kept], grasps.widths[kept], c.approach_checks,
+                                           config.robot.pregrasp_distance)
     hit = np.asarray(stage("11 collision check", check_collisions, path, scene_points, gripper, path_widths,
                             c.margin, c.backend))
-    free_kept = ~hit.reshape(c.approach_checks + 1, len(kept)).any(axis=0)
+    free = np.zeros(len(grasps.poses), bool)
+    free[kept] = ~hit.reshape(c.approach_checks + 1, len(kept)).any(axis=0)
     if plane is not None:  # open along the approach; closed at the grasp (the 2F-140's pads go deeper closing)
+        path, path_widths = _approach_corridor(grasps.poses, grasps.widths, c.approach_checks,
+                                               config.robot.pregrasp_distance)  # every candidate: one shape
         fixed_v, finger_v = gripper.hull_vertices()
-        poses_plane = np.concatenate([path, poses_kept])
-        widths_plane = np.concatenate([path_widths, np.zeros_like(widths_kept)])
+        poses_plane = np.concatenate([path, grasps.poses])
+        widths_plane = np.concatenate([path_widths, np.zeros_like(grasps.widths)])
         below = np.asarray(stage("11 collision check (plane)", plane_collisions, poses_plane, widths_plane, fixed_v,
                                  finger_v, gripper.sdf(), plane, c.margin))
-        free_kept &= ~below.reshape(c.approach_checks + 2, len(kept)).any(axis=0)
+        free &= ~below.reshape(-1, len(grasps.poses)).any(axis=0)
     if known_obstacles is not None:  # lifting, the object goes with the hand: only the fixtures can be hit
-        free_kept &= ~np.asarray(stage("11 collision check (lift)", check_collisions,
-                                       _lifted(poses_kept, T_base_camera, config.robot.lift_height), obstacles,
-                                       gripper, widths_kept, c.margin, c.backend))
-    free = np.zeros(len(grasps.poses), bool)
-    free[kept] = free_kept
+        free[kept] &= ~np.asarray(stage("11 collision check (lift)", check_collisions,
+                                        _lifted(grasps.poses[kept], T_base_camera, config.robot.lift_height),
+                                        obstacles, gripper, grasps.widths[kept], c.margin, c.backend))
     masks = {"generated": grasps.valid, "score": np.asarray(score_ok), "orientation": np.asarray(keep)}
     masks["collision_free"] = masks["orientation"] & free
 
