@@ -366,11 +366,11 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     free = np.zeros(len(grasps.poses), bool)
     free[kept] = ~hit.reshape(c.approach_checks + 1, len(kept)).any(axis=0)
     if plane is not None:  # open along the approach; closed at the grasp (the 2F-140's pads go deeper closing)
-        path, path_widths = _approach_corridor(grasps.poses, grasps.widths, c.approach_checks,
-                                               config.robot.pregrasp_distance)  # every candidate: one shape
+        every_path, every_width = _approach_corridor(grasps.poses, grasps.widths, c.approach_checks,
+                                                     config.robot.pregrasp_distance)  # every candidate: one shape
         fixed_v, finger_v = gripper.hull_vertices()
-        poses_plane = np.concatenate([path, grasps.poses])
-        widths_plane = np.concatenate([path_widths, np.zeros_like(grasps.widths)])
+        poses_plane = np.concatenate([every_path, grasps.poses])
+        widths_plane = np.concatenate([every_width, np.zeros_like(grasps.widths)])
         below = np.asarray(stage("11 collision check (plane)", plane_collisions, poses_plane, widths_plane, fixed_v,
                                  finger_v, gripper.sdf(), plane, c.margin))
         free &= ~below.reshape(-1, len(grasps.poses)).any(axis=0)
