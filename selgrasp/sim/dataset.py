@@ -20,6 +20,7 @@ from ..models.segmentation.coco import rle
 from .camera import Intrinsics, look_at, render
 from .cell import build_cell, object_poses, settle
 from .objects import OBJECTS, object_mesh
+from .pool import process_pool
 
 CATEGORIES = [{"id": k + 1, "name": name} for k, name in enumerate(OBJECTS)]
 RECOLOURED = ("bed", "wall_back", "wall_left", "wall_right", "wall_top", "table")
@@ -91,10 +92,7 @@ def write_dataset(out_dir, per_object: int = 150, seed: int = 0, intrinsics: Int
     if workers <= 1:
         found = map(_render_image, jobs)
     else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        pool = process_pool(workers)
         found = pool.map(_render_image, jobs, chunksize=4)
     images, annotations = [], []
     for (_, _, category, k, _), annotation in zip(jobs, found, strict=True):

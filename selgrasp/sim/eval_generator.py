@@ -40,6 +40,7 @@ from .camera import orbit, render
 from .cell import build_cell, frame_points, object_poses, settle
 from .grasp_data import GraspDataConfig, label_object
 from .objects import load_object
+from .pool import process_pool
 from .trials import TrialConfig, TrialRunner
 
 GENERATORS = ("graspnet", "graspnet_refined", "antipodal")
@@ -220,10 +221,7 @@ def evaluate_generators(paths, names=GENERATORS, config: EvalConfig | None = Non
     objects = [load_object(p) for p in paths]  # once each: a mesh that is not bundled is decomposed (slow)
     pool = None
     if workers > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        pool = process_pool(workers)
     run = pool.map if pool else map
     known = list(run(_known_job, [(obj, config.seed - 1 - k, config) for k, obj in enumerate(objects)]))
     if progress:

@@ -48,6 +48,7 @@ from .camera import orbit, render
 from .cell import build_cell, default_robot_base, frame_points, object_poses, settle
 from .demo import ENTRY_DISTANCE
 from .objects import SimObject
+from .pool import process_pool
 from .procedural import random_object
 from .trials import TrialConfig, TrialRunner
 
@@ -303,10 +304,7 @@ def make_grasp_data(out, objects: int, seed: int = 0, config: GraspDataConfig | 
     if workers <= 1:
         done = map(_write_shard, jobs)
     else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        pool = process_pool(workers)
         done = pool.map(_write_shard, jobs)
     for k, (s, good, total) in enumerate(done, start=1):
         if progress:

@@ -32,6 +32,7 @@ from .cell import (
 )
 from .demo import NoViewingPose, default_segmentation, run_demo
 from .gripper import set_finger_opening
+from .pool import process_pool
 
 
 @dataclasses.dataclass(frozen=True)
@@ -212,13 +213,8 @@ class TrialPool:
     returns G ``TrialResult`` in order. Use as a context manager."""
 
     def __init__(self, name: str, seed: int = 0, workers: int = 1, xy=None, yaw: float = 0.0):
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
         self.workers = workers
-        context = multiprocessing.get_context("spawn")  # no fork of a process with JAX threads
-        self.pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_init,
-                                        initargs=(name, seed, xy, yaw))
+        self.pool = process_pool(workers, _worker_init, (name, seed, xy, yaw))
         list(self.pool.map(_worker_run, [(np.zeros((0, 4, 4)), np.zeros(0))] * workers))  # start and settle
 
     def run(self, poses, widths) -> list:
@@ -320,9 +316,5 @@ def run_cell_trials(jobs, workers: int = 1):
         _warm_up()
         yield from map(_cell_trial, jobs)
         return
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    with ProcessPoolExecutor(min(workers, len(jobs)), mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_warm_up) as pool:
+    with process_pool(min(workers, len(jobs)), _warm_up) as pool:
         yield from pool.map(_cell_trial, jobs)
