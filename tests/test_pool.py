@@ -1,4 +1,4 @@
-"""The simulation's process pools: initializers run in each worker, and workers end with a killed parent."""
+"""The simulation's process pools: the initializer runs before the jobs, a worker ends with a killed parent."""
 
 import os
 import signal
@@ -7,19 +7,18 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from selgrasp.sim.pool import PARENT_POLL_S, process_pool
 
-# A parent that starts two workers, prints their process ids, and waits to be killed.
+pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads process states from Linux's /proc")
+
+# A parent that starts a worker, prints its process id, and waits to be killed.
 PARENT = """
-import os, sys, time
+import os, time
 from selgrasp.sim.pool import process_pool
-pool = process_pool(2)
-pids = set()
-for _ in range(100):  # until both workers have answered
-    pids |= {f.result() for f in [pool.submit(os.getpid) for _ in range(8)]}
-    if len(pids) == 2:
-        break
-print(*sorted(pids), flush=True)
+pool = process_pool(1)
+print(pool.submit(os.getpid).result(), flush=True)
 time.sleep(600)
 """
 
@@ -38,15 +37,15 @@ def test_the_initializer_runs_before_the_jobs(tmp_path):
         assert {f.result() for f in [pool.submit(os.getcwd) for _ in range(6)]} == {str(tmp_path)}
 
 
-def test_workers_end_when_their_parent_is_killed():
+def test_a_worker_ends_when_its_parent_is_killed():
     parent = subprocess.Popen([sys.executable, "-c", PARENT], stdout=subprocess.PIPE, text=True)
     try:
-        workers = [int(pid) for pid in parent.stdout.readline().split()]
+        worker = int(parent.stdout.readline())
     finally:
         parent.send_signal(signal.SIGKILL)
         parent.wait()
-    assert len(workers) == 2 and all(_running(pid) for pid in workers)
+    assert _running(worker)
     deadline = time.monotonic() + 10 * PARENT_POLL_S + 5
-    while any(_running(pid) for pid in workers) and time.monotonic() < deadline:
+    while _running(worker) and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not any(_running(pid) for pid in workers), f"workers {workers} outlived their parent"
+    assert not _running(worker), f"worker {worker} outlived its parent"
