@@ -358,22 +358,22 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     keep, score_ok, _, approach, rotation = stage(
         "10 score and orientation filter", stage10_mask, grasps.valid, grasps.scores, grasps.poses, R_current,
         f.min_score, f.max_approach_angle, f.max_rotation_angle)
-    kept = np.flatnonzero(np.asarray(keep))  # the hand's grids are checked for stage 10's survivors only
-    path, path_widths = _approach_corridor(grasps.poses[kept], grasps.widths[kept], c.approach_checks,
-                                           config.robot.pregrasp_distance)
+    G, kept = len(grasps.poses), np.flatnonzero(np.asarray(keep))  # the grids check stage 10's survivors only
+    every_path, every_width = _approach_corridor(grasps.poses, grasps.widths, c.approach_checks,
+                                                 config.robot.pregrasp_distance)
+    on_kept = (np.arange(c.approach_checks + 1)[:, None] * G + kept).ravel()  # the survivors' rows, same order
+    path, path_widths = every_path[on_kept], every_width[on_kept]
     hit = np.asarray(stage("11 collision check", check_collisions, path, scene_points, gripper, path_widths,
                             c.margin, c.backend))
-    free = np.zeros(len(grasps.poses), bool)
+    free = np.zeros(G, bool)
     free[kept] = ~hit.reshape(c.approach_checks + 1, len(kept)).any(axis=0)
     if plane is not None:  # open along the approach; closed at the grasp (the 2F-140's pads go deeper closing)
-        every_path, every_width = _approach_corridor(grasps.poses, grasps.widths, c.approach_checks,
-                                                     config.robot.pregrasp_distance)  # every candidate: one shape
-        fixed_v, finger_v = gripper.hull_vertices()
+        fixed_v, finger_v = gripper.hull_vertices()  # every candidate: the plane kernel keeps one shape
         poses_plane = np.concatenate([every_path, grasps.poses])
         widths_plane = np.concatenate([every_width, np.zeros_like(grasps.widths)])
         below = np.asarray(stage("11 collision check (plane)", plane_collisions, poses_plane, widths_plane, fixed_v,
                                  finger_v, gripper.sdf(), plane, c.margin))
-        free &= ~below.reshape(-1, len(grasps.poses)).any(axis=0)
+        free &= ~below.reshape(-1, G).any(axis=0)
     if known_obstacles is not None:  # lifting, the object goes with the hand: only the fixtures can be hit
         free[kept] &= ~np.asarray(stage("11 collision check (lift)", check_collisions,
                                         _lifted(grasps.poses[kept], T_base_camera, config.robot.lift_height),
