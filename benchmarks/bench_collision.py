@@ -137,8 +137,7 @@ def methods(gripper, quick: bool) -> dict:
     if cuda:
         table["warp-cuda-resident"] = ("grid", warp_resident(gripper), None)
     table["jax"] = ("grid", check("jax"), 4e10 if cuda else 1e8)
-    if cuda:
-        table["jax-resident"] = ("grid", jax_resident(gripper), 4e10)
+    table["jax-resident"] = ("grid", jax_resident(gripper), 4e10 if cuda else 1e8)
     table["numpy-oracle"] = ("grid", check("numpy"), 5e6 if quick else 2e7)
     table["dense-numpy-boxes"] = ("exact", plain(lambda P, W, X: baselines.dense_boxes(gripper, P, W, X)),
                                   1e7 if quick else 5e7)
@@ -175,7 +174,8 @@ def warp_resident(gripper):
 
 
 def jax_resident(gripper):
-    """The jitted JAX kernel on device-resident arrays, (G,) verdicts back to the host."""
+    """The dense jitted JAX kernel (every grasp x point pair; what runs inside a caller's ``jax.jit``) on
+    device-resident arrays, (G,) verdicts back to the host. Row "jax" is ``check_collisions``: the box cull."""
     import jax.numpy as jnp
 
     from selgrasp.kernels import _collision_jax

@@ -3,32 +3,44 @@
 Grasps are processed in blocks (``lax.map`` over blocks, broadcasting inside) so memory stays at about
 ``block x N`` per step; blocks are checkpointed so ``jax.grad`` does not keep G x N intermediates either.
 Padded grasps and points are excluded through ``grasp_valid`` / ``point_valid``.
+
+``collision_mask`` evaluates every grasp x point pair (jit-able inside a caller's program);
+``culled_collision_mask`` (eager, two dispatches) first keeps the pairs whose point lies in one of the
+gripper's grid boxes, the only ones that can hit, and evaluates the distance for those alone.
 """
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from ..types import GripperSDF
-from .sdf_grid import gripper_distance
+from ..shapes import padded_size
+from ..types import GripperSDF, SDFGrid
+from .sdf_grid import finger_offset, gripper_distance
 
 # grasp x point pairs per block: about 100 MB of temporaries on a CPU, 6 GB on a GPU (which needs them to fill)
 _BLOCK_ELEMENTS = {"cpu": 1 << 20}
 _BLOCK_ELEMENTS_ACCELERATOR = 1 << 26
 
 
-def _per_grasp_blocks(per_block, poses, widths, n_points: int):
-    """``per_block(poses (B,4,4), widths (B,)) -> (B, ...)`` (an array or a tuple of arrays) over all G grasps
-    in blocks; returns ``(G, ...)``."""
-    G = poses.shape[0]
+def _block_size(n_grasps: int, n_points: int) -> int:
     pairs = _BLOCK_ELEMENTS.get(jax.default_backend(), _BLOCK_ELEMENTS_ACCELERATOR)
-    block = max(1, min(G, pairs // max(n_points, 1)))
+    return max(1, min(n_grasps, pairs // max(n_points, 1)))
+
+
+def _per_grasp_blocks(per_block, poses, widths, n_points: int, *per_grasp):
+    """``per_block(poses (B,4,4), widths (B,), *per_grasp (B,)) -> (B, ...)`` (an array or a tuple of arrays)
+    over all G grasps in blocks; returns ``(G, ...)``. Padding grasps (identity, width 0) fill the last block."""
+    G = poses.shape[0]
+    block = _block_size(G, n_points)
     pad = (-G) % block
     poses = jnp.concatenate([poses, jnp.broadcast_to(jnp.eye(4, dtype=poses.dtype), (pad, 4, 4))])
-    widths = jnp.concatenate([widths, jnp.zeros(pad, widths.dtype)])
+    rows = [jnp.concatenate([a, jnp.zeros(pad, a.dtype)]) for a in (widths, *per_grasp)]
     out = jax.lax.map(jax.checkpoint(lambda a: per_block(*a)),
-                      (poses.reshape(-1, block, 4, 4), widths.reshape(-1, block)))
+                      (poses.reshape(-1, block, 4, 4), *(a.reshape(-1, block) for a in rows)))
     return jax.tree_util.tree_map(lambda x: x.reshape(-1, *x.shape[2:])[:G], out)
 
 
@@ -77,6 +89,77 @@ def penetration_cost(sdf: GripperSDF, poses, widths, points, margin=0.0, grasp_v
         return jnp.sum(jnp.where(point_valid, depth * depth, 0.0), axis=-1)
 
     return jnp.where(grasp_valid, _per_grasp_blocks(block, poses, widths, points.shape[0]), 0.0)
+
+
+def _in_box(grid: SDFGrid, x, y, z):
+    """Bool, the shape of ``x``: grid-frame points ``(x, y, z)`` inside the grid's box."""
+    lo = jnp.asarray(grid.origin, jnp.float32)
+    hi = lo + (np.asarray(grid.values.shape, np.float32) - 1) * jnp.asarray(grid.voxel_size, jnp.float32)
+    return (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
+
+
+def _near_boxes(sdf: GripperSDF, poses, widths, points):
+    """``(B, N)`` bool: world ``points (N, 3)`` inside the fixed grid's box or a finger grid's box of the
+    grippers at ``poses (B, 4, 4)``, ``widths (B,)``. Outside every box a point is at least the grids'
+    band (>= any allowed margin) from the gripper, so only these pairs can hit. Written per coordinate,
+    so that it compiles to one fused elementwise pass."""
+    d = [points[None, :, j] - poses[:, None, j, 3] for j in range(3)]
+    x, y, z = (sum(d[j] * poses[:, None, j, i] for j in range(3)) for i in range(3))  # grasp frame
+    offset = finger_offset(jnp, sdf, widths, jnp.float32)
+    ox, oy, oz = (offset[:, None, i] for i in range(3))
+    return (_in_box(sdf.fixed, x, y, z) | _in_box(sdf.finger, x - ox, y - oy, z - oz)
+            | _in_box(sdf.finger, -x - ox, y - oy, z - oz))
+
+
+def _valid_pairs(sdf: GripperSDF, poses, widths, points, grasp_valid, point_valid):
+    return _near_boxes(sdf, poses, widths, points) & grasp_valid[:, None] & point_valid
+
+
+@jax.jit
+def _candidate_counts(sdf: GripperSDF, poses, widths, points, grasp_valid, point_valid):
+    """``(blocks,)`` int32: the candidate pairs (``_near_boxes``, valid grasps and points) per grasp block."""
+    def block(P, W, valid):
+        return jnp.sum(_valid_pairs(sdf, P, W, points, valid, point_valid), axis=-1, dtype=jnp.int32)
+
+    per_grasp = _per_grasp_blocks(block, poses, widths, points.shape[0], grasp_valid)
+    size = _block_size(poses.shape[0], points.shape[0])
+    return jnp.concatenate([per_grasp, jnp.zeros((-len(per_grasp)) % size, jnp.int32)]).reshape(-1, size).sum(1)
+
+
+@functools.partial(jax.jit, static_argnames="capacity")
+def _collision_mask_of_candidates(sdf: GripperSDF, poses, widths, points, margin, grasp_valid, point_valid,
+                                  capacity: int):
+    """``collision_mask`` with the distance evaluated at the candidate pairs alone (at most ``capacity`` per
+    grasp block), found by binary search in their running count (a scatter over every pair costs far more
+    on a CPU) and taken in grasp order, so each grasp's pairs are one run of them."""
+    def block(P, W, valid):
+        near = _valid_pairs(sdf, P, W, points, valid, point_valid)
+        per_grasp = jnp.sum(near, axis=-1, dtype=jnp.int32)
+        flat = near.ravel()
+        rank = jnp.cumsum(flat, dtype=jnp.int32)  # the k-th candidate is where rank first reaches k
+        pair = jnp.searchsorted(rank, jnp.arange(1, capacity + 1, dtype=jnp.int32), method="scan")
+        g, n = jnp.divmod(jnp.minimum(pair, flat.size - 1).astype(jnp.int32), points.shape[0])
+        d = _distances(sdf, P[g], W[g], points[n][:, None, :])[:, 0]
+        hits = jnp.cumsum((d < margin) & (jnp.arange(capacity) < rank[-1]), dtype=jnp.int32)
+        hits = jnp.concatenate([jnp.zeros(1, jnp.int32), hits])
+        end = jnp.cumsum(per_grasp)
+        return hits[end] > hits[end - per_grasp]
+
+    return _per_grasp_blocks(block, poses, widths, points.shape[0], grasp_valid)
+
+
+def culled_collision_mask(sdf: GripperSDF, poses, widths, points, margin=0.0, grasp_valid=None,
+                          point_valid=None) -> np.ndarray:
+    """``collision_mask``'s verdicts (arguments and result as there; ``margin`` at most ``sdf.band``), with
+    the signed distance evaluated only where a point lies in one of the gripper's grid boxes: one pass
+    counts those pairs, a second (compiled per padded count) evaluates them. Eager: not for use under
+    ``jax.jit``. Returns a NumPy ``(G,)`` bool."""
+    grasp_valid, point_valid = _defaults(poses, points, grasp_valid, point_valid)
+    most = int(np.max(_candidate_counts(sdf, poses, widths, points, grasp_valid, point_valid), initial=0))
+    if most == 0:
+        return np.zeros(poses.shape[0], bool)
+    return np.asarray(_collision_mask_of_candidates(sdf, poses, widths, points, margin, grasp_valid,
+                                                    point_valid, padded_size(most, per_octave=2)))
 
 
 def nearest_points(sdf: GripperSDF, poses, widths, points, k: int, point_valid=None):
