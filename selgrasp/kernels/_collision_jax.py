@@ -117,25 +117,21 @@ def _valid_pairs(sdf: GripperSDF, poses, widths, points, grasp_valid, point_vali
 
 @jax.jit
 def _candidate_counts(sdf: GripperSDF, poses, widths, points, grasp_valid, point_valid):
-    """``(blocks,)`` int32: the candidate pairs (``_near_boxes``, valid grasps and points) per grasp block."""
+    """``(G,)`` int32: each grasp's candidate pairs (``_near_boxes``, valid grasps and points)."""
     def block(P, W, valid):
         return jnp.sum(_valid_pairs(sdf, P, W, points, valid, point_valid), axis=-1, dtype=jnp.int32)
 
-    per_grasp = _per_grasp_blocks(block, poses, widths, points.shape[0], grasp_valid)
-    size = _block_size(poses.shape[0], points.shape[0])
-    return jnp.concatenate([per_grasp, jnp.zeros((-len(per_grasp)) % size, jnp.int32)]).reshape(-1, size).sum(1)
+    return _per_grasp_blocks(block, poses, widths, points.shape[0], grasp_valid)
 
 
 @functools.partial(jax.jit, static_argnames="capacity")
 def _collision_mask_of_candidates(sdf: GripperSDF, poses, widths, points, margin, grasp_valid, point_valid,
-                                  capacity: int):
-    """``collision_mask`` with the distance evaluated at the candidate pairs alone (at most ``capacity`` per
-    grasp block), found by binary search in their running count (a scatter over every pair costs far more
-    on a CPU) and taken in grasp order, so each grasp's pairs are one run of them."""
-    def block(P, W, valid):
-        near = _valid_pairs(sdf, P, W, points, valid, point_valid)
-        per_grasp = jnp.sum(near, axis=-1, dtype=jnp.int32)
-        flat = near.ravel()
+                                  counts, capacity: int):
+    """``collision_mask`` with the distance evaluated at the candidate pairs alone (``counts`` per grasp, at
+    most ``capacity`` per grasp block), found by binary search in their running count (a scatter over every
+    pair costs far more on a CPU) and taken in grasp order, so each grasp's pairs are one run of them."""
+    def block(P, W, valid, per_grasp):
+        flat = _valid_pairs(sdf, P, W, points, valid, point_valid).ravel()
         rank = jnp.cumsum(flat, dtype=jnp.int32)  # the k-th candidate is where rank first reaches k
         pair = jnp.searchsorted(rank, jnp.arange(1, capacity + 1, dtype=jnp.int32), method="scan")
         g, n = jnp.divmod(jnp.minimum(pair, flat.size - 1).astype(jnp.int32), points.shape[0])
@@ -145,7 +141,7 @@ def _collision_mask_of_candidates(sdf: GripperSDF, poses, widths, points, margin
         end = jnp.cumsum(per_grasp)
         return hits[end] > hits[end - per_grasp]
 
-    return _per_grasp_blocks(block, poses, widths, points.shape[0], grasp_valid)
+    return _per_grasp_blocks(block, poses, widths, points.shape[0], grasp_valid, counts)
 
 
 def culled_collision_mask(sdf: GripperSDF, poses, widths, points, margin=0.0, grasp_valid=None,
@@ -155,11 +151,13 @@ def culled_collision_mask(sdf: GripperSDF, poses, widths, points, margin=0.0, gr
     counts those pairs, a second (compiled per padded count) evaluates them. Eager: not for use under
     ``jax.jit``. Returns a NumPy ``(G,)`` bool."""
     grasp_valid, point_valid = _defaults(poses, points, grasp_valid, point_valid)
-    most = int(np.max(_candidate_counts(sdf, poses, widths, points, grasp_valid, point_valid), initial=0))
+    counts = _candidate_counts(sdf, poses, widths, points, grasp_valid, point_valid)
+    starts = np.arange(0, poses.shape[0], _block_size(poses.shape[0], points.shape[0]))
+    most = int(np.max(np.add.reduceat(np.asarray(counts), starts), initial=0))  # in one grasp block
     if most == 0:
         return np.zeros(poses.shape[0], bool)
     return np.asarray(_collision_mask_of_candidates(sdf, poses, widths, points, margin, grasp_valid,
-                                                    point_valid, padded_size(most, per_octave=2)))
+                                                    point_valid, counts, padded_size(most, per_octave=2)))
 
 
 def nearest_points(sdf: GripperSDF, poses, widths, points, k: int, point_valid=None):
