@@ -138,6 +138,7 @@ def methods(gripper, quick: bool) -> dict:
         table["warp-cuda-resident"] = ("grid", warp_resident(gripper), None)
     table["jax"] = ("grid", check("jax"), 4e10 if cuda else 1e8)
     table["jax-resident"] = ("grid", jax_resident(gripper), 4e10 if cuda else 1e8)
+    table["dense-jax"] = ("grid", jax_resident(gripper, every_pair=True), 4e10 if cuda else 1e8)
     table["numpy-oracle"] = ("grid", check("numpy"), 5e6 if quick else 2e7)
     table["dense-numpy-boxes"] = ("exact", plain(lambda P, W, X: baselines.dense_boxes(gripper, P, W, X)),
                                   1e7 if quick else 5e7)
@@ -173,18 +174,27 @@ def warp_resident(gripper):
     return prepare
 
 
-def jax_resident(gripper):
-    """The dense jitted JAX kernel (every grasp x point pair; what runs inside a caller's ``jax.jit``) on
-    device-resident arrays, (G,) verdicts back to the host. Row "jax" is ``check_collisions``: the box cull."""
+def jax_resident(gripper, every_pair: bool = False):
+    """The jitted JAX kernel (what runs inside a caller's ``jax.jit``: the pairs in the grids' boxes) on
+    device-resident arrays, (G,) verdicts back to the host; ``every_pair``: the distance of every grasp x
+    point pair instead (the kernel before the box cull). Row "jax" is ``check_collisions`` (padding, checks)."""
+    import jax
     import jax.numpy as jnp
 
     from selgrasp.kernels import _collision_jax
     from selgrasp.kernels.collision import _jax_sdf
 
+    @jax.jit
+    def dense(sdf, P, W, X):
+        return _collision_jax._per_grasp_blocks(
+            lambda p, w: jnp.any(_collision_jax._distances(sdf, p, w, X) < 0.0, axis=-1), P, W, X.shape[0])
+
+    kernel = dense if every_pair else _collision_jax.collision_mask
+
     def prepare(P, W, X):
         sdf = _jax_sdf(gripper)
         args = [jnp.asarray(a, jnp.float32) for a in (P, W, X)]
-        return lambda: np.asarray(_collision_jax.collision_mask(sdf, *args))
+        return lambda: np.asarray(kernel(sdf, *args))
 
     return prepare
 

@@ -102,32 +102,34 @@ def test_jax_backend_pads_varying_sizes_into_one_compiled_kernel():
 
     gripper, poses, points, widths = _case(16, 1024, seed=5)
     selgrasp.check_collisions(poses[:9], points[:800], gripper, widths[:9], backend="jax")  # 16 x 1024 compiled
-    before = _collision_jax._candidate_counts._cache_size()
+    before = _collision_jax.collision_mask._cache_size()
     for g, n in ((10, 801), (13, 930), (16, 1024)):
         got = selgrasp.check_collisions(poses[:g], points[:n], gripper, widths[:g], backend="jax")
         want = selgrasp.check_collisions(poses[:g], points[:n], gripper, widths[:g], backend="numpy")
         assert got.shape == (g,) and np.array_equal(got, want)
-    assert _collision_jax._candidate_counts._cache_size() == before
+    assert _collision_jax.collision_mask._cache_size() == before
 
 
 @pytest.mark.parametrize("margin", [0.0, 0.01])
-def test_culled_jax_mask_equals_the_dense_one_over_several_blocks(margin):
-    """The box cull drops only pairs that cannot hit: the same verdicts as the dense kernel, over several grasp
-    blocks (on a CPU a block holds 2**20 pairs), the last one padded, with invalid grasps and points."""
+def test_jax_mask_of_the_boxes_pairs_equals_every_pairs_verdict(margin):
+    """The box cull drops only pairs that cannot hit: the verdicts of every pair's distance, over several
+    grasp blocks (on a CPU a block holds 2**20 pairs), the last one padded, several loop steps per block,
+    with invalid grasps and points."""
     import jax.numpy as jnp
 
     from selgrasp.kernels import _collision_jax
     from selgrasp.kernels.collision import _jax_sdf
 
     gripper, poses, points, widths = _case(300, 5000, seed=17)
-    assert _collision_jax._block_size(300, 5000) < 300
+    block = _collision_jax._block_size(300, 5000)
     grasp_valid, point_valid = np.arange(300) % 7 != 3, np.arange(5000) % 11 != 5
-    f32 = [jnp.asarray(a, jnp.float32) for a in (poses, widths, points)]
+    P, W, X = (jnp.asarray(a, jnp.float32) for a in (poses, widths, points))
     sdf = _jax_sdf(gripper)
-    dense = np.asarray(_collision_jax.collision_mask(sdf, *f32, margin, grasp_valid, point_valid))
-    culled = _collision_jax.culled_collision_mask(sdf, *f32, margin, grasp_valid, point_valid)
-    assert culled.dtype == bool and culled.shape == (300,)
-    assert 0.1 < culled.mean() < 0.9 and not culled[~grasp_valid].any()
-    np.testing.assert_array_equal(culled, dense)
-    far = _collision_jax.culled_collision_mask(sdf, f32[0], f32[1], f32[2] + 10.0, margin)
-    assert not far.any()  # no candidate pair at all
+    near = np.asarray(_collision_jax._near_boxes(sdf, P[:block], W[:block], X)) & point_valid
+    assert block < 300 and near[grasp_valid[:block]].sum() > 2 * block * 5000 // _collision_jax._CHUNK_FRACTION
+    every = np.asarray(_collision_jax._distances(sdf, P, W, X)) < margin
+    want = (every & point_valid).any(axis=1) & grasp_valid
+    got = np.asarray(_collision_jax.collision_mask(sdf, P, W, X, margin, grasp_valid, point_valid))
+    assert got.dtype == bool and got.shape == (300,) and 0.1 < got.mean() < 0.9
+    np.testing.assert_array_equal(got, want)
+    assert not np.asarray(_collision_jax.collision_mask(sdf, P, W, X + 10.0, margin)).any()  # no candidate

@@ -4,26 +4,23 @@ Grasps are processed in blocks (``lax.map`` over blocks, broadcasting inside) so
 ``block x N`` per step; blocks are checkpointed so ``jax.grad`` does not keep G x N intermediates either.
 Padded grasps and points are excluded through ``grasp_valid`` / ``point_valid``.
 
-``collision_mask`` evaluates every grasp x point pair (jit-able inside a caller's program);
-``culled_collision_mask`` (eager, two dispatches) first keeps the pairs whose point lies in one of the
-gripper's grid boxes, the only ones that can hit, and evaluates the distance for those alone.
+``collision_mask`` keeps the pairs whose point lies in one of the gripper's grid boxes, the only ones that
+can hit, and evaluates the distance for those alone; ``penetration_cost`` evaluates every pair.
 """
 
 from __future__ import annotations
-
-import functools
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..shapes import padded_size
 from ..types import GripperSDF, SDFGrid
 from .sdf_grid import finger_offset, gripper_distance
 
 # grasp x point pairs per block: about 100 MB of temporaries on a CPU, 6 GB on a GPU (which needs them to fill)
 _BLOCK_ELEMENTS = {"cpu": 1 << 20}
 _BLOCK_ELEMENTS_ACCELERATOR = 1 << 26
+_CHUNK_FRACTION = 64  # collision_mask evaluates up to block x N / 64 candidate pairs per loop step
 
 
 def _block_size(n_grasps: int, n_points: int) -> int:
@@ -57,22 +54,6 @@ def _defaults(poses, points, grasp_valid, point_valid):
     grasp_valid = jnp.ones(G, bool) if grasp_valid is None else jnp.asarray(grasp_valid, bool)
     point_valid = jnp.ones(N, bool) if point_valid is None else jnp.asarray(point_valid, bool)
     return grasp_valid, point_valid
-
-
-@jax.jit
-def collision_mask(sdf: GripperSDF, poses, widths, points, margin=0.0, grasp_valid=None, point_valid=None):
-    """``(G,)`` bool: True where a valid point lies inside the gripper or closer than ``margin`` (metres).
-
-    sdf: the gripper's grids (``GripperModel.sdf()``); poses: ``(G, 4, 4)`` ``T_world_grasp``; widths:
-    ``(G,)`` openings in metres; points: ``(N, 3)`` world frame, metres; grasp_valid ``(G,)`` /
-    point_valid ``(N,)``: optional masks (invalid grasps are reported free, invalid points ignored).
-    """
-    grasp_valid, point_valid = _defaults(poses, points, grasp_valid, point_valid)
-
-    def block(P, W):
-        return jnp.any((_distances(sdf, P, W, points) < margin) & point_valid, axis=-1)
-
-    return _per_grasp_blocks(block, poses, widths, points.shape[0]) & grasp_valid
 
 
 @jax.jit
@@ -111,53 +92,44 @@ def _near_boxes(sdf: GripperSDF, poses, widths, points):
             | _in_box(sdf.finger, -x - ox, y - oy, z - oz))
 
 
-def _valid_pairs(sdf: GripperSDF, poses, widths, points, grasp_valid, point_valid):
-    return _near_boxes(sdf, poses, widths, points) & grasp_valid[:, None] & point_valid
-
-
 @jax.jit
-def _candidate_counts(sdf: GripperSDF, poses, widths, points, grasp_valid, point_valid):
-    """``(G,)`` int32: each grasp's candidate pairs (``_near_boxes``, valid grasps and points)."""
-    def block(P, W, valid):
-        return jnp.sum(_valid_pairs(sdf, P, W, points, valid, point_valid), axis=-1, dtype=jnp.int32)
+def collision_mask(sdf: GripperSDF, poses, widths, points, margin=0.0, grasp_valid=None, point_valid=None):
+    """``(G,)`` bool: True where a valid point lies inside the gripper or closer than ``margin`` (metres,
+    at most ``sdf.band``).
 
-    return _per_grasp_blocks(block, poses, widths, points.shape[0], grasp_valid)
+    sdf: the gripper's grids (``GripperModel.sdf()``); poses: ``(G, 4, 4)`` ``T_world_grasp``; widths:
+    ``(G,)`` openings in metres; points: ``(N, 3)`` world frame, metres; grasp_valid ``(G,)`` /
+    point_valid ``(N,)``: optional masks (invalid grasps are reported free, invalid points ignored).
 
-
-@functools.partial(jax.jit, static_argnames="capacity")
-def _collision_mask_of_candidates(sdf: GripperSDF, poses, widths, points, margin, grasp_valid, point_valid,
-                                  counts, capacity: int):
-    """``collision_mask`` with the distance evaluated at the candidate pairs alone (``counts`` per grasp, at
-    most ``capacity`` per grasp block), found by binary search in their running count (a scatter over every
-    pair costs far more on a CPU) and taken in grasp order, so each grasp's pairs are one run of them."""
-    def block(P, W, valid, per_grasp):
-        flat = _valid_pairs(sdf, P, W, points, valid, point_valid).ravel()
-        rank = jnp.cumsum(flat, dtype=jnp.int32)  # the k-th candidate is where rank first reaches k
-        pair = jnp.searchsorted(rank, jnp.arange(1, capacity + 1, dtype=jnp.int32), method="scan")
-        g, n = jnp.divmod(jnp.minimum(pair, flat.size - 1).astype(jnp.int32), points.shape[0])
-        d = _distances(sdf, P[g], W[g], points[n][:, None, :])[:, 0]
-        hits = jnp.cumsum((d < margin) & (jnp.arange(capacity) < rank[-1]), dtype=jnp.int32)
-        hits = jnp.concatenate([jnp.zeros(1, jnp.int32), hits])
-        end = jnp.cumsum(per_grasp)
-        return hits[end] > hits[end - per_grasp]
-
-    return _per_grasp_blocks(block, poses, widths, points.shape[0], grasp_valid, counts)
-
-
-def culled_collision_mask(sdf: GripperSDF, poses, widths, points, margin=0.0, grasp_valid=None,
-                          point_valid=None) -> np.ndarray:
-    """``collision_mask``'s verdicts (arguments and result as there; ``margin`` at most ``sdf.band``), with
-    the signed distance evaluated only where a point lies in one of the gripper's grid boxes: one pass
-    counts those pairs, a second (compiled per padded count) evaluates them. Eager: not for use under
-    ``jax.jit``. Returns a NumPy ``(G,)`` bool."""
+    Only a pair whose point lies in one of the gripper's grid boxes can hit (``_near_boxes``). Per grasp
+    block their running count locates them, and the distance is evaluated for them alone, a fixed number
+    per loop step and as many steps as the block has such pairs: one compiled kernel per input shape,
+    whatever the scene.
+    """
     grasp_valid, point_valid = _defaults(poses, points, grasp_valid, point_valid)
-    counts = _candidate_counts(sdf, poses, widths, points, grasp_valid, point_valid)
-    starts = np.arange(0, poses.shape[0], _block_size(poses.shape[0], points.shape[0]))
-    most = int(np.max(np.add.reduceat(np.asarray(counts), starts), initial=0))  # in one grasp block
-    if most == 0:
-        return np.zeros(poses.shape[0], bool)
-    return np.asarray(_collision_mask_of_candidates(sdf, poses, widths, points, margin, grasp_valid,
-                                                    point_valid, counts, padded_size(most, per_octave=2)))
+    N = points.shape[0]
+    chunk = max(1, _block_size(poses.shape[0], N) * N // _CHUNK_FRACTION)
+    slots = jnp.arange(chunk, dtype=jnp.int32)
+
+    def block(P, W, valid):
+        near = _near_boxes(sdf, P, W, points) & valid[:, None] & point_valid
+        rank = jnp.cumsum(near.ravel(), dtype=jnp.int32)  # the k-th candidate is where rank first reaches k
+        end = jnp.cumsum(jnp.sum(near, axis=-1, dtype=jnp.int32))  # grasp b's candidates: end[b-1] .. end[b]
+        start = jnp.concatenate([jnp.zeros(1, jnp.int32), end[:-1]])
+
+        def step(state):  # the candidates first .. first + chunk, in grasp order
+            first, hit = state
+            pair = jnp.searchsorted(rank, first + slots + 1, method="scan")
+            g, n = jnp.divmod(jnp.minimum(pair, rank.size - 1), N)
+            d = _distances(sdf, P[g], W[g], points[n][:, None, :])[:, 0]
+            run = jnp.cumsum((d < margin) & (first + slots < rank[-1]), dtype=jnp.int32)
+            run = jnp.concatenate([jnp.zeros(1, jnp.int32), run])
+            lo, hi = (jnp.clip(a - first, 0, chunk) for a in (start, end))
+            return first + chunk, hit | (run[hi] > run[lo])
+
+        return jax.lax.while_loop(lambda s: s[0] < rank[-1], step, (jnp.int32(0), jnp.zeros(P.shape[0], bool)))[1]
+
+    return _per_grasp_blocks(block, poses, widths, N, grasp_valid)
 
 
 def nearest_points(sdf: GripperSDF, poses, widths, points, k: int, point_valid=None):

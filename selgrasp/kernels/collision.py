@@ -2,9 +2,9 @@
 
     backend  | check_collisions                       | penetration_cost
     ---------+----------------------------------------+------------------------------------------
-    "jax"    | _collision_jax.culled_collision_mask   | _collision_jax.penetration_cost (default;
-             | (pairs in the grids' boxes, blocked    | differentiable: poses, widths, points)
-             | over grasps; collision_mask: dense)    |
+    "jax"    | _collision_jax.collision_mask (only    | _collision_jax.penetration_cost (default;
+             | the pairs in the grids' boxes, blocked | differentiable: poses, widths, points)
+             | over grasps; jit-able)                 |
     "warp"   | _collision_warp collide (bucket-culled | _collision_warp penetration (values only)
              | covering spheres, early exit; CUDA/CPU)|
     "numpy"  | _collision_numpy (float64 oracle)      | _collision_numpy (values only)
@@ -86,10 +86,10 @@ def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: 
     G, N = len(poses), len(points)
     G_pad, N_pad = padded_size(G), padded_size(N, per_octave=2)
     poses, widths, points = (a.astype(np.float32) for a in (poses, widths, points))
-    hit = _collision_jax.culled_collision_mask(
+    hit = _collision_jax.collision_mask(
         _jax_sdf(gripper), pad_rows(poses, G_pad, np.eye(4)), pad_rows(widths, G_pad, 0.0),
         pad_rows(points, N_pad, 0.0), margin, np.arange(G_pad) < G, np.arange(N_pad) < N)
-    return hit[:G]
+    return np.asarray(hit)[:G]
 
 
 def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: float = 0.0,
