@@ -12,10 +12,9 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from ..types import GripperSDF, SDFGrid
-from .sdf_grid import finger_offset, gripper_distance
+from .sdf_grid import finger_offset, grid_box, gripper_distance
 
 # grasp x point pairs per block: about 100 MB of temporaries on a CPU, 6 GB on a GPU (which needs them to fill)
 _BLOCK_ELEMENTS = {"cpu": 1 << 20}
@@ -74,8 +73,7 @@ def penetration_cost(sdf: GripperSDF, poses, widths, points, margin=0.0, grasp_v
 
 def _in_box(grid: SDFGrid, x, y, z):
     """Bool, the shape of ``x``: grid-frame points ``(x, y, z)`` inside the grid's box."""
-    lo = jnp.asarray(grid.origin, jnp.float32)
-    hi = lo + (np.asarray(grid.values.shape, np.float32) - 1) * jnp.asarray(grid.voxel_size, jnp.float32)
+    lo, hi = grid_box(jnp, grid, jnp.float32)
     return (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
 
 

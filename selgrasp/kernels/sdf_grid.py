@@ -17,6 +17,12 @@ def safe_norm(xp, v):
     return xp.where(positive, xp.sqrt(xp.where(positive, sq, 1.0)), 0.0)
 
 
+def grid_box(xp, grid: SDFGrid, dtype):
+    """The grid's box in its own frame: its lowest and highest node, ``(3,)`` metres each."""
+    lo = xp.asarray(grid.origin, dtype)
+    return lo, lo + (xp.asarray(grid.values.shape, dtype) - 1) * xp.asarray(grid.voxel_size, dtype)
+
+
 def grid_lookup(xp, grid: SDFGrid, p, dtype):
     """Signed distance at points ``p (..., 3)`` (grid frame, metres) -> ``(...)`` metres."""
     values = grid.values.astype(dtype)

@@ -46,7 +46,7 @@ from ..kernels.normals import contour_normals, estimate_normals
 from ..kernels.orientation import stage10_mask
 from ..kernels.outliers import statistical_inliers
 from ..kernels.plane import plane_collisions
-from ..kernels.sdf_grid import gripper_distance
+from ..kernels.sdf_grid import grid_box, gripper_distance
 from ..kernels.voxel import MAX_CELLS, voxel_downsample
 from ..models import generator_name, make_generator
 from ..models.protocol import GraspGenerator
@@ -268,9 +268,9 @@ def _lifted(poses, T_base_camera, height: float):
 def _reach(sdf) -> float:
     """Distance from the gripper origin beyond which no point can be inside any of its grids, m."""
     def farthest_corner(grid):
-        extent = (np.asarray(grid.values.shape) - 1) * float(grid.voxel_size)
-        box = np.stack(np.meshgrid(*[[0.0, e] for e in extent], indexing="ij"), -1).reshape(-1, 3)
-        return np.linalg.norm(box + np.asarray(grid.origin), axis=1).max()
+        per_axis = np.stack(grid_box(np, grid, np.float64), axis=1)  # (3, 2): each axis's low and high
+        corners = np.stack(np.meshgrid(*per_axis, indexing="ij"), -1).reshape(-1, 3)
+        return np.linalg.norm(corners, axis=1).max()
 
     finger_shift = np.linalg.norm(np.asarray(sdf.finger_offsets), axis=1).max()
     return float(max(farthest_corner(sdf.fixed), farthest_corner(sdf.finger) + finger_shift))
