@@ -112,7 +112,7 @@ def collision_mask(sdf: GripperSDF, poses, widths, points, margin=0.0, grasp_val
     def block(P, W, valid):
         near = _near_boxes(sdf, P, W, points) & valid[:, None] & point_valid
         rank = jnp.cumsum(near.ravel(), dtype=jnp.int32)  # the k-th candidate is where rank first reaches k
-        end = jnp.cumsum(jnp.sum(near, axis=-1, dtype=jnp.int32))  # grasp b's candidates: end[b-1] .. end[b]
+        end = rank.reshape(near.shape)[:, -1]  # grasp b's candidates: end[b-1] .. end[b]
         start = jnp.concatenate([jnp.zeros(1, jnp.int32), end[:-1]])
 
         def step(state):  # the candidates first .. first + chunk, in grasp order
