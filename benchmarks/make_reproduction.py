@@ -4,7 +4,8 @@
 
 Reads (what is missing is reported as missing, never invented):
   results/ablation/records.jsonl         `selgrasp ablation --out results/ablation` (Table I, Fig. 9, Fig. 11)
-  results/ablation-*/records.jsonl       the same trials on another machine
+  results/ablation-*/records.jsonl       the same trials on another machine or with other versions (its
+                                         folder's README.md says what differed)
   results/every-side/records.jsonl       the ablation with benchmarks/configs/approach-every-side.yaml
   results/orientation-filter-*.json      benchmarks/bench_orientation_filter.py (what stage 10 removes)
   results/previous/*/records.jsonl       earlier runs of the ablation or repeatability (an older setup: its
@@ -145,7 +146,8 @@ def filter_reach(results: Path) -> list[str]:
 
 
 def other_runs(results: Path) -> list[str]:
-    """The same trials measured elsewhere (``results/ablation-*/records.jsonl``): how much a machine changes."""
+    """The same trials measured elsewhere or with other versions (``results/ablation-*/records.jsonl``, what
+    differed in their README.md): how much a machine or a version changes."""
     main = {record_key(r): r for r in _records(results / "ablation" / "records.jsonl")}
     lines = []
     for path in sorted(results.glob("ablation-*/records.jsonl")):
@@ -153,7 +155,7 @@ def other_runs(results: Path) -> list[str]:
         mine = [r for r in records if record_key(r) in main]
         changed = sum(r["reason"] != main[record_key(r)]["reason"] for r in mine)
         for (g, v), group in _groups(records).items():
-            lines.append(f"- `{path.parent.name}`: {g} {v}, {len(group)} trials: "
+            lines.append(f"- `{path.parent.name}`{_note(path)} {g} {v}, {len(group)} trials: "
                          f"{_pct(np.mean([r['success'] for r in group]))} "
                          f"(the same trial's outcome differs from the table's in {changed} of {len(mine)})")
     return lines
@@ -164,11 +166,16 @@ def previous_runs(results: Path) -> list[str]:
     README.md): the success rate per generator and variant."""
     lines = []
     for path in sorted(results.glob("previous/*/records.jsonl")):
-        note = path.with_name("README.md")
-        lines.append(f"- `{path.parent.name}`" + (f": {note.read_text().strip()}" if note.is_file() else "") + " "
+        lines.append(f"- `{path.parent.name}`{_note(path)} "
                      + "; ".join(f"{g} {v} {_pct(np.mean([r['success'] for r in group]))} ({len(group)} trials)"
                                  for (g, v), group in _groups(_records(path)).items()))
     return lines
+
+
+def _note(records_path: Path) -> str:
+    """What the run's folder README.md says differed, as ": <text>", or "" without one."""
+    note = records_path.with_name("README.md")
+    return f": {note.read_text().strip()}" if note.is_file() else ""
 
 
 def _groups(records: list[dict]) -> dict:

@@ -34,6 +34,9 @@ def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
     _write(results / "previous" / "old-weights" / "records.jsonl", [dict(trial, seed=0, variant="full", success=False,
                                                                          reason="no grasp survived")])
     (results / "previous" / "old-weights" / "README.md").write_text("the first weights.")
+    _write(results / "ablation-other-cpu" / "records.jsonl",  # the table's vase seed 0 full trial, now dropped
+           [dict(trial, seed=0, variant="full", success=False, reason="dropped")])
+    (results / "ablation-other-cpu" / "README.md").write_text("another CPU.")
     _write(results / "every-side" / "records.jsonl",
            [dict(trial, generator="antipodal", seed=s, variant=v, success=v != "stages1-6",
                  reason="robot hit the printer" if v == "stages1-6" else "held", grasp=None, counts={})
@@ -57,5 +60,7 @@ def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
     assert "| antipodal | stages1-10 | 100 % (34-100 %, 2) | held 2 |" in text
     assert "- `antipodal` (2 views): kept 5 (5 reachable), rejected 1,200 (3 reachable)" in text
     assert "- `old-weights`: the first weights. graspnet full 0 % (1 trials)" in text
+    assert ("- `ablation-other-cpu`: another CPU. graspnet full, 1 trials: 0 % (the same trial's outcome differs "
+            "from the table's in 1 of 1)") in text
     for name in ("ablation", "budget", "repeatability"):
         assert (tmp_path / "docs" / "figures" / f"{name}.png").stat().st_size > 0
