@@ -48,6 +48,7 @@ elif [ -f .gpu/stash_seg/segmenter.pt ]; then cp .gpu/stash_seg/segmenter.pt $we
 f=/usr/local/nvidia/share/glvnd/egl_vendor.d/10_nvidia.json; [ -f $f ] && export __EGL_VENDOR_LIBRARY_FILENAMES=$f
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false SELGRASP_CACHE_DIR=$PWD/.gpu/cache
 export JAX_COMPILATION_CACHE_DIR=$PWD/.gpu/jaxcache  # stays on a warm machine: a second call skips compiling
+export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0  # every compile, also the sub-second ones (the default keeps >= 1 s)
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader
 mjx() { python3 benchmarks/bench_trials.py --mjx --mjx-objects gearbox --mjx-shared 200 --mjx-solver "${MJX_SOLVER:-cell}" --out "$OUT"; }
 gl() { if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi; }

@@ -100,10 +100,11 @@ def test_nearest_points_and_the_cost_against_them():
 def test_jax_backend_pads_varying_sizes_into_one_compiled_kernel():
     from selgrasp.kernels import _collision_jax
 
-    gripper, poses, points, widths = _case(16, 1024, seed=5)
-    selgrasp.check_collisions(poses[:9], points[:800], gripper, widths[:9], backend="jax")  # 16 x 1024 compiled
+    gripper, poses, points, widths = _case(1024, 1024, seed=5)
+    assert _collision_jax.grasps_per_block(1024) >= 1024  # one block: every count up to 1024 pads to 1024
+    selgrasp.check_collisions(poses[:9], points[:800], gripper, widths[:9], backend="jax")  # 1024 x 1024
     before = _collision_jax.collision_mask._cache_size()
-    for g, n in ((10, 801), (13, 930), (16, 1024)):
+    for g, n in ((1, 801), (13, 930), (300, 1000), (1024, 1024)):
         got = selgrasp.check_collisions(poses[:g], points[:n], gripper, widths[:g], backend="jax")
         want = selgrasp.check_collisions(poses[:g], points[:n], gripper, widths[:g], backend="numpy")
         assert got.shape == (g,) and np.array_equal(got, want)

@@ -22,9 +22,14 @@ _BLOCK_ELEMENTS_ACCELERATOR = 1 << 26
 _CHUNK_FRACTION = 64  # collision_mask evaluates up to block x N / 64 candidate pairs per loop step
 
 
-def _block_size(n_grasps: int, n_points: int) -> int:
+def grasps_per_block(n_points: int) -> int:
+    """How many grasps one block holds against ``n_points`` points on JAX's default backend (>= 1)."""
     pairs = _BLOCK_ELEMENTS.get(jax.default_backend(), _BLOCK_ELEMENTS_ACCELERATOR)
-    return max(1, min(n_grasps, pairs // max(n_points, 1)))
+    return max(1, pairs // max(n_points, 1))
+
+
+def _block_size(n_grasps: int, n_points: int) -> int:
+    return max(1, min(n_grasps, grasps_per_block(n_points)))
 
 
 def _per_grasp_blocks(per_block, poses, widths, n_points: int, *per_grasp):

@@ -82,9 +82,11 @@ def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: 
         return _collision_numpy.collision_mask(gripper.sdf(), poses, widths, points, margin)
     if backend == "warp":
         return _warp_gripper(gripper, warp_device()).collision_mask(poses, widths, points, margin)
-    # padded (masked out) to a bucket of sizes: a planner's varying grasps and clouds compile a few kernels
+    # padded (masked out) to a bucket of sizes, grasps to at least the largest power of two a block holds (a
+    # block's time hardly depends on its count): a planner's varying grasps and clouds compile a few kernels
     G, N = len(poses), len(points)
-    G_pad, N_pad = padded_size(G), padded_size(N, per_octave=2)
+    N_pad = padded_size(N, per_octave=2)
+    G_pad = padded_size(max(G, 1 << (_collision_jax.grasps_per_block(N_pad).bit_length() - 1)))
     poses, widths, points = (a.astype(np.float32) for a in (poses, widths, points))
     hit = _collision_jax.collision_mask(
         _jax_sdf(gripper), pad_rows(poses, G_pad, np.eye(4)), pad_rows(widths, G_pad, 0.0),
