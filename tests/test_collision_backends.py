@@ -111,6 +111,18 @@ def test_jax_backend_pads_varying_sizes_into_one_compiled_kernel():
     assert _collision_jax.collision_mask._cache_size() == before
 
 
+def test_jax_backend_pads_small_grasp_counts_to_at_most_the_floor():
+    from selgrasp.kernels import _collision_jax
+    from selgrasp.kernels.collision import _FEWEST_PADDED_GRASPS, _padded_grasps
+
+    for n_points in (2, 1024, 49_152, 1 << 22):
+        per_block = _collision_jax.grasps_per_block(n_points)
+        floor = _padded_grasps(1, n_points)
+        assert floor <= min(_FEWEST_PADDED_GRASPS, per_block) and floor & (floor - 1) == 0  # one block at most
+        assert 2 * floor > min(_FEWEST_PADDED_GRASPS, per_block)  # the largest such power of two
+        assert _padded_grasps(floor, n_points) == floor and _padded_grasps(floor + 1, n_points) == 2 * floor
+
+
 @pytest.mark.parametrize("margin", [0.0, 0.01])
 def test_jax_mask_of_the_boxes_pairs_equals_every_pairs_verdict(margin):
     """The box cull drops only pairs that cannot hit: the verdicts of every pair's distance, over several

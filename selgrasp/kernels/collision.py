@@ -60,6 +60,17 @@ def _warp_gripper(gripper: GripperModel, device: str):
     return WarpGripper(gripper.sdf(), device)
 
 
+_FEWEST_PADDED_GRASPS = 1024  # the most that small grasp counts are padded up to (see _padded_grasps)
+
+
+def _padded_grasps(n_grasps: int, n_points: int) -> int:
+    """The JAX kernel's grasp count for ``n_grasps`` against ``n_points`` (padded) points: a power of two, at
+    least the largest one a block holds (up to ``_FEWEST_PADDED_GRASPS``), since a block's time hardly depends
+    on its count and each new count compiles a kernel (a planner's few survivors would compile one each)."""
+    per_block = _collision_jax.grasps_per_block(n_points)
+    return padded_size(max(n_grasps, min(_FEWEST_PADDED_GRASPS, 1 << (per_block.bit_length() - 1))))
+
+
 def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: float = 0.0,
                      backend: str = "auto") -> np.ndarray:
     """Which grasps collide with a point cloud.
@@ -82,11 +93,10 @@ def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: 
         return _collision_numpy.collision_mask(gripper.sdf(), poses, widths, points, margin)
     if backend == "warp":
         return _warp_gripper(gripper, warp_device()).collision_mask(poses, widths, points, margin)
-    # padded (masked out) to a bucket of sizes, grasps to at least the largest power of two a block holds (a
-    # block's time hardly depends on its count): a planner's varying grasps and clouds compile a few kernels
+    # padded (masked out) to a bucket of sizes: a planner's varying grasps and clouds compile a few kernels
     G, N = len(poses), len(points)
     N_pad = padded_size(N, per_octave=2)
-    G_pad = padded_size(max(G, 1 << (_collision_jax.grasps_per_block(N_pad).bit_length() - 1)))
+    G_pad = _padded_grasps(G, N_pad)
     poses, widths, points = (a.astype(np.float32) for a in (poses, widths, points))
     hit = _collision_jax.collision_mask(
         _jax_sdf(gripper), pad_rows(poses, G_pad, np.eye(4)), pad_rows(widths, G_pad, 0.0),
