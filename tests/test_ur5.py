@@ -97,9 +97,9 @@ def test_joint_origins_end_at_the_flange_and_follow_the_dh_table():
 
 
 def test_numpy_batches_are_padded_so_new_sizes_reuse_a_compiled_kernel(joints):
-    assert isinstance(ur5.fk(joints[:9]), np.ndarray)  # compiles the bucket of 16
+    assert isinstance(ur5.fk(joints[:9]), np.ndarray)  # compiles the bucket of 16, the fewest rows
     before = ur5._fk._cache_size()
-    for n in range(9, 17):
+    for n in range(1, 17):
         T = np.asarray(ur5.fk(joints[:n]))
         assert T.shape == (n, 4, 4)
         np.testing.assert_allclose(T[-1], dh_reference(joints[n - 1]), atol=2e-6)  # the padding is cut off

@@ -433,38 +433,40 @@ def plan_motion(ranking, motion: MotionInputs):
             entry = goals["pregrasp"].copy()
             entry[:3, 3] += r.entry_distance * level_out(m.T_base_camera[:3, :3] @ m.poses_camera[index, :3, 2])
             goals = {"entry": entry, **goals}
-        legs, q = [], m.q_current
+        legs, origins, q, reason = [], [], m.q_current, None
         for name, T in goals.items():
             leg = linear_waypoints(q, T)
             if leg is None and not legs:  # the first move may go around a singularity, in joint space
                 leg = joint_waypoints(q, T)
             if leg is None:
-                rejections[f"no move to the {name} (reach or singularity)"] += 1
+                reason = f"no move to the {name} (reach or singularity)"
                 break
-            legs.append(leg if not legs else leg[1:])
+            legs.append(leg if not legs else leg[1:])  # the previous leg's last waypoint once
+            origins.append(np.asarray(ur5.joint_origins(legs[-1]), np.float64))
+            if r.min_link_height is not None and origins[-1][:, 2:, 2].min() < r.min_link_height:
+                reason = "arm below robot.min_link_height"  # found before the next leg's IK
+                break
             q = leg[-1]
-        else:
-            waypoints = np.concatenate(legs)
-            ends = dict(zip(goals, np.cumsum([len(leg) for leg in legs]) - 1, strict=True))  # last waypoint of each
-            origins = np.asarray(ur5.joint_origins(waypoints), np.float64)
-            if r.min_link_height is not None and origins[:, 2:, 2].min() < r.min_link_height:
-                rejections["arm below robot.min_link_height"] += 1
+        if reason is not None:
+            rejections[reason] += 1
+            continue
+        waypoints, origins = np.concatenate(legs), np.concatenate(origins)
+        ends = dict(zip(goals, np.cumsum([len(leg) for leg in legs]) - 1, strict=True))  # last waypoint of each
+        if m.arm is not None and not m.arm.clear_at(origins[1:]).all():
+            rejections["arm meets the scene"] += 1
+            continue
+        if m.scene_points is not None:
+            to_pregrasp = waypoints[1: ends["pregrasp"] + 1]
+            hand = camera_base @ np.asarray(ur5.fk(to_pregrasp), np.float64) @ m.mount.T_flange_gripper
+            c = m.config.collision
+            if np.any(check_collisions(hand.astype(np.float32), m.scene_points, m.gripper, None, c.path_margin,
+                                       c.backend)):
+                rejections["hand meets the scene"] += 1
                 continue
-            if m.arm is not None and not m.arm.clear_at(origins[1:]).all():
-                rejections["arm meets the scene"] += 1
-                continue
-            if m.scene_points is not None:
-                to_pregrasp = waypoints[1: ends["pregrasp"] + 1]
-                hand = camera_base @ np.asarray(ur5.fk(to_pregrasp), np.float64) @ m.mount.T_flange_gripper
-                c = m.config.collision
-                if np.any(check_collisions(hand.astype(np.float32), m.scene_points, m.gripper, None, c.path_margin,
-                                           c.backend)):
-                    rejections["hand meets the scene"] += 1
-                    continue
-            trajectory = quintic.plan(waypoints, r.max_velocity, r.max_acceleration, r.rate_hz)
-            marks = {name: float(trajectory.segment_ends[e - 1]) for name, e in ends.items()}
-            joints = np.stack([waypoints[ends[name]] for name in ("pregrasp", "grasp", "lift")])
-            return int(index), trajectory, marks, joints, dict(rejections)
+        trajectory = quintic.plan(waypoints, r.max_velocity, r.max_acceleration, r.rate_hz)
+        marks = {name: float(trajectory.segment_ends[e - 1]) for name, e in ends.items()}
+        joints = np.stack([waypoints[ends[name]] for name in ("pregrasp", "grasp", "lift")])
+        return int(index), trajectory, marks, joints, dict(rejections)
     return None, None, {}, None, dict(rejections)
 
 

@@ -12,9 +12,10 @@ the joint limits; a branch is valid when it exists (the wrist centre is outside 
 reach), every joint has an alias inside the limits and ``T`` is rigid; then ``fk(q) = T`` (tested). At the
 wrist singularity (sin q5 = 0) q6 is free and set to ``q_near[5]``.
 
-NumPy in, NumPy out: on NumPy input (or lists) each function pads its batch to the next power of two, so that
-a planner's ever-changing batch sizes compile a few kernels rather than one per size, and returns NumPy arrays
-(batches of up to ``HOST_ROWS`` run on JAX's CPU device even beside a GPU: a planner's many small calls).
+NumPy in, NumPy out: on NumPy input (or lists) each function pads its batch to the next power of two (at least
+``FEWEST_ROWS``), so that a planner's ever-changing batch sizes compile a few kernels rather than one per size,
+and returns NumPy arrays (batches of up to ``HOST_ROWS`` run on JAX's CPU device even beside a GPU: a planner's
+many small calls).
 JAX arrays in (device-resident or traced inside a caller's jit), JAX arrays out, unpadded.
 """
 
@@ -37,6 +38,7 @@ JOINT_LIMITS = np.array([[-2 * np.pi, 2 * np.pi]] * 6)  # rad; the elbow is ofte
 ELBOW_TOLERANCE = 1e-5  # |cos q3| up to 1 + this counts as reachable (a stretched arm in float32)
 RIGID_TOLERANCE = 1e-3  # max |R^T R - I| entry of a pose ik accepts
 HOST_ROWS = 256  # NumPy batches up to this many rows run on the CPU: a GPU round trip costs more than the work
+FEWEST_ROWS = 16  # NumPy batches are padded to at least this many rows: one kernel for all the smallest batches
 
 
 # Rigid transforms inside this module are 3x4 nested lists of arrays (rows of [R | t]) with Python floats for
@@ -95,13 +97,14 @@ def _batched(fn, batch: tuple, batched, *fixed):
     """``fn(*flat, *fixed)``, ``fn`` jitted over one leading batch axis, ``batched``: (array, core shape) pairs
     each broadcast to ``batch`` + core and flattened to (B, *core). Returns the outputs reshaped to ``batch`` +
     their core: JAX arrays when any input is one, else NumPy arrays, B padded to a power of two (the last
-    entry repeated) and cut back; up to ``HOST_ROWS`` padded rows run on the host's CPU."""
+    entry repeated; at least ``FEWEST_ROWS``) and cut back; up to ``HOST_ROWS`` padded rows run on the host's
+    CPU."""
     if any(isinstance(x, jax.Array) for x, _ in batched):
         flat = [jnp.broadcast_to(x, batch + core).reshape((-1,) + core) for x, core in batched]
         return tuple(y.reshape(batch + y.shape[1:]) for y in fn(*flat, *fixed))
     n = int(np.prod(batch, dtype=int))
     flat = [np.broadcast_to(np.asarray(x), batch + core).reshape((-1,) + core) for x, core in batched]
-    rows = np.minimum(np.arange(padded_size(n)), max(n - 1, 0))  # row n - 1 repeated (a row of zeros when n = 0)
+    rows = np.minimum(np.arange(padded_size(max(n, FEWEST_ROWS))), max(n - 1, 0))  # row n - 1 repeated (zeros if n = 0)
     flat = [f[rows] if n else np.zeros((len(rows),) + f.shape[1:], f.dtype) for f in flat]
     with jax.default_device(_host_cpu() if len(rows) <= HOST_ROWS else None):
         return tuple(np.asarray(y)[:n].reshape(batch + y.shape[1:]) for y in fn(*flat, *fixed))
