@@ -151,10 +151,11 @@ def other_runs(results: Path) -> list[str]:
     main = {record_key(r): r for r in _records(results / "ablation" / "records.jsonl")}
     lines = []
     for path in sorted(results.glob("ablation-*/records.jsonl")):
+        note = _note(path)
         for (g, v), group in _groups(_records(path)).items():
             mine = [r for r in group if record_key(r) in main]
             changed = sum(r["reason"] != main[record_key(r)]["reason"] for r in mine)
-            lines.append(f"- `{path.parent.name}`{_note(path)} {g} {v}, {len(group)} trials: "
+            lines.append(f"- `{path.parent.name}`{note} {g} {v}, {len(group)} trials: "
                          f"{_pct(np.mean([r['success'] for r in group]))} "
                          f"(the same trial's outcome differs from the table's in {changed} of {len(mine)})")
     return lines
