@@ -5,9 +5,9 @@
 For each object and seed 0..N-1: the demo up to a planned grasp (``run_demo(execute=False)``: the wrist
 camera's views, the bundled segmenter on the GPU when there is one, the pipeline with the printer's frame as
 known obstacles), never executed. Untimed first: a run that loads the model and compiles every kernel, and the
-pipeline once more with a view's second try's sample size (``demo.resampled``). Per view:
-segmentation + the pipeline's stages (image to trajectory); per grasp: every view the demo needed until a
-grasp had a path (``planning_s``). Prints medians; writes cell-timing-<device>.json/.md/.png.
+pipeline once more with a view's second try's sample size (``demo.resampled``). Per view: segmentation + the
+pipeline's wall time (image to trajectory: its stages and the work between them); per grasp: every view the
+demo needed until a grasp had a path (``planning_s``). Prints medians; writes cell-timing-<device>.json/.md/.png.
 """
 
 from __future__ import annotations
@@ -25,12 +25,13 @@ from bench_collision import device_label  # noqa: E402
 from selgrasp.backend import package_versions, resolve_backend  # noqa: E402
 from selgrasp.config import PipelineConfig  # noqa: E402
 from selgrasp.pipeline import RobotState, run  # noqa: E402
+from selgrasp.pipeline.pipeline import BETWEEN_STAGES  # noqa: E402
 from selgrasp.sim.demo import resampled, run_demo  # noqa: E402
 from selgrasp.sim.objects import OBJECTS  # noqa: E402
 
 GROUPS = {"segmentation": ("segmentation",), "perception (1-8)": ("1 ", "4-5", "6 ", "7 ", "8 "),
           "generation (9)": ("9 ",), "filter (10)": ("10 ",), "collision (11)": ("11 ",),
-          "reach + path (12-13)": ("12-13", "13 ")}
+          "reach + path (12-13)": ("12-13", "13 "), "between stages": (BETWEEN_STAGES,)}
 
 
 def grouped(timings_ms: dict) -> dict:

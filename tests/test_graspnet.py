@@ -1,6 +1,8 @@
 """The learned generator: canonical frame, PointNet++ pieces, symmetric loss, sampling, refinement, training
 and weights on disk (tiny networks on CPU)."""
 
+import os
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -104,6 +106,19 @@ def test_bad_inputs_are_named(gripper):
                   scene_points=np.zeros((5, 3)), support_plane=np.array([0, 2.0, 0, 0]))
     with pytest.raises(FileNotFoundError, match="train-generator"):
         load_weights("/nonexistent/graspnet.eqx")
+
+
+def test_weights_load_once_per_file_version(tmp_path):
+    path = save_weights(GraspNet(TINY, jax.random.key(0)), tmp_path / "graspnet.eqx", dict(note="a"))
+    first = load_weights(path)
+    assert load_weights(str(path)) is first  # the same file, unchanged: the model already loaded
+    stat = path.stat()
+    save_weights(GraspNet(TINY, jax.random.key(1)), path, dict(note="b"))
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 10**9))  # rewritten: a new version, loaded anew
+    second = load_weights(path)
+    first_leaf, second_leaf = (jax.tree_util.tree_leaves(eqx.filter(m, eqx.is_inexact_array))[0]
+                               for m in (first, second))
+    assert second is not first and not np.array_equal(first_leaf, second_leaf)
 
 
 def test_refinement_lowers_the_penetration_of_grasps_into_the_scene(gripper):

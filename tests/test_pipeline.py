@@ -204,6 +204,21 @@ def test_stage_11_keeps_the_orientation_survivors_whose_approach_is_free():
     np.testing.assert_array_equal(result.stage_masks["collision_free"], kept & ~hit)
 
 
+def test_the_timings_account_for_the_whole_run():
+    import time
+
+    from selgrasp.config import PipelineConfig
+    from selgrasp.pipeline.pipeline import BETWEEN_STAGES, RobotState, run
+
+    observation, q = _example_observation()
+    start = time.perf_counter()
+    result = run(observation, PipelineConfig(), RobotState(joints=q))
+    wall_ms = 1e3 * (time.perf_counter() - start)
+    stages = {k: v for k, v in result.timings_ms.items() if k != BETWEEN_STAGES}
+    assert len(stages) >= 10 and all(v > 0 for v in stages.values()) and result.timings_ms[BETWEEN_STAGES] >= 0
+    assert wall_ms - 5 < sum(result.timings_ms.values()) <= wall_ms
+
+
 def test_an_arm_that_must_stay_too_high_has_no_path():
     import dataclasses
 

@@ -78,7 +78,8 @@ class PlanResult:
                     clear of the scene there, ``robot.arm_clearance``)
     approach_angle, rotation_angle: (G,) rad, against the current gripper orientation
     counts:         {quantity: int}, the funnel (points and grasps per stage)
-    timings_ms:     {stage: milliseconds}
+    timings_ms:     {stage: milliseconds}, each stage's wall time (its device work waited for), and
+                    ``BETWEEN_STAGES``: the rest of run()'s; they sum to run()'s wall time
     object_points:  (N_f, 3) the cleaned object cloud; scene_points (K_d, 3) the downsampled scene (and the
                     known obstacles, when given)
     ranking:        (S,) survivor indices into grasps, best first
@@ -112,6 +113,7 @@ class PlanResult:
     path_rejections: dict = dataclasses.field(default_factory=dict)
 
 
+BETWEEN_STAGES = "between stages"  # timings_ms: run()'s wall time that no stage's entry holds (set-up, glue)
 MOTION_ATTEMPTS = 20  # stage 13 plans paths for at most this many survivors, best first
 
 
@@ -134,11 +136,17 @@ class MotionInputs:
 
 
 class _Stages:
-    """Times each stage (waiting for its device work) and reports progress."""
+    """Times each stage (waiting for its device work) and reports progress; ``finish`` books the rest of the
+    wall time since it was made (set-up and the work between stages) as ``BETWEEN_STAGES``."""
 
     def __init__(self, progress: Callable[[str], None] | None):
         self.timings_ms: dict[str, float] = {}
         self.progress = progress
+        self.start = time.perf_counter()
+
+    def finish(self) -> dict[str, float]:
+        self.timings_ms[BETWEEN_STAGES] = 1e3 * (time.perf_counter() - self.start) - sum(self.timings_ms.values())
+        return self.timings_ms
 
     def __call__(self, name: str, fn, *args):
         if self.progress:
@@ -323,13 +331,13 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     known_obstacles: ``(M, 3)`` points in the robot's base frame, metres, on fixtures the camera may not see
     (sampled from a CAD model of the workcell), joined to the scene cloud for stage 11 (needs a robot pose).
     """
+    stage = _Stages(progress)
     config = config or PipelineConfig()
     _check_observation(observation)
     gripper = load_gripper(config.gripper)
     mount = _mount(config)
     p, f, c = config.perception, config.filters, config.collision
     key_points, key_grasps = jax.random.split(jax.random.key(config.seed))
-    stage = _Stages(progress)
 
     q_current, T_base_camera = stage("1 current gripper pose", _current_joints, robot_state or RobotState(), mount,
                                      config)
@@ -405,7 +413,7 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
               "candidates": len(grasps.valid)}
     counts.update({f"grasps_{name}": int(m.sum()) for name, m in masks.items()})
     points_np, inliers_np = np.asarray(points), np.asarray(inliers)
-    return PlanResult(config, grasps, masks, np.asarray(approach), np.asarray(rotation), counts, stage.timings_ms,
+    return PlanResult(config, grasps, masks, np.asarray(approach), np.asarray(rotation), counts, stage.finish(),
                       points_np[inliers_np], scene_points, ranking, chosen, T_base_camera, q_current, joints_grasp,
                       ik_cost, trajectory, marks, rejections)
 
