@@ -27,6 +27,7 @@ def test_a_linear_move_keeps_the_flange_on_the_segment():
     assert off_line.max() < 1e-4
     assert np.all(np.linalg.norm(np.diff(positions, axis=0), axis=1) <= paths.STEP + 1e-6)
     assert np.abs(np.diff(W, axis=0)).max() <= paths.MAX_JOINT_STEP
+    assert (ur5.branch(W) == ur5.branch(Q0)).all()  # stage 12 solves the goals on the start's branch
 
 
 def test_out_of_reach_and_joint_space_moves():

@@ -219,21 +219,37 @@ def test_the_timings_account_for_the_whole_run():
     assert wall_ms - 5 < sum(result.timings_ms.values()) <= wall_ms
 
 
-def test_an_arm_that_must_stay_too_high_has_no_path():
+def test_an_arm_that_must_stay_high_is_checked_at_stage_12_s_poses_and_all_along_the_path():
     import dataclasses
 
     from selgrasp.config import PipelineConfig
-    from selgrasp.pipeline.pipeline import MOTION_ATTEMPTS, RobotState, run
+    from selgrasp.pipeline.pipeline import MOTION_ATTEMPTS, MotionInputs, RobotState, plan_motion, run
 
     observation, q = _example_observation()
     config = PipelineConfig()
     result = run(observation, config, RobotState(joints=q))
-    assert result.chosen is not None and len(result.ranking) > 0
-    high = dataclasses.replace(config, robot=dataclasses.replace(config.robot, min_link_height=5.0))
-    blocked = run(observation, high, RobotState(joints=q))
-    assert len(blocked.ranking) == len(result.ranking) and blocked.chosen is None and blocked.trajectory is None
-    tried = min(len(blocked.ranking), MOTION_ATTEMPTS)
-    assert blocked.path_rejections == {"arm below robot.min_link_height": tried}  # why stage 13 gave up
+    reachable = result.stage_masks["reachable"]
+    assert result.chosen is not None and reachable.sum() > 10
+    on_branch = ur5.branch(result.joints_grasp[reachable]) == ur5.branch(q)  # (R, 3): where the lines end
+    assert on_branch.all(), on_branch.mean(axis=0)
+
+    def lowest_joint(joints):  # (G, 3, 6) -> (G,): the lowest joint from the shoulder on, at any of the 3 poses
+        return np.asarray(ur5.joint_origins(joints), np.float64)[..., 2:, 2].min(axis=(-1, -2))
+
+    height = float(np.median(lowest_joint(result.joints_grasp[reachable])))
+    raised = dataclasses.replace(config, robot=dataclasses.replace(config.robot, min_link_height=height))
+    higher = run(observation, raised, RobotState(joints=q)).stage_masks["reachable"]
+    assert 0 < higher.sum() < reachable.sum() and not (higher & ~reachable).any()
+    np.testing.assert_array_equal(higher, reachable & (lowest_joint(result.joints_grasp) >= height))
+
+    too_high = dataclasses.replace(config, robot=dataclasses.replace(config.robot, min_link_height=5.0))
+    blocked = run(observation, too_high, RobotState(joints=q))
+    assert blocked.counts["grasps_reachable"] == 0 and blocked.chosen is None and blocked.trajectory is None
+    motion = MotionInputs(too_high, selgrasp.load_gripper(), HandEyeMount(), result.scene_points, result.grasps.poses,
+                          result.joints_grasp, result.T_base_camera, q)
+    chosen, trajectory, _, _, rejections = plan_motion(result.ranking, motion)  # stage 13 checks every waypoint
+    assert chosen is None and trajectory is None
+    assert rejections == {"arm below robot.min_link_height": min(len(result.ranking), MOTION_ATTEMPTS)}
 
 
 def test_the_arm_keeps_clear_of_known_obstacles_on_its_way():

@@ -41,6 +41,15 @@ def test_ik_recovers_the_joints_and_every_solution_reaches_the_pose(joints):
     assert np.abs(T_back[:, :3, :3] - T_want[:, :3, :3]).max() < 1e-3
 
 
+def test_branch_names_which_solution_the_joints_are(joints):
+    q, valid = map(np.asarray, ur5.ik(np.asarray(ur5.fk(joints[:40])), q_near=joints[:40]))
+    rows, branches = np.nonzero(valid)
+    found = ur5.branch(q[rows, branches])
+    assert found.shape == rows.shape and len(set(branches)) == 8
+    assert np.mean(found == branches) > 0.97  # elsewhere two branches meet (near a singularity): either is it
+    np.testing.assert_allclose(q[rows, found], q[rows, branches], atol=2e-2)
+
+
 def test_out_of_reach_pose_has_no_solution():
     T = np.eye(4)
     T[:3, 3] = (1.5, 0.0, 0.3)

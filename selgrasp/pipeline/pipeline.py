@@ -18,8 +18,9 @@
                                     pre-grasp (collision.approach_checks), and lifted clear of the known
                                     obstacles
     12  base frame                  T_base_grasp = T_base_camera T_camera_grasp
-    13  reachability, trajectory    UR5 IK for pre-grasp, grasp and lift, the arm's links clear of the scene
-                                    cloud and known obstacles there; quintic segments along straight lines
+    13  reachability, trajectory    UR5 IK for (entry,) pre-grasp, grasp and lift on the branch the path keeps,
+                                    the arm's links clear of the scene cloud and known obstacles there (and
+                                    above robot.min_link_height); quintic segments along straight lines
                                     to the best one that has them (the hand and the arm checked all along)
 
 Ranking of the survivors: higher score first, then smaller rotation angle to the current gripper
@@ -74,8 +75,9 @@ class PlanResult:
 
     grasps:         all G candidates (``Grasps``: T_camera_grasp poses, widths, scores, valid), NumPy
     stage_masks:    {stage: (G,) bool}, cumulative: "generated", "score", "orientation", "collision_free",
-                    "reachable" (the last only with a robot pose: IK at pre-grasp, grasp and lift, and the arm
-                    clear of the scene there, ``robot.arm_clearance``)
+                    "reachable" (the last only with a robot pose: IK at (entry,) pre-grasp, grasp and lift on
+                    the branch stage 13's path keeps, and the arm clear of the scene there,
+                    ``robot.arm_clearance``, and above ``robot.min_link_height``)
     approach_angle, rotation_angle: (G,) rad, against the current gripper orientation
     counts:         {quantity: int}, the funnel (points and grasps per stage)
     timings_ms:     {stage: milliseconds}, each stage's wall time (its device work waited for), and
@@ -285,11 +287,15 @@ def _reach(sdf) -> float:
 
 
 def _reachability(poses_camera, T_base_camera, q_current, mount, config, scene_points, candidates):
-    """Stages 12-13: IK of pre-grasp, grasp and lift for every grasp, each the solution nearest the one before
-    (the current joints first); for the ``candidates (G,)`` the nearest of those where the arm's links are
-    ``collision.arm_margin`` clear of ``scene_points`` (camera frame), when there is one. Returns
-    (q (G, 3, 6), cost (G,): max joint move to the pre-grasp, inf where IK fails, clear (G,): a candidate
-    whose arm is clear at all three, the ``ArmClearance``)."""
+    """Stages 12-13: IK at the poses stage 13's path goes through, for every grasp: the entry (when
+    ``robot.entry_distance`` > 0), pre-grasp, grasp and lift. Each is solved where stage 13's straight lines
+    end (``robot.paths``: joints that move continuously keep their branch): the first on the current joints'
+    branch (``ur5.branch``; where that has no solution, the one nearest the current joints: stage 13 moves
+    there in joint space), each next the one nearest the one before. For the ``candidates (G,)`` the arm
+    there must be ``collision.arm_margin`` clear of ``scene_points`` (camera frame) and its joints above
+    ``robot.min_link_height`` (when set). Returns (q (G, 3, 6) at the pre-grasp, grasp and lift, rad;
+    cost (G,): max joint move to the pre-grasp, inf where IK fails; clear (G,): a candidate whose arm is
+    clear at every pose; the ``ArmClearance``)."""
     r = config.robot
     arm = ArmClearance(transform_points(T_base_camera, scene_points), config.collision.arm_margin)
     T_base_grasp = T_base_camera @ poses_camera
@@ -300,22 +306,31 @@ def _reachability(poses_camera, T_base_camera, q_current, mount, config, scene_p
     gripper_to_flange = invert_rigid(mount.T_flange_gripper)
     targets = [T_base_grasp @ back_off @ gripper_to_flange, T_base_grasp @ gripper_to_flange,
                lift @ T_base_grasp @ gripper_to_flange]
+    if r.entry_distance > 0:  # plan_motion's entry: out from the pre-grasp, level, away from the approach
+        entry = targets[0].copy()
+        entry[:, :3, 3] += r.entry_distance * level_out(T_base_grasp[:, :3, 2])
+        targets.insert(0, entry)
+    rows = np.arange(len(poses_camera))
     q_prev = np.broadcast_to(q_current, (len(poses_camera), 6)).astype(np.float32)
-    solutions, found_all, clear, cost = [], np.ones(len(poses_camera), bool), candidates.copy(), None
-    for T in targets:
+    solutions, found_all, clear = [], np.ones(len(poses_camera), bool), candidates.copy()
+    for k, T in enumerate(targets):
         q_all, ok = (np.asarray(a) for a in ur5.ik(T.astype(np.float32), q_near=q_prev,
                                                     joint_limits=ur5.JOINT_LIMITS))
-        free = ok & candidates[:, None]  # the arm is checked at existing solutions of candidates only
-        origins = np.asarray(ur5.joint_origins(q_all), np.float64)  # all (G, 8): one kernel per sample size
-        free[free] = arm.clear_at(origins[free])
-        q, found, move = (np.asarray(a) for a in ur5.closest(q_all, np.where(free.any(1, keepdims=True), free, ok),
-                                                             q_prev))
-        cost = move.astype(np.float64) if cost is None else cost
+        q, found, _ = (np.asarray(a) for a in ur5.closest(q_all, ok, q_prev))
+        if k == 0:  # the first line keeps the current branch
+            b = int(ur5.branch(q_current))
+            q = np.where(ok[:, b, None], q_all[rows, b], q)
         found_all &= found
-        clear &= free.any(axis=1)
+        origins = np.asarray(ur5.joint_origins(q), np.float64)  # all (G,): one kernel per sample size
+        if r.min_link_height is not None:
+            clear &= origins[:, 2:, 2].min(axis=1) >= r.min_link_height
+        clear &= found
+        clear[clear] = arm.clear_at(origins[clear])  # the arm is checked at candidates' solutions only
         solutions.append(q.astype(np.float64))
         q_prev = q
-    return np.stack(solutions, axis=1), np.where(found_all, cost, np.inf), clear, arm
+    q = np.stack(solutions[-3:], axis=1)  # pre-grasp, grasp, lift
+    cost = np.abs(q[:, 0] - np.asarray(q_current, np.float64)).max(axis=1)
+    return q, np.where(found_all, cost, np.inf), clear, arm
 
 
 def run(observation: Observation, config: PipelineConfig | None = None, robot_state: RobotState | None = None,

@@ -6,6 +6,7 @@ turned by pi about z), ``flange`` is the tool flange (DH frame 6: z out of the f
     fk(q (..., 6))        -> T_base_flange (..., 4, 4)
     ik(T (..., 4, 4))     -> q (..., 8, 6), valid (..., 8)     8 = 2 shoulder x 2 wrist x 2 elbow branches
     closest(q, valid, q0) -> q (..., 6), found (...)           the solution (and 2 pi alias) nearest to q0
+    branch(q (..., 6))    -> (...) int                         which of the 8 solutions q is
 
 ``ik`` returns each branch with its joints moved by multiples of 2 pi to the alias nearest ``q_near`` inside
 the joint limits; a branch is valid when it exists (the wrist centre is outside the d4 cylinder, the elbow can
@@ -257,6 +258,15 @@ def closest(q, valid, q_current):
     """
     batch = _batch(q, 2, "q", "8, 6")
     return _batched(_closest, batch, [(q, (8, 6)), (valid, (8,)), (q_current, (6,))])
+
+
+def branch(q) -> np.ndarray:
+    """``(...)`` int, 0-7: which of ``ik``'s 8 solutions joints ``q (..., 6)`` (rad) are, for their own flange
+    pose (the solution nearest ``q``). Joints that move continuously, clear of singularities, keep their
+    branch: every waypoint of a linear move (``robot.paths``) is on its start's."""
+    q = np.asarray(q, np.float64)
+    q_all, ok = ik(np.asarray(fk(q), np.float64), q_near=q)
+    return np.argmin(np.where(ok, np.abs(q_all - q[..., None, :]).max(axis=-1), np.inf), axis=-1)
 
 
 @jax.jit
