@@ -100,11 +100,11 @@ def test_nearest_points_and_the_cost_against_them():
 def test_jax_backend_pads_varying_sizes_into_one_compiled_kernel():
     from selgrasp.kernels import _collision_jax
 
-    gripper, poses, points, widths = _case(1024, 1024, seed=5)
+    gripper, poses, points, widths = _case(2100, 1024, seed=5)
     assert _collision_jax.grasps_per_block(1024) >= 1024  # one block: every count up to 1024 pads to 1024
     selgrasp.check_collisions(poses[:9], points[:800], gripper, widths[:9], backend="jax")  # 1024 x 1024
     before = _collision_jax.collision_mask._cache_size()
-    for g, n in ((1, 801), (13, 930), (300, 1000), (1024, 1024)):
+    for g, n in ((1, 801), (13, 930), (300, 1000), (1024, 1024), (2100, 900)):  # 2 100: three calls of 1 024
         got = selgrasp.check_collisions(poses[:g], points[:n], gripper, widths[:g], backend="jax")
         want = selgrasp.check_collisions(poses[:g], points[:n], gripper, widths[:g], backend="numpy")
         assert got.shape == (g,) and np.array_equal(got, want)
@@ -113,13 +113,13 @@ def test_jax_backend_pads_varying_sizes_into_one_compiled_kernel():
 
 def test_jax_backend_pads_small_grasp_counts_to_at_most_the_floor():
     from selgrasp.kernels import _collision_jax
-    from selgrasp.kernels.collision import _FEWEST_PADDED_GRASPS, _padded_grasps
+    from selgrasp.kernels.collision import GRASPS_PER_CALL, _padded_grasps
 
     for n_points in (2, 1024, 49_152, 1 << 22):
         per_block = _collision_jax.grasps_per_block(n_points)
         floor = _padded_grasps(1, n_points)
-        assert floor <= min(_FEWEST_PADDED_GRASPS, per_block) and floor & (floor - 1) == 0  # one block at most
-        assert 2 * floor > min(_FEWEST_PADDED_GRASPS, per_block)  # the largest such power of two
+        assert floor <= min(GRASPS_PER_CALL, per_block) and floor & (floor - 1) == 0  # one block at most
+        assert 2 * floor > min(GRASPS_PER_CALL, per_block)  # the largest such power of two
         assert _padded_grasps(floor, n_points) == floor and _padded_grasps(floor + 1, n_points) == 2 * floor
 
 

@@ -60,15 +60,16 @@ def _warp_gripper(gripper: GripperModel, device: str):
     return WarpGripper(gripper.sdf(), device)
 
 
-_FEWEST_PADDED_GRASPS = 1024  # the most that small grasp counts are padded up to (see _padded_grasps)
+GRASPS_PER_CALL = 1024  # the JAX backend checks grasps in calls of this many, fewer padded (_padded_grasps)
 
 
 def _padded_grasps(n_grasps: int, n_points: int) -> int:
-    """The JAX kernel's grasp count for ``n_grasps`` against ``n_points`` (padded) points: a power of two, at
-    least the largest one a block holds (up to ``_FEWEST_PADDED_GRASPS``), since a block's time hardly depends
-    on its count and each new count compiles a kernel (a planner's few survivors would compile one each)."""
+    """The JAX kernel's grasp count for ``n_grasps`` (<= ``GRASPS_PER_CALL``) against ``n_points`` (padded)
+    points: a power of two, at least the largest one a block holds (up to ``GRASPS_PER_CALL``), since a
+    block's time hardly depends on its count and each new count compiles a kernel (a planner's few survivors
+    would compile one each)."""
     per_block = _collision_jax.grasps_per_block(n_points)
-    return padded_size(max(n_grasps, min(_FEWEST_PADDED_GRASPS, 1 << (per_block.bit_length() - 1))))
+    return padded_size(max(n_grasps, min(GRASPS_PER_CALL, 1 << (per_block.bit_length() - 1))))
 
 
 def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: float = 0.0,
@@ -93,15 +94,20 @@ def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: 
         return _collision_numpy.collision_mask(gripper.sdf(), poses, widths, points, margin)
     if backend == "warp":
         return _warp_gripper(gripper, warp_device()).collision_mask(poses, widths, points, margin)
-    # padded (masked out) to a bucket of sizes: a planner's varying grasps and clouds compile a few kernels
+    # padded (masked out) to a bucket of sizes, the grasps in calls of at most GRASPS_PER_CALL: a planner's
+    # varying grasps and clouds compile one kernel per point bucket (and a few for the fewest grasps)
     G, N = len(poses), len(points)
     N_pad = padded_size(N, per_octave=2)
-    G_pad = _padded_grasps(G, N_pad)
-    poses, widths, points = (a.astype(np.float32) for a in (poses, widths, points))
-    hit = _collision_jax.collision_mask(
-        _jax_sdf(gripper), pad_rows(poses, G_pad, np.eye(4)), pad_rows(widths, G_pad, 0.0),
-        pad_rows(points, N_pad, 0.0), margin, np.arange(G_pad) < G, np.arange(N_pad) < N)
-    return np.asarray(hit)[:G]
+    per_call = _padded_grasps(min(G, GRASPS_PER_CALL), N_pad)
+    poses, widths = poses.astype(np.float32), widths.astype(np.float32)
+    points, point_valid = jnp.asarray(pad_rows(points.astype(np.float32), N_pad, 0.0)), np.arange(N_pad) < N
+    hits = []
+    for start in range(0, G, per_call):  # dispatched one after the other, read back together
+        rows = slice(start, start + per_call)
+        hits.append(_collision_jax.collision_mask(
+            _jax_sdf(gripper), pad_rows(poses[rows], per_call, np.eye(4)), pad_rows(widths[rows], per_call, 0.0),
+            points, margin, np.arange(per_call) < len(widths[rows]), point_valid))
+    return np.concatenate([np.asarray(hit) for hit in hits])[:G]
 
 
 def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: float = 0.0,
