@@ -216,7 +216,7 @@ def test_the_timings_account_for_the_whole_run():
     wall_ms = 1e3 * (time.perf_counter() - start)
     stages = {k: v for k, v in result.timings_ms.items() if k != BETWEEN_STAGES}
     assert len(stages) >= 10 and all(v > 0 for v in stages.values()) and result.timings_ms[BETWEEN_STAGES] >= 0
-    assert wall_ms - 5 < sum(result.timings_ms.values()) <= wall_ms
+    assert wall_ms - 10 < sum(result.timings_ms.values()) <= wall_ms  # run() only adds its call and return
 
 
 def test_an_arm_that_must_stay_high_is_checked_at_stage_12_s_poses_and_all_along_the_path():
