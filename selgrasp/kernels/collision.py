@@ -101,12 +101,12 @@ def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: 
     per_call = _padded_grasps(min(G, GRASPS_PER_CALL), N_pad)
     poses, widths = poses.astype(np.float32), widths.astype(np.float32)
     points, point_valid = jnp.asarray(pad_rows(points.astype(np.float32), N_pad, 0.0)), np.arange(N_pad) < N
-    hits = []
+    sdf, hits = _jax_sdf(gripper), []
     for start in range(0, G, per_call):  # dispatched one after the other, read back together
         rows = slice(start, start + per_call)
         hits.append(_collision_jax.collision_mask(
-            _jax_sdf(gripper), pad_rows(poses[rows], per_call, np.eye(4)), pad_rows(widths[rows], per_call, 0.0),
-            points, margin, np.arange(per_call) < len(widths[rows]), point_valid))
+            sdf, pad_rows(poses[rows], per_call, np.eye(4)), pad_rows(widths[rows], per_call, 0.0),
+            points, margin, np.arange(per_call) < min(per_call, G - start), point_valid))
     return np.concatenate([np.asarray(hit) for hit in hits])[:G]
 
 

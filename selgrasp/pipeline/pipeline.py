@@ -275,6 +275,12 @@ def _lifted(poses, T_base_camera, height: float):
     return lifted
 
 
+def _entry_offsets(T_base_camera, poses_camera, distance: float) -> np.ndarray:
+    """``(G, 3)`` m, base frame: from each grasp's pre-grasp to its entry, ``distance`` out, level and away
+    from the approach (the end of stage 13's first line; stage 12 solves IK there too)."""
+    return distance * level_out(np.asarray(poses_camera)[:, :3, 2] @ np.asarray(T_base_camera)[:3, :3].T)
+
+
 def _reach(sdf) -> float:
     """Distance from the gripper origin beyond which no point can be inside any of its grids, m."""
     def farthest_corner(grid):
@@ -306,9 +312,9 @@ def _reachability(poses_camera, T_base_camera, q_current, mount, config, scene_p
     gripper_to_flange = invert_rigid(mount.T_flange_gripper)
     targets = [T_base_grasp @ back_off @ gripper_to_flange, T_base_grasp @ gripper_to_flange,
                lift @ T_base_grasp @ gripper_to_flange]
-    if r.entry_distance > 0:  # plan_motion's entry: out from the pre-grasp, level, away from the approach
+    if r.entry_distance > 0:  # plan_motion's entry
         entry = targets[0].copy()
-        entry[:, :3, 3] += r.entry_distance * level_out(T_base_grasp[:, :3, 2])
+        entry[:, :3, 3] += _entry_offsets(T_base_camera, poses_camera, r.entry_distance)
         targets.insert(0, entry)
     rows = np.arange(len(poses_camera))
     q_prev = np.broadcast_to(q_current, (len(poses_camera), 6)).astype(np.float32)
@@ -454,7 +460,7 @@ def plan_motion(ranking, motion: MotionInputs):
                          strict=True))
         if r.entry_distance > 0:
             entry = goals["pregrasp"].copy()
-            entry[:3, 3] += r.entry_distance * level_out(m.T_base_camera[:3, :3] @ m.poses_camera[index, :3, 2])
+            entry[:3, 3] += _entry_offsets(m.T_base_camera, m.poses_camera[index:index + 1], r.entry_distance)[0]
             goals = {"entry": entry, **goals}
         legs, origins, q, reason = [], [], m.q_current, None
         for name, T in goals.items():
