@@ -22,7 +22,25 @@ python=${PYTHON:-python3}
 "$python" -c 'import sys; sys.exit(sys.version_info < (3, 11))' || { echo "setup: needs Python >= 3.11"; exit 1; }
 [ -x .venv/bin/python ] || "$python" -m venv .venv
 stamp=".venv/.selgrasp-$(cat pyproject.toml | sha256sum | cut -c1-16)-${extras//,/-}"
+
+# Room .venv takes, in MB (measured 2026-12-20, x86_64, Python 3.11): the core, then each extra. torch is
+# the CUDA build (its nvidia libraries and triton included): the only torch with a working torchvision here.
+declare -A venv_mb=([core]=1850 [warp]=410 [sim]=130 [dev]=50 [bench]=10 [torch]=5450)
+# Succeeds when the disk under .venv has room for selgrasp[$1] (what .venv holds already counted, 1 GB spare);
+# else says how much is missing. Also used by test.sh.
+room_for() {
+  local need=${venv_mb[core]} extra have free
+  for extra in ${1//,/ }; do need=$((need + ${venv_mb[$extra]:-0})); done
+  have=$(du -sm .venv | cut -f1)
+  free=$(df -Pm .venv | awk 'NR == 2 {print $4}')
+  if [ $((need - have + 1000)) -gt "$free" ]; then
+    echo "setup: selgrasp[$1] needs about $((need - have + 1000)) MB free under $root/.venv; the disk has $free MB"
+    return 1
+  fi
+}
+
 if [ ! -f "$stamp" ]; then
+  room_for "$extras" || exit 1
   echo "setup: installing selgrasp[$extras] into .venv (first run: a few minutes)"
   .venv/bin/python -m pip install -q --upgrade pip
   .venv/bin/python -m pip install -q -e ".[$extras]"

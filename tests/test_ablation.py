@@ -45,6 +45,7 @@ def test_ablation_writes_the_documented_json_and_resumes(tmp_path, monkeypatch):
 
     monkeypatch.setattr(trials, "cell_trial", fake_trial)
     monkeypatch.setattr(trials, "_warm_up", lambda: None)
+    monkeypatch.setattr(ablation, "default_segmentation", lambda: "model")  # what it is with the torch extra
     out = tmp_path / "ablation"
     assert main(["ablation", "--objects", "vase,nozzle", "--trials", "2", "--out", str(out)]) == 0
     assert len(calls) == 2 * 2 * 3
