@@ -5,7 +5,8 @@
 For each object and seed 0..N-1: the demo up to a planned grasp (``run_demo(execute=False)``: the wrist
 camera's views, the bundled segmenter on the GPU when there is one, the pipeline with the printer's frame as
 known obstacles), never executed. Untimed first: a run that loads the model and compiles every kernel, and the
-pipeline once more with a view's second try's sample size (``demo.resampled``). Per view: segmentation + the
+pipeline once more with a view's second try's sample size (``demo.resampled``), and on the JAX backend one
+collision call for each point bucket a view's scene may land in (``SCENE_POINTS``). Per view: segmentation + the
 pipeline's wall time (image to trajectory: its stages and the work between them); per grasp: every view the
 demo needed until a grasp had a path (``planning_s``). Prints medians; writes cell-timing-<device>.json/.md/.png.
 """
@@ -19,13 +20,18 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_collision import device_label  # noqa: E402
 
 from selgrasp.backend import package_versions, resolve_backend  # noqa: E402
 from selgrasp.config import PipelineConfig  # noqa: E402
+from selgrasp.kernels.collision import GRASPS_PER_CALL, check_collisions  # noqa: E402
 from selgrasp.pipeline import RobotState, run  # noqa: E402
 from selgrasp.pipeline.pipeline import BETWEEN_STAGES  # noqa: E402
+from selgrasp.robot.grippers import load_gripper  # noqa: E402
+from selgrasp.shapes import padded_size  # noqa: E402
 from selgrasp.sim.demo import resampled, run_demo  # noqa: E402
 from selgrasp.sim.objects import OBJECTS  # noqa: E402
 
@@ -57,13 +63,24 @@ def figure(table: dict, path: Path, title: str) -> None:
     plt.close(fig)
 
 
+SCENE_POINTS = (16_384, 65_536)  # a view's downsampled scene cloud, points (the trials': 35 000-49 000)
+
+
 def warm_up(generator: str, seed: int) -> None:
     """Load the models and compile every kernel: one demo and, on its last view, the pipeline with a view's
-    second try's sample size (stage 9 on, compiled for its own number of candidates)."""
+    second try's sample size (stage 9 on, compiled for its own number of candidates); on the JAX backend also
+    the collision kernel of a full call for every point bucket in ``SCENE_POINTS`` (a robot's start-up: a
+    view whose cloud lands in a bucket the demo did not meet compiles nothing)."""
     demo = run_demo(OBJECTS[0], seed=seed, generator=generator, execute=False)
     plan = demo.plan
+    config = plan.config if plan is not None else PipelineConfig()
     if plan is not None and plan.config.seed == PipelineConfig().seed:  # a first try's: compile the second's
         run(demo.observation, resampled(plan.config), RobotState(joints=plan.joints_current))
+    if resolve_backend(config.collision.backend) == "jax":
+        poses, gripper = np.broadcast_to(np.eye(4), (GRASPS_PER_CALL, 4, 4)), load_gripper(config.gripper)
+        low, high = SCENE_POINTS
+        for n in sorted({padded_size(n, per_octave=2) for n in range(low, high + 1, 1024)}):
+            check_collisions(poses, np.zeros((n, 3)), gripper, None, config.collision.margin, "jax")
 
 
 def main() -> None:
@@ -95,8 +112,9 @@ def main() -> None:
     lines = [f"Device: {name}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; collision backend "
              f"{resolve_backend()}; "
              + ", ".join(f"{k} {v}" for k, v in package_versions().items()),
-             f"Generator: {args.generator}; seeds 0..{args.seeds - 1}; warm (untimed first: one demo, and "
-             "the pipeline with the second try's sample size).", "",
+             f"Generator: {args.generator}; seeds 0..{args.seeds - 1}; warm (untimed first: one demo, "
+             "the pipeline with the second try's sample size, on the JAX backend a collision call per point "
+             "bucket).", "",
              "| object | " + " | ".join(GROUPS) + " | per view (image to trajectory), median / max s "
              "| per grasp (all views tried), median / max s |", "|---|" + "---:|" * (len(GROUPS) + 2)]
     for obj, row in table.items():
