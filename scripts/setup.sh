@@ -21,14 +21,17 @@ fi
 python=${PYTHON:-python3}
 "$python" -c 'import sys; sys.exit(sys.version_info < (3, 11))' || { echo "setup: needs Python >= 3.11"; exit 1; }
 [ -x .venv/bin/python ] || "$python" -m venv .venv
-stamp=".venv/.selgrasp-$(cat pyproject.toml | sha256sum | cut -c1-16)-${extras//,/-}"
+# The file that marks selgrasp[$1] installed for this pyproject.toml.
+stamp_for() { echo ".venv/.selgrasp-$(cat pyproject.toml | sha256sum | cut -c1-16)-${1//,/-}"; }
+stamp=$(stamp_for "$extras")
 
 # Room .venv takes, in MB (measured 2026-12-20, x86_64, Python 3.11): the core, then each extra. torch is
 # the CUDA build (its nvidia libraries and triton included): the only torch with a working torchvision here.
 declare -A venv_mb=([core]=1850 [warp]=410 [sim]=130 [dev]=50 [bench]=10 [torch]=5450)
-# Succeeds when the disk under .venv has room for selgrasp[$1] (what .venv holds already counted, 1 GB spare);
-# else says how much is missing. Also used by test.sh.
+# Succeeds when selgrasp[$1] is installed or the disk under .venv has room for it (what .venv holds already
+# counted, 1 GB spare); else says how much is missing. Also used by test.sh.
 room_for() {
+  [ -f "$(stamp_for "$1")" ] && return 0
   local need=${venv_mb[core]} extra have free
   for extra in ${1//,/ }; do need=$((need + ${venv_mb[$extra]:-0})); done
   have=$(du -sm .venv | cut -f1)

@@ -5,7 +5,7 @@
 set -euo pipefail
 source "$(dirname "${BASH_SOURCE[0]}")/setup.sh" warp,sim,dev,bench
 if room_for warp,sim,dev,bench,torch; then
-  source scripts/setup.sh warp,sim,dev,bench,torch
+  source "$root/scripts/setup.sh" warp,sim,dev,bench,torch
 else
   echo "test: WARNING: too little disk for the torch extra; the Mask R-CNN tests will skip"
 fi
