@@ -13,6 +13,7 @@ import numpy as np
 from scipy import ndimage
 
 from ...kernels.backproject import backproject
+from ...kernels.plane_fit import ransac_plane
 from .protocol import Instances, instances_from_masks
 
 
@@ -80,7 +81,8 @@ class GeometricSegmenter:
             left = valid & ~background
             if left.sum() < max(3, c.min_plane_fraction * valid.sum()):
                 break
-            normal, offset = _fit_plane(points[left], c, rng)
+            normal, offset, _ = ransac_plane(points[left], rng, c.plane_tolerance, c.ransac_iterations,
+                                             c.ransac_points)
             on = valid & (np.abs(points @ normal + offset) < c.plane_tolerance)
             if (on & left).sum() < c.min_plane_fraction * valid.sum():
                 break
@@ -88,24 +90,6 @@ class GeometricSegmenter:
                 break  # an object's face in the middle of the view, not the bed, a wall or the table
             background |= on
         return background
-
-
-def _fit_plane(points: np.ndarray, c: GeometricConfig, rng) -> tuple[np.ndarray, float]:
-    """RANSAC plane of ``points (N, 3)`` refined by least squares on its inliers: unit normal facing the camera
-    (the origin) and offset, ``n . p + d = 0``."""
-    sample = points[rng.choice(len(points), min(len(points), c.ransac_points), replace=False)]
-    triples = sample[rng.integers(0, len(sample), (c.ransac_iterations, 3))]
-    normals = np.cross(triples[:, 1] - triples[:, 0], triples[:, 2] - triples[:, 0])
-    length = np.linalg.norm(normals, axis=1)
-    normals, triples = normals[length > 1e-12] / length[length > 1e-12, None], triples[length > 1e-12]
-    offsets = -np.einsum("ij,ij->i", normals, triples[:, 0])
-    support = (np.abs(sample @ normals.T + offsets) < c.plane_tolerance).sum(axis=0)
-    best = int(np.argmax(support))
-    inliers = sample[np.abs(sample @ normals[best] + offsets[best]) < c.plane_tolerance]
-    centre = inliers.mean(axis=0)
-    normal = np.linalg.svd(inliers - centre, full_matrices=False)[2][-1]
-    offset = -float(normal @ centre)
-    return (normal, offset) if offset > 0 else (-normal, -offset)
 
 
 def _split_at_depth_jumps(points: np.ndarray, foreground: np.ndarray, edge_distance: float) -> np.ndarray:
