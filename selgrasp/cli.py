@@ -41,7 +41,10 @@ def _load_npy(path: str, what: str) -> np.ndarray:
 
 
 def _check(args) -> int:
-    gripper = load_gripper(args.gripper)
+    try:
+        gripper = load_gripper(args.gripper)
+    except (ValueError, FileNotFoundError) as err:
+        raise SystemExit(f"selgrasp: --gripper: {err}") from None
     poses = _load_npy(args.poses, "--poses")
     points = _load_npy(args.points, "--points")
     widths = None if args.widths is None else _load_npy(args.widths, "--widths")
@@ -73,19 +76,45 @@ def _json_array(path: str, what: str, key: str, shape: tuple) -> np.ndarray:
     return value
 
 
-def _mask_at_pixel(observation, text: str) -> np.ndarray:
-    """The weight-free segmenter's instance at (or nearest) the pixel ``text`` = "u,v"."""
-    from .models.segmentation import GeometricSegmenter, select_instance
+def _with_plane(config, text: str):
+    """``config`` with the support plane ``--plane`` names: auto, none or a JSON file."""
+    if text in ("auto", "none"):
+        collision = dataclasses.replace(config.collision, plane=None)
+        support = dataclasses.replace(config.support, estimate=text == "auto")
+        return dataclasses.replace(config, collision=collision, support=support)
+    file = Path(text)
+    if not file.is_file():
+        raise ValueError(f"--plane: expected auto, none or a JSON file, got {text!r} (no such file)")
+    try:
+        data = json.loads(file.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--plane: {file} is not valid JSON ({err})") from None
+    values, frame = (data.get("plane"), data.get("frame", "camera")) if isinstance(data, dict) else (data, "camera")
+    plane = np.asarray(values, dtype=np.float64) if values is not None else np.zeros(0)
+    if plane.shape != (4,) or not np.all(np.isfinite(plane)):
+        raise ValueError(f"--plane: {file} must hold four numbers (a, b, c, d), bare or under 'plane'; "
+                         f"got {values!r}")
+    norm = float(np.linalg.norm(plane[:3]))
+    if not norm > 0:
+        raise ValueError(f"--plane: {file}: the normal (a, b, c) is zero")
+    collision = dataclasses.replace(config.collision, plane=tuple(float(v) for v in plane / norm), plane_frame=frame)
+    return dataclasses.replace(config, collision=collision)
+
+
+def _mask_at_pixel(observation, text: str, max_width: float) -> np.ndarray:
+    """The object at (or nearest) the pixel ``text`` = "u,v" (``models.segmentation.select_at_pixel``)."""
+    from .models.segmentation import select_at_pixel
 
     try:
         u, v = (float(x) for x in text.split(","))
     except ValueError:
         raise ValueError(f"--target-pixel: expected u,v (two numbers, pixels), got {text!r}") from None
-    instances = GeometricSegmenter()(observation.rgb, observation.depth, observation.K)
-    chosen = select_instance(instances, (u, v))
-    print(f"selgrasp plan: {len(instances.masks)} instances off the support planes; the one at ({u:g}, {v:g}) has "
-          f"{int(instances.masks[chosen].sum())} pixels", file=sys.stderr)
-    return instances.masks[chosen]
+    selection = select_at_pixel(observation, (u, v), max_width=max_width)
+    print(f"selgrasp plan: {len(selection.instances.masks)} objects off the support plane; the one at ({u:g}, {v:g}) "
+          f"has {int(selection.mask.sum())} pixels and spans {selection.extent:.3f} m", file=sys.stderr)
+    for warning in selection.warnings:
+        print(f"selgrasp plan: WARNING: {warning}", file=sys.stderr)
+    return selection.mask
 
 
 def _mask_of_class(observation, name: str, weights) -> np.ndarray:
@@ -108,6 +137,7 @@ def _maskrcnn(what: str):
 def _plan(args) -> int:
     from .config import PipelineConfig
     from .pipeline import RobotState, load_observation, run
+    from .pipeline.rejections import describe
     from .report import write_outputs
 
     try:
@@ -116,9 +146,13 @@ def _plan(args) -> int:
         config = dataclasses.replace(config, seed=config.seed if args.seed is None else args.seed,
                                      gripper=args.gripper or config.gripper, collision=collision,
                                      grasp_generator=args.generator or config.grasp_generator)
+        if args.plane is not None:
+            config = _with_plane(config, args.plane)
+        gripper = load_gripper(config.gripper)  # a gripper file's errors before any work
         observation = load_observation(args.rgb, args.depth, args.intrinsics, args.depth_scale, args.mask)
         if args.target_pixel is not None:
-            observation = observation._replace(mask=_mask_at_pixel(observation, args.target_pixel))
+            observation = observation._replace(mask=_mask_at_pixel(observation, args.target_pixel,
+                                                                   gripper.max_width))
         if args.target is not None:
             observation = observation._replace(mask=_mask_of_class(observation, args.target, args.segmenter_weights))
     except (ValueError, FileNotFoundError) as err:
@@ -137,11 +171,17 @@ def _plan(args) -> int:
         result = run(observation, config, state, progress=progress)
     except ValueError as err:
         raise SystemExit(f"selgrasp: {err}") from None
-    written = write_outputs(args.out, result, observation, load_gripper(config.gripper))
+    written = write_outputs(args.out, result, observation, gripper)
     funnel = " -> ".join(f"{name} {int(mask.sum())}" for name, mask in result.stage_masks.items())
     print(f"{result.counts['candidates']} candidates from {result.config.grasp_generator}: {funnel}")
+    if result.support is not None:
+        s = result.support
+        print(f"support plane: {s.source}" + (f" ({100 * s.inlier_share:.0f} % of the scene near the target)"
+                                              if s.source == "estimated" else f" ({s.reason})" if s.reason else ""))
     if result.chosen is None:
-        print("no grasp survived every stage (an answer, not an error): see summary.json for where they went")
+        print("no grasp survived every stage (an answer, not an error); the rejected candidates, by reason:")
+        for line in describe(result.rejections):
+            print(f"  {line}")
     else:
         i = result.chosen
         print(f"chosen grasp {i}: score {result.grasps.scores[i]:.3f}, width {result.grasps.widths[i] * 1e3:.1f} mm"
@@ -367,7 +407,8 @@ def main(argv: list[str] | None = None) -> int:
     check.add_argument("--poses", required=True, help="(G, 4, 4) T_world_grasp .npy, metres")
     check.add_argument("--points", required=True, help="(N, 3) world-frame points .npy, metres")
     check.add_argument("--widths", help="(G,) openings .npy, metres (default: fully open)")
-    check.add_argument("--gripper", default="robotiq_2f140", choices=sorted(GRIPPERS))
+    check.add_argument("--gripper", default="robotiq_2f140", help=f"one of {', '.join(sorted(GRIPPERS))} or a "
+                       "gripper file (YAML/JSON: selgrasp.robot.gripper_file)")
     check.add_argument("--margin", type=float, default=0.0, help="clearance, metres")
     check.add_argument("--backend", default="auto", choices=["auto", "jax", "warp", "numpy"])
     check.add_argument("--out", default="collides.npy", help="output (G,) bool .npy")
@@ -390,10 +431,15 @@ def main(argv: list[str] | None = None) -> int:
     pose = plan.add_mutually_exclusive_group()
     pose.add_argument("--camera-pose", help='JSON 4x4 T_base_camera (bare or under "T_base_camera")')
     pose.add_argument("--joints", help='JSON current UR5 joints, rad (bare or under "q")')
-    plan.add_argument("--gripper", choices=sorted(GRIPPERS), help="default: the config's (robotiq_2f140)")
+    plan.add_argument("--gripper", help=f"one of {', '.join(sorted(GRIPPERS))} or a gripper file (YAML/JSON: meshes, "
+                      "max_width, tcp_depth, finger_z, units; selgrasp.robot.gripper_file); default: the config's "
+                      "(robotiq_2f140)")
     plan.add_argument("--backend", choices=["auto", "jax", "warp", "numpy"], help="collision backend")
     plan.add_argument("--generator", choices=GRASP_GENERATORS, help="stage 9 (default: the config's, auto: "
                       "graspnet when a plane or robot pose gives the support's up-normal, else antipodal)")
+    plan.add_argument("--plane", help="the support plane the hand stays above: auto (estimated from the scene "
+                      "under the target; the config's default), none, or a JSON file holding (a, b, c, d) with free "
+                      'space a x + b y + c z + d > 0, bare or as {"plane": [a, b, c, d], "frame": "camera" or "base"}')
     plan.add_argument("--config", help="YAML PipelineConfig (see selgrasp.config)")
     plan.set_defaults(run=_plan)
 

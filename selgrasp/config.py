@@ -28,6 +28,26 @@ class PerceptionConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class SupportConfig:
+    """Stage 8, the support plane under the target when ``collision.plane`` is not given
+    (``selgrasp.pipeline.support``). estimate: fit it to the scene cloud (False: no plane unless given);
+    radius: the scene points within this of the target's centre take part, m; tolerance: a point this close to
+    a plane is on it, m; iterations: RANSAC hypotheses; min_share, min_inliers: the plane must hold at least
+    this share of those points and this many; max_gap: the target's lowest points lie at most this far above
+    the plane (it rests on it), m; clearance: the hand stays this far above an estimated plane (the fit scatters
+    a few millimetres), m."""
+
+    estimate: bool = True
+    radius: float = 0.35
+    tolerance: float = 0.008
+    iterations: int = 300
+    min_share: float = 0.15
+    min_inliers: int = 300
+    max_gap: float = 0.05
+    clearance: float = 0.003
+
+
+@dataclasses.dataclass(frozen=True)
 class AntipodalConfig:
     """Stage 9, the weight-free sampler (``selgrasp.models.antipodal``). num_candidates: G; friction: mu of
     the pads on the object (rubber on PLA, 0.7-1.0; Dex-Net's conservative 0.5 finds few level pairs on the
@@ -36,7 +56,10 @@ class AntipodalConfig:
     far from level the closing axis may be when the support's normal is known; min_approach_descent: rad, how
     far below level every approach points then at least; depth_range: (low, high) m,
     the pads' centre goes this far past the contacts along the approach (negative: shallower, the contacts
-    nearer the fingertips; the 2F-140's pads are 0.07 m long)."""
+    nearer the fingertips; the 2F-140's pads are 0.07 m long); above_share: with the support's normal
+    known, this share of the candidates comes from above (closing level in any direction, the approach down
+    the normal tilted by up to max_above_tilt, rad, the fingertips fingertip_clearance m over the object's
+    lowest point or higher, up to its top)."""
 
     num_candidates: int = 2000
     friction: float = 0.8
@@ -47,6 +70,9 @@ class AntipodalConfig:
     max_axis_tilt: float = math.radians(25.0)
     min_approach_descent: float = math.radians(15.0)
     depth_range: tuple[float, float] = (-0.03, 0.01)
+    above_share: float = 0.5
+    max_above_tilt: float = math.radians(30.0)
+    fingertip_clearance: float = 0.01
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,11 +104,13 @@ class GraspNetConfig:
 class FilterConfig:
     """Stage 10. Keep score > min_score and orientation within the limits of the current gripper orientation:
     the angle between approach axes and the geodesic angle of the rotation (180-degree twin counted), rad;
-    pi switches a limit off."""
+    pi switches a limit off; with a support plane, no approach may rise more than max_approach_rise (rad)
+    above level: that hand would come up from under the support."""
 
     min_score: float = 0.8
     max_approach_angle: float = math.radians(60.0)
     max_rotation_angle: float = math.pi
+    max_approach_rise: float = math.radians(10.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -137,11 +165,14 @@ GRASP_GENERATORS = ("auto", *NAMED_GENERATORS)  # auto: see PipelineConfig
 class PipelineConfig:
     """grasp_generator: stage 9's generator, "antipodal" (settings in ``generator``), "graspnet" (the
     learned one, settings in ``graspnet``; it needs the support's up-normal: a ``collision.plane`` or a robot
-    pose) or "auto" (graspnet when that normal is known, else antipodal)."""
+    pose) or "auto": graspnet where that normal is given (a ``collision.plane`` or a robot pose: the printer
+    cell, where it was measured better), else antipodal (also where only an estimated support plane gives the
+    normal: on real tables the learned generator is not shown to be better)."""
 
     gripper: str = "robotiq_2f140"
     seed: int = 0
     perception: PerceptionConfig = PerceptionConfig()
+    support: SupportConfig = SupportConfig()
     grasp_generator: str = "auto"
     generator: AntipodalConfig = AntipodalConfig()
     graspnet: GraspNetConfig = GraspNetConfig()

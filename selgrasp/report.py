@@ -56,7 +56,9 @@ def summary(result: PlanResult) -> dict:
             "chosen": chosen, "survivors": len(result.ranking), "versions": package_versions(),
             "config": result.config.to_dict(),
             "trajectory_s": None if result.trajectory is None else float(result.trajectory.t[-1]),
-            "path_rejections": result.path_rejections}
+            "path_rejections": result.path_rejections,
+            "support": None if result.support is None else result.support.to_dict(),
+            "rejections": result.rejections}
 
 
 def write_outputs(out_dir, result: PlanResult, observation: Observation, gripper: GripperModel) -> list[Path]:
@@ -104,6 +106,12 @@ def _overlay_png(result: PlanResult, obs: Observation, gripper: GripperModel) ->
     H, W = obs.depth.shape
     fig, ax = plt.subplots(figsize=(W / 100, H / 100))
     ax.imshow(obs.rgb)
+    plane = None if result.support is None else result.support.plane
+    if plane is not None:  # the scene points on the support plane
+        s = result.scene_points
+        s = s[np.abs(s @ plane[:3] + plane[3]) < result.config.support.tolerance]
+        ax.scatter(K[0, 0] * s[:, 0] / s[:, 2] + K[0, 2], K[1, 1] * s[:, 1] / s[:, 2] + K[1, 2], s=0.2,
+                   c="tab:cyan", alpha=0.4, linewidths=0)
     if len(result.object_points):
         p = result.object_points
         ax.scatter(K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2], K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2], s=0.3, c="yellow")
@@ -116,7 +124,9 @@ def _overlay_png(result: PlanResult, obs: Observation, gripper: GripperModel) ->
     ax.set_xlim(0, W)
     ax.set_ylim(H, 0)
     ax.set_axis_off()
-    ax.set_title(f"{len(result.ranking)} grasps survive; best {len(drawn)} drawn, chosen in blue", fontsize=8)
+    support = "" if result.support is None else f"; support plane: {result.support.source} (cyan)"
+    ax.set_title(f"{len(result.ranking)} grasps survive; best {len(drawn)} drawn, chosen in blue{support}",
+                 fontsize=8)
     data = _figure_bytes(fig)
     plt.close(fig)
     return data

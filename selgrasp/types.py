@@ -53,12 +53,19 @@ class Grasps(NamedTuple):
     widths: (G,) opening between the pads, metres
     scores: (G,) quality in [0, 1], higher is better
     valid:  (G,) bool
+    rejected: (G,) int8, why the generator left each slot invalid: an index into ``GENERATOR_REJECTIONS`` (0:
+            valid); None when the generator gives no reasons
     """
 
     poses: np.ndarray
     widths: np.ndarray
     scores: np.ndarray
     valid: np.ndarray
+    rejected: np.ndarray | None = None
+
+
+GENERATOR_REJECTIONS = ("valid", "no contact pair under the pads", "wider than the gripper opens",
+                        "contacts outside the friction cone")
 
 
 class Observation(NamedTuple):

@@ -44,7 +44,7 @@ def test_grasps_are_rigid_antipodal_and_fit_the_gripper(generator, cylinder):
     points, normals = cylinder
     gripper = generator.gripper
     grasps = generator(jax.random.key(2), points, np.ones(len(points), bool), normals)
-    poses, widths, scores, valid = map(np.asarray, grasps)
+    poses, widths, scores, valid = (np.asarray(a) for a in grasps[:4])
     assert valid.mean() > 0.9 and not np.isnan(poses).any()
     R = poses[valid, :3, :3]
     np.testing.assert_allclose(np.einsum("gji,gjk->gik", R, R), np.broadcast_to(np.eye(3), R.shape), atol=1e-5)
@@ -137,3 +137,29 @@ def test_with_a_support_normal_approaches_descend_at_least_the_minimum(generator
     assert np.asarray(level.valid).sum() > 100 and descent(level).min() >= minimum - 1e-4
     axes = np.asarray(level.poses)[:, :3, :3]  # still a rotation
     np.testing.assert_allclose(axes.transpose(0, 2, 1) @ axes, np.broadcast_to(np.eye(3), axes.shape), atol=1e-4)
+
+
+def test_from_above_a_lying_rod_is_grasped_across_with_the_fingertips_over_the_table():
+    """A marker-like rod (12 mm across) lying on a table, seen from 0.6 m at 45 degrees with D435-like noise on
+    its visible half: the sampler, told the table's normal, closes across it from above."""
+    rng = np.random.default_rng(3)
+    a = np.radians(45.0)
+    up = np.array([0.0, -np.cos(a), -np.sin(a)])  # the table's normal, towards the camera
+    along = np.array([1.0, 0.0, 0.0])
+    across = np.cross(up, along)
+    centre = np.array([0.0, 0.0, 0.6]) + 0.006 * up  # the rod's axis, 6 mm over the table
+    phi, s = rng.uniform(0, 2 * np.pi, 4000), rng.uniform(-0.06, 0.06, 4000)
+    normals = np.cos(phi)[:, None] * across + np.sin(phi)[:, None] * up
+    points = centre + s[:, None] * along + 0.006 * normals
+    seen = np.sum(normals * points, axis=1) < 0  # the half facing the camera
+    points = points[seen] + rng.normal(0, 0.001, (seen.sum(), 3))
+    generator = AntipodalGenerator(selgrasp.load_gripper(), AntipodalConfig(num_candidates=600))
+    grasps = generator(jax.random.key(7), points.astype(np.float32), np.ones(len(points), bool), None,
+                       up.astype(np.float32))
+    good = np.asarray(grasps.valid) & (np.asarray(grasps.scores) > 0.8)
+    assert good.sum() > 20
+    poses = np.asarray(grasps.poses)[good]
+    assert np.all(np.abs(poses[:, :3, 0] @ along) < 0.5)  # across the rod, not along it
+    assert np.all(poses[:, :3, 2] @ up < 0)  # from above
+    codes = np.asarray(grasps.rejected)
+    assert np.all((codes == 0) == np.asarray(grasps.valid)) and set(np.unique(codes)) <= {0, 1, 2, 3}

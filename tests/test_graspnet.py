@@ -240,9 +240,11 @@ def test_the_pipeline_runs_the_learned_generator_and_hands_it_the_scene(gripper)
     np.testing.assert_allclose(seen["support_plane"][:3], seen["support_normal"], atol=1e-6)  # the bed plane too
     with pytest.raises(FileNotFoundError, match="train-generator"):
         run(obs, dataclasses.replace(config, graspnet=GraspNetConfig(weights="/nonexistent.eqx")),
-            RobotState(joints=np.zeros(6)))
-    # without a plane the support is the base's +z (the robot pose is known), without both an error says so
-    planeless = dataclasses.replace(config, collision=dataclasses.replace(config.collision, plane=None))
+            RobotState(joints=np.asarray([0.0, -1.5, 1.1, -0.7, -np.pi / 2, 0.0])))
+    # without a plane (none given, none estimated) the support is the base's +z (the robot pose is known),
+    # without both an error says so
+    planeless = dataclasses.replace(config, collision=dataclasses.replace(config.collision, plane=None),
+                                    support=dataclasses.replace(config.support, estimate=False))
     seen.clear()
     result = run(obs, planeless, RobotState(joints=np.asarray([0.0, -1.5, 1.1, -0.7, -np.pi / 2, 0.0])),
                  generator=generator)
@@ -250,6 +252,11 @@ def test_the_pipeline_runs_the_learned_generator_and_hands_it_the_scene(gripper)
     assert "support_plane" not in seen
     with pytest.raises(ValueError, match="robot pose"):
         run(obs, planeless, generator=generator)
+    # with the estimate on (the default), the table under the object is the support
+    seen.clear()
+    estimated = run(obs, dataclasses.replace(planeless, support=config.support), generator=generator)
+    assert estimated.support.source == "estimated"
+    np.testing.assert_allclose(seen["support_plane"], estimated.support.plane, atol=1e-6)
 
 
 def test_wilson_interval_coverage_and_curve_area():

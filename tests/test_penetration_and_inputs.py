@@ -152,7 +152,7 @@ def test_bad_input_to_penetration_cost_and_loaders():
     gripper = selgrasp.load_gripper()
     with pytest.raises(ValueError, match="poses: must be finite"):
         selgrasp.penetration_cost(_with(np.nan, (0, 0, 0), EYE2), PTS, gripper)
-    with pytest.raises(ValueError, match="name: expected one of"):
+    with pytest.raises(ValueError, match="gripper: expected one of"):
         selgrasp.load_gripper("robotiq_3f")
     with pytest.raises(ValueError, match="width: expected 0 <= width"):
         gripper.collision_parts(0.2)

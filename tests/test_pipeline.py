@@ -13,6 +13,7 @@ from PIL import Image
 
 import selgrasp
 from selgrasp.cli import main
+from selgrasp.config import SupportConfig
 from selgrasp.robot import ur5
 from selgrasp.robot.mount import HandEyeMount
 from selgrasp.sim.synthetic import write_example
@@ -192,7 +193,8 @@ def test_stage_11_keeps_the_orientation_survivors_whose_approach_is_free():
     from selgrasp.pipeline.pipeline import RobotState, run
 
     observation, q = _example_observation()
-    result = run(observation, PipelineConfig(), RobotState(joints=q))
+    no_plane = PipelineConfig(support=SupportConfig(estimate=False))  # the scene cloud alone decides
+    result = run(observation, no_plane, RobotState(joints=q))
     c, g, gripper = result.config.collision, result.grasps, selgrasp.load_gripper()
     hit = np.zeros(len(g.poses), bool)  # every candidate, backed off along its approach (+z)
     for back in np.linspace(0.0, result.config.robot.pregrasp_distance, c.approach_checks + 1):
@@ -259,11 +261,17 @@ def test_the_arm_keeps_clear_of_known_obstacles_on_its_way():
     from selgrasp.robot.arm_clearance import ArmClearance
 
     observation, q = _example_observation()
-    state, config = RobotState(joints=q), PipelineConfig(grasp_generator="antipodal")  # weight-free candidates
+    state = RobotState(joints=q)
+    config = PipelineConfig(grasp_generator="antipodal", support=SupportConfig(estimate=False))  # weight-free
     free = run(observation, config, state)
-    # points around the forearm's middle at the planned grasp: that path is no longer allowed
-    elbow, wrist = np.asarray(ur5.joint_origins(free.joints_grasp[free.chosen, 1]), np.float64)[[2, 3]]
-    block = (elbow + wrist) / 2 + np.random.default_rng(0).normal(0.0, 0.003, (50, 3))
+    # points around the forearm's middle at the planned grasp (or lift, or pre-grasp: the first clear of the arm
+    # where it stands now): that path is no longer allowed
+    for pose in free.joints_grasp[free.chosen][[1, 2, 0]]:
+        elbow, wrist = np.asarray(ur5.joint_origins(pose), np.float64)[[2, 3]]
+        block = (elbow + wrist) / 2 + np.random.default_rng(0).normal(0.0, 0.003, (50, 3))
+        if ArmClearance(block, 0.02).clear(q[None]).all():
+            break
+    assert ArmClearance(block, 0.02).clear(q[None]).all()
     assert not ArmClearance(block, 0.0).clear(free.trajectory.q).all()
     blocked = run(observation, config, state, known_obstacles=block)
     assert blocked.trajectory is not None  # another IK branch (elbow elsewhere) or grasp, whose arm passes it
@@ -306,3 +314,26 @@ def test_a_grasp_whose_closing_fingers_reach_the_plane_is_not_collision_free():
                  RobotState(joints=q))
     assert second.stage_masks["orientation"][first.chosen]  # same candidates: only the plane check differs
     assert not second.stage_masks["collision_free"][first.chosen]
+
+
+def test_every_rejection_has_a_reason_and_the_cli_prints_them(tmp_path, capsys):
+    from selgrasp.pipeline.pipeline import run
+
+    obs = selgrasp.load_observation(EXAMPLE / "rgb.png", EXAMPLE / "depth.png", EXAMPLE / "intrinsics.json",
+                                    1000.0, EXAMPLE / "mask.png")
+    result = run(obs, selgrasp.PipelineConfig(grasp_generator="antipodal"),
+                 selgrasp.RobotState(joints=np.asarray(json.loads((EXAMPLE / "joints.json").read_text())["q"])))
+    c, r = result.counts, result.rejections
+    assert sum(r["9 grasp generation"].values()) == c["candidates"] - c["grasps_generated"]
+    assert sum(r["10 score and orientation filter"].values()) == c["grasps_generated"] - c["grasps_orientation"]
+    assert sum(r["11 collision check"].values()) == c["grasps_orientation"] - c["grasps_collision_free"]
+    assert sum(r["12-13 IK and arm clearance"].values()) == c["grasps_collision_free"] - c["grasps_reachable"]
+    assert r["13 path"] == result.path_rejections
+    assert set(r["9 grasp generation"]) <= set(selgrasp.types.GENERATOR_REJECTIONS[1:])
+    config = tmp_path / "strict.yaml"
+    config.write_text("filters:\n  min_score: 1.0\n")  # scores are at most 1
+    assert main(plan_args(tmp_path / "out", "--config", str(config))) == 0
+    printed = capsys.readouterr().out
+    assert "no grasp survived" in printed and "10 score and orientation filter:" in printed and "score <= 1" in printed
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["rejections"]["10 score and orientation filter"]["score <= 1"] > 0

@@ -103,3 +103,44 @@ def test_selection_by_name_names_what_it_found():
     two = instances_from_masks(np.stack([a, b]), ["vase", "vase"], [0.9, 0.8])
     with pytest.raises(ValueError, match="2 vases .*ambiguous"):
         select_by_name(two, "vase", classes)
+
+
+def _cup_scene():
+    """160 x 120 depth of a level table 0.6 m under a camera looking straight down, a cup on it (a ring 7 cm
+    high seen from above, its inner bottom 6 cm below the rim) and a 1 cm speck; the cup's true mask."""
+    v, u = np.mgrid[0:120, 0:160].astype(float)
+    depth = np.full((120, 160), 0.6)
+    r = np.hypot(u - 80, v - 60)
+    depth[r < 20] = 0.53  # the rim and wall, 7 cm above the table
+    depth[r < 16] = 0.59  # the inner bottom, 1 cm above the table, behind the rim
+    speck = (np.abs(u - 20) < 4) & (np.abs(v - 20) < 4)
+    depth[speck] = 0.59
+    return depth.astype(np.float32), r < 20, speck
+
+
+def test_a_cups_inner_bottom_is_part_of_the_cup():
+    from selgrasp.models.segmentation import select_at_pixel
+    from selgrasp.types import Observation
+
+    depth, cup, _ = _cup_scene()
+    obs = Observation(np.zeros((*depth.shape, 3), np.uint8), depth, K.astype(np.float32), None)
+    for pixel in ((80, 60), (80, 42)):  # the inner bottom, the rim
+        selection = select_at_pixel(obs, pixel)
+        assert (selection.mask & cup).sum() / (selection.mask | cup).sum() > 0.95
+        assert selection.warnings == () and 0.15 < selection.extent < 0.19  # 9 cm radius
+
+
+def test_a_selection_that_cannot_be_one_object_is_an_error_or_a_warning():
+    from selgrasp.models.segmentation import select_at_pixel
+    from selgrasp.types import Observation
+
+    depth, _, speck = _cup_scene()
+    obs = Observation(np.zeros((*depth.shape, 3), np.uint8), depth, K.astype(np.float32), None)
+    with pytest.raises(ValueError, match=r"--target-pixel 20,20: the object there has \d+ pixels with depth"):
+        select_at_pixel(obs, (20, 20), segmenter=GeometricSegmenter(GeometricConfig(min_pixels=10)))
+    with pytest.raises(ValueError, match="more than 3 x the gripper's 0.014 m opening"):
+        select_at_pixel(obs, (80, 60), max_width=0.014)
+    v, u = np.mgrid[0:120, 0:160].astype(float)
+    cut = np.where(np.hypot(u - 165, v - 60) < 20, 0.53, 0.6).astype(np.float32)  # a cup cut by the right border
+    selection = select_at_pixel(Observation(obs.rgb, cut, obs.K, None), (155, 60))
+    assert len(selection.warnings) == 1 and "image border" in selection.warnings[0]

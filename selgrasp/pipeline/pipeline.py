@@ -7,14 +7,18 @@
    4-5  masked back-projection      N_r: max_object_points masked pixels, occluding-contour ones first
      6  statistical outlier removal N_f, and its normals (exact ones at the occluding contour)
      7  scene cloud                 K_r: every pixel with valid depth
-     8  voxel downsampling          K_d, less the wrist camera's view of its own gripper
+     8  voxel downsampling          K_d, less the wrist camera's view of its own gripper; and the support
+                                    plane: collision.plane, else one estimated under the target (``support``:
+                                    RANSAC on K_d, ``support.*``), else none (the result says why)
      9  grasp generation            G candidates (any GraspGenerator; default the antipodal sampler),
-                                    told the support's up-normal: collision.plane's, else the robot
+                                    told the support's up-normal: the support plane's, else the robot
                                     base's +z when the robot pose is known (an upright arm), else none
-    10  score and orientation       score > min_score, orientation near the current gripper's
+    10  score and orientation       score > min_score, orientation near the current gripper's, and no
+                                    approach rising from the support plane (filters.max_approach_rise)
     11  collision check             no point of K_d (and of known obstacles) inside the gripper (the
-                                    engine), optional plane (the hand also closed: fingers that go deeper
-                                    as they close must not reach it); also along the approach from the
+                                    engine), the support plane (the hand also closed: fingers that go deeper
+                                    as they close must not reach it; support.clearance above an estimated
+                                    one); also along the approach from the
                                     pre-grasp (collision.approach_checks), and lifted clear of the known
                                     obstacles
     12  base frame                  T_base_grasp = T_base_camera T_camera_grasp
@@ -59,6 +63,8 @@ from ..robot.mount import HandEyeMount
 from ..robot.paths import joint_waypoints, level_out, linear_waypoints
 from ..transforms import check_rigid_poses, invert_rigid, transform_points
 from ..types import Grasps, Observation
+from .rejections import first_failures, generation
+from .support import SupportPlane, check_plane_faces_camera, estimate_support
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,6 +99,9 @@ class PlanResult:
     trajectory_marks: {"entry" (when robot.entry_distance > 0), "pregrasp", "grasp", "lift": the time (s)
                     the trajectory reaches that pose}
     path_rejections: {reason: count} of the grasps stage 13 tried and gave up on (``plan_motion``)
+    support:        the support plane (``SupportPlane``: given, estimated, or none and why)
+    rejections:     {stage: {reason: count}}: why each stage's rejected candidates were rejected, each counted
+                    once (``pipeline.rejections``; stage 13's are ``path_rejections``)
     """
 
     config: PipelineConfig
@@ -113,6 +122,8 @@ class PlanResult:
     trajectory: quintic.Trajectory | None = None
     trajectory_marks: dict = dataclasses.field(default_factory=dict)
     path_rejections: dict = dataclasses.field(default_factory=dict)
+    support: SupportPlane | None = None
+    rejections: dict = dataclasses.field(default_factory=dict)
 
 
 BETWEEN_STAGES = "between stages"  # timings_ms: run()'s wall time that no stage's entry holds (set-up, glue)
@@ -369,54 +380,54 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     scene, scene_valid = stage("7 scene cloud", _scene_cloud, observation, config)
     scene_points = stage("8 voxel downsampling", _downsample, scene, scene_valid, config, gripper,
                          mount.T_camera_gripper)
+    support = stage("8 support plane", _support_plane, config, T_base_camera, scene_points,
+                    np.asarray(points)[np.asarray(inliers)])  # what the camera sees, not the known obstacles
     if known_obstacles is not None:
         obstacles = _obstacles_in_camera(known_obstacles, T_base_camera)
         scene_points = np.concatenate([scene_points, obstacles])
-    plane = None if c.plane is None else _plane_in_camera(np.asarray(c.plane, np.float64), c.plane_frame,
-                                                          T_base_camera)
-    support = _support_normal(plane, T_base_camera)
+    plane = support.plane
+    plane_margin = max(c.margin, config.support.clearance) if support.source == "estimated" else c.margin
+    up = _support_normal(plane, T_base_camera)
     if generator is None:  # the result's config names the generator that ran ("auto" resolved)
-        config = dataclasses.replace(config, grasp_generator=generator_name(config, support is not None))
+        told = support.source == "given" or T_base_camera is not None  # not by an estimate: see PipelineConfig
+        config = dataclasses.replace(config, grasp_generator=generator_name(config, told))
         generator = make_generator(config, gripper)
     if getattr(generator, "wants_scene", False):  # the learned generator refines against the scene (and plane)
         generator = functools.partial(generator, scene_points=scene_points,
                                       **({} if plane is None else {"support_plane": plane}))
-    grasps = stage("9 grasp generation", generator, key_grasps, points, inliers, normals, support)
-    grasps = Grasps(*(np.asarray(a) for a in grasps))
+    grasps = stage("9 grasp generation", generator, key_grasps, points, inliers, normals, up)
+    grasps = Grasps(*(None if a is None else np.asarray(a) for a in grasps))
     R_current = mount.T_camera_gripper[:3, :3]
-    keep, score_ok, _, approach, rotation = stage(
+    keep, score_ok, _, approach, rotation = (np.asarray(a) for a in stage(
         "10 score and orientation filter", stage10_mask, grasps.valid, grasps.scores, grasps.poses, R_current,
-        f.min_score, f.max_approach_angle, f.max_rotation_angle)
-    G, kept = len(grasps.poses), np.flatnonzero(np.asarray(keep))  # the grids check stage 10's survivors only
-    every_path, every_width = _approach_corridor(grasps.poses, grasps.widths, c.approach_checks,
-                                                 config.robot.pregrasp_distance)
-    on_kept = (np.arange(c.approach_checks + 1)[:, None] * G + kept).ravel()  # the survivors' rows, same order
-    path, path_widths = every_path[on_kept], every_width[on_kept]
-    hit = np.asarray(stage("11 collision check", check_collisions, path, scene_points, gripper, path_widths,
-                            c.margin, c.backend))
-    free = np.zeros(G, bool)
-    free[kept] = ~hit.reshape(c.approach_checks + 1, len(kept)).any(axis=0)
-    if plane is not None:  # open along the approach; closed at the grasp (the 2F-140's pads go deeper closing)
-        fixed_v, finger_v = gripper.hull_vertices()  # every candidate: the plane kernel keeps one shape
-        poses_plane = np.concatenate([every_path, grasps.poses])
-        widths_plane = np.concatenate([every_width, np.zeros_like(grasps.widths)])
-        below = np.asarray(stage("11 collision check (plane)", plane_collisions, poses_plane, widths_plane, fixed_v,
-                                 finger_v, gripper.sdf(), plane, c.margin))
-        free &= ~below.reshape(-1, G).any(axis=0)
-    if known_obstacles is not None:  # lifting, the object goes with the hand: only the fixtures can be hit
-        free[kept] &= ~np.asarray(stage("11 collision check (lift)", check_collisions,
-                                        _lifted(grasps.poses[kept], T_base_camera, config.robot.lift_height),
-                                        obstacles, gripper, grasps.widths[kept], c.margin, c.backend))
-    masks = {"generated": grasps.valid, "score": np.asarray(score_ok), "orientation": np.asarray(keep)}
-    masks["collision_free"] = masks["orientation"] & free
+        f.min_score, f.max_approach_angle, f.max_rotation_angle))
+    rise = np.zeros(len(keep)) if plane is None else grasps.poses[:, :3, 2] @ plane[:3]  # sin of the rise
+    from_above = rise <= np.sin(f.max_approach_rise)
+    keep = keep & from_above  # no hand comes up from under its support
+    rejections = {"9 grasp generation": generation(grasps), "10 score and orientation filter": first_failures(
+        grasps.valid, [(f"score <= {f.min_score:g}", score_ok),
+                       (f"approach more than {np.degrees(f.max_approach_angle):.0f} deg off the gripper's",
+                        approach <= f.max_approach_angle),
+                       (f"rotation more than {np.degrees(f.max_rotation_angle):.0f} deg off the gripper's",
+                        rotation <= f.max_rotation_angle),
+                       (f"approach rising more than {np.degrees(f.max_approach_rise):.0f} deg from the support",
+                        from_above)])}
+    clear = _collision_stage(stage, grasps, keep, scene_points, gripper, config, plane, plane_margin,
+                             None if known_obstacles is None else obstacles, T_base_camera)
+    rejections["11 collision check"] = first_failures(keep, list(clear.items()))
+    masks = {"generated": grasps.valid, "score": score_ok, "orientation": keep}
+    masks["collision_free"] = keep & np.logical_and.reduce(list(clear.values()))
 
     joints_grasp = ik_cost = trajectory = arm = None
-    marks, rejections = {}, {}
+    marks, path_rejections = {}, {}
     survivors = masks["collision_free"]
     if T_base_camera is not None:
         joints_grasp, ik_cost, arm_clear, arm = stage("12-13 base frame, IK and arm clearance", _reachability,
                                                       grasps.poses, T_base_camera, q_current, mount, config,
                                                       scene_points, survivors)
+        rejections["12-13 IK and arm clearance"] = first_failures(survivors, [
+            ("no IK (entry, pre-grasp, grasp or lift)", np.isfinite(ik_cost)),
+            ("the arm meets the scene or goes below robot.min_link_height", arm_clear)])
         masks["reachable"] = survivors = survivors & np.isfinite(ik_cost) & arm_clear
     idx = np.flatnonzero(survivors)
     tiebreak = ik_cost[idx] if ik_cost is not None else np.zeros(len(idx))
@@ -425,9 +436,13 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     if joints_grasp is not None and len(ranking):
         motion = MotionInputs(config, gripper, mount, scene_points, grasps.poses, joints_grasp, T_base_camera,
                               q_current, arm)
-        chosen, trajectory, marks, joints, rejections = stage("13 quintic trajectory", plan_motion, ranking, motion)
+        chosen, trajectory, marks, joints, path_rejections = stage("13 quintic trajectory", plan_motion, ranking,
+                                                                   motion)
         if chosen is not None:
             joints_grasp[chosen] = joints
+        rejections["13 path"] = dict(path_rejections)
+        if chosen is None and len(ranking) > MOTION_ATTEMPTS:
+            rejections["13 path"][f"not tried (beyond the best {MOTION_ATTEMPTS})"] = len(ranking) - MOTION_ATTEMPTS
 
     counts = {"object_points": int(np.sum(valid)), "object_points_filtered": int(np.sum(inliers)),
               "scene_points": int(np.sum(scene_valid)), "scene_points_downsampled": len(scene_points),
@@ -436,7 +451,38 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     points_np, inliers_np = np.asarray(points), np.asarray(inliers)
     return PlanResult(config, grasps, masks, np.asarray(approach), np.asarray(rotation), counts, stage.finish(),
                       points_np[inliers_np], scene_points, ranking, chosen, T_base_camera, q_current, joints_grasp,
-                      ik_cost, trajectory, marks, rejections)
+                      ik_cost, trajectory, marks, path_rejections, support, rejections)
+
+
+def _collision_stage(stage, grasps: Grasps, keep, scene_points, gripper, config: PipelineConfig, plane,
+                     plane_margin: float, obstacles, T_base_camera) -> dict[str, np.ndarray]:
+    """Stage 11 on stage 10's survivors ``keep (G,)``: ``{reason: clear (G,) bool}`` for each test, in order
+    (True where it passes or was not run)."""
+    c, G = config.collision, len(grasps.poses)
+    kept = np.flatnonzero(keep)  # the grids check stage 10's survivors only
+    every_path, every_width = _approach_corridor(grasps.poses, grasps.widths, c.approach_checks,
+                                                 config.robot.pregrasp_distance)
+    on_kept = (np.arange(c.approach_checks + 1)[:, None] * G + kept).ravel()  # the survivors' rows, same order
+    hit = np.asarray(stage("11 collision check", check_collisions, every_path[on_kept], scene_points, gripper,
+                           every_width[on_kept], c.margin, c.backend)).reshape(c.approach_checks + 1, len(kept))
+    clear = {name: np.ones(G, bool) for name in ("scene points inside the hand at the grasp",
+                                                  "scene points inside the hand on the approach")}
+    clear["scene points inside the hand at the grasp"][kept] = ~hit[0]
+    clear["scene points inside the hand on the approach"][kept] = ~hit[1:].any(axis=0)
+    if plane is not None:  # open along the approach; closed at the grasp (the 2F-140's pads go deeper closing)
+        fixed_v, finger_v = gripper.hull_vertices()  # every candidate: the plane kernel keeps one shape
+        poses_plane = np.concatenate([every_path, grasps.poses])
+        widths_plane = np.concatenate([every_width, np.zeros_like(grasps.widths)])
+        below = np.asarray(stage("11 collision check (plane)", plane_collisions, poses_plane, widths_plane, fixed_v,
+                                 finger_v, gripper.sdf(), plane, plane_margin))
+        clear["the hand below the support plane"] = ~below.reshape(-1, G).any(axis=0)
+    if obstacles is not None:  # lifting, the object goes with the hand: only the fixtures can be hit
+        clear["lifting into the known obstacles"] = np.ones(G, bool)
+        clear["lifting into the known obstacles"][kept] = ~np.asarray(stage(
+            "11 collision check (lift)", check_collisions, _lifted(grasps.poses[kept], T_base_camera,
+                                                                   config.robot.lift_height),
+            obstacles, gripper, grasps.widths[kept], c.margin, c.backend))
+    return clear
 
 
 def plan_motion(ranking, motion: MotionInputs):
@@ -510,6 +556,18 @@ def _check_observation(obs: Observation) -> None:
                          "must share (H, W)")
     if np.shape(obs.K) != (3, 3):
         raise ValueError(f"observation.K: expected (3, 3) intrinsics, got shape {np.shape(obs.K)}")
+
+
+def _support_plane(config: PipelineConfig, T_base_camera, scene_points, object_points) -> SupportPlane:
+    """Stage 8's support plane: ``collision.plane`` (checked: the camera on its free side), else the estimate
+    (``support.estimate``), else none."""
+    c = config.collision
+    if c.plane is not None:
+        plane = _plane_in_camera(np.asarray(c.plane, np.float64), c.plane_frame, T_base_camera)
+        return SupportPlane(check_plane_faces_camera(plane), "given")
+    if not config.support.estimate:
+        return SupportPlane(None, "none", reason="none given and support.estimate is off")
+    return estimate_support(scene_points, object_points, config.support, config.seed)
 
 
 def _support_normal(plane, T_base_camera) -> np.ndarray | None:

@@ -21,6 +21,7 @@ from ..types import GripperSDF
 FINGER_TABLE_SIZE = 65  # widths at which finger_offset is tabulated for the kernels
 WIDTH_ROUNDING = 1e-6  # m: a width this close outside [0, max_width] is rounding, clipped (check_width)
 MIRROR_X = np.diag([-1.0, 1.0, 1.0, 1.0])
+MAX_SPAN = 1.0  # m: no gripper mesh is larger; one that is is in the wrong units (millimetres)
 
 
 def _translation(offset) -> np.ndarray:
@@ -67,6 +68,11 @@ class GripperModel:
             raise ValueError(f"voxel_size and band: expected > 0, got {self.voxel_size}, {self.band}")
         if not self.fixed_parts and not self.finger_parts:
             raise ValueError("a gripper needs at least one collision part")
+        span = max(float(np.max(p.extents)) for p in (*self.fixed_parts, *self.finger_parts))
+        if span > MAX_SPAN:
+            raise ValueError(f"{self.name}: a collision mesh spans {span:g} m, more than any gripper ({MAX_SPAN} m): "
+                             "meshes must be in metres (one in millimetres? scale it by 0.001, or give "
+                             "units: mm in a gripper file)")
 
     # -- constructors ---------------------------------------------------------------------------------------
 
@@ -166,6 +172,24 @@ class GripperModel:
         if table.shape != (FINGER_TABLE_SIZE, 3):
             raise ValueError(f"finger_offset: expected (K,) -> (K, 3), got shape {table.shape}")
         return table
+
+    def pad_depth(self, widths) -> np.ndarray:
+        """``(K,)`` m: how far along +z from the base the pads' centres are at openings ``widths (K,)`` (the
+        grasp centre of a fixed-opening gripper: ``tcp_depth``)."""
+        widths = np.atleast_1d(np.asarray(widths, np.float64))
+        if not self.finger_parts:
+            return np.full(widths.shape, self.tcp_depth)
+        centre = np.mean([p.bounds[:, 2].mean() for p in self.finger_parts])
+        return np.asarray(self.finger_offset(widths), np.float64)[:, 2] + centre
+
+    def fingertip_depth(self, widths) -> np.ndarray:
+        """``(K,)`` m: how far along +z from the base the fingertips reach at openings ``widths (K,)`` (a
+        fixed-opening gripper: its mesh's farthest point)."""
+        widths = np.atleast_1d(np.asarray(widths, np.float64))
+        if not self.finger_parts:
+            return np.full(widths.shape, max(float(p.bounds[1, 2]) for p in self.fixed_parts))
+        tip = max(float(p.bounds[1, 2]) for p in self.finger_parts)
+        return np.asarray(self.finger_offset(widths), np.float64)[:, 2] + tip
 
     def sdf(self) -> GripperSDF:
         """The gripper's SDF grids and covering spheres, built once (seconds) and cached on disk."""

@@ -85,8 +85,14 @@ GRIPPERS = {"robotiq_2f140": robotiq_2f140, "robotiq_2f85": robotiq_2f85, "frank
 
 @functools.cache
 def load_gripper(name: str = "robotiq_2f140") -> GripperModel:
-    """A built-in gripper by name: ``"robotiq_2f140"`` (default), ``"robotiq_2f85"`` or ``"franka_panda"``.
-    One shared (immutable) instance per name, so its SDF grids are built once per process."""
-    if name not in GRIPPERS:
-        raise ValueError(f"name: expected one of {sorted(GRIPPERS)}, got {name!r}")
-    return GRIPPERS[name]()
+    """A built-in gripper by name: ``"robotiq_2f140"`` (default), ``"robotiq_2f85"`` or ``"franka_panda"``; or
+    a gripper file (``.yaml``, ``.yml`` or ``.json``: ``selgrasp.robot.gripper_file``). One shared (immutable)
+    instance per name, so its SDF grids are built once per process."""
+    if name in GRIPPERS:
+        return GRIPPERS[name]()
+    if str(name).lower().endswith((".yaml", ".yml", ".json")):
+        from .gripper_file import load_gripper_file
+
+        return load_gripper_file(name)
+    raise ValueError(f"gripper: expected one of {sorted(GRIPPERS)} or a gripper file (.yaml, .yml, .json), "
+                     f"got {name!r}")

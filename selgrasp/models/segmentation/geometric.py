@@ -1,8 +1,10 @@
-"""A weight-free segmenter: the large planes of the depth image (bed, walls, table) are background, the rest
-splits into instances where neighbouring pixels jump apart in depth.
+"""A weight-free segmenter: the large planes of the depth image (bed, walls, table: within their own scatter,
+and what lies behind them) are background, the rest splits into instances where neighbouring pixels jump apart
+in depth; a piece seen inside another (a cup's inner bottom) joins it. Objects in contact (a mug against a
+bottle, a can standing on a tin) stay one instance: that needs colour or shape, which it does not use.
 
     instances = GeometricSegmenter()(rgb, depth, K)
-    target = instances.masks[select_instance(instances, pixel=(u, v))]
+    target = instances.masks[select_instance(instances, pixel=(u, v))]    # or selection.select_at_pixel
 """
 
 from __future__ import annotations
@@ -19,18 +21,26 @@ from .protocol import Instances, instances_from_masks
 
 @dataclasses.dataclass(frozen=True)
 class GeometricConfig:
-    """min_depth / max_depth: valid depth, m; plane_tolerance: points this close to a plane are background, m;
-    max_planes: planes removed at most, largest first, each only if it holds at least min_plane_fraction of the
-    valid pixels and reaches the image border (an object's own faces do neither); ransac_iterations /
-    ransac_points: the plane fit's hypotheses and the points it scores them on; edge_distance: neighbouring
-    pixels farther apart than this (3D, m) belong to different instances; min_pixels: smaller pieces are
-    dropped (noise); seed: the fit's random seed."""
+    """min_depth / max_depth: valid depth, m; plane_tolerance: points within this of a background plane's fit
+    are on it, m (at least; the plane's own scatter, 3 robust sigmas, up to max_plane_tolerance, where the
+    sensor is noisier); max_planes: planes removed at most, largest first, each only if it holds at least
+    min_plane_fraction of the valid pixels, reaches the image border (an object's own faces do not) and either
+    spans min_plane_extent m both ways or holds large_plane_fraction of the pixels (a box's face does neither;
+    a printer's bed seen from close up does the second); the points behind (below) such a plane are
+    background too (the floor beyond a table, its legs); ransac_iterations / ransac_points: the plane fit's
+    hypotheses and the points it scores them on; edge_distance: neighbouring pixels farther apart than this
+    (3D, m) belong to different instances; min_pixels: smaller pieces are dropped (noise); seed: the fit's
+    random seed. A piece the image shows inside another (a cup's inner bottom inside its rim) that does not
+    rise above it is part of it."""
 
     min_depth: float = 0.15
     max_depth: float = 1.5
     plane_tolerance: float = 0.003
+    max_plane_tolerance: float = 0.012
     max_planes: int = 6
     min_plane_fraction: float = 0.05
+    min_plane_extent: float = 0.3
+    large_plane_fraction: float = 0.2
     ransac_iterations: int = 200
     ransac_points: int = 4000
     edge_distance: float = 0.01
@@ -65,31 +75,69 @@ class GeometricSegmenter:
         points, valid = backproject(depth, K, min_depth=c.min_depth, max_depth=c.max_depth)
         points = np.asarray(points, np.float64).reshape(*depth.shape, 3)
         valid = np.asarray(valid).reshape(depth.shape)
-        foreground = valid & ~self.planes(points, valid)
-        pieces = _split_at_depth_jumps(points, foreground, c.edge_distance)
+        background, heights = self.planes(points, valid)
+        foreground = valid & ~background
+        pieces = _merge_enclosed(_split_at_depth_jumps(points, foreground, c.edge_distance), heights)
         sizes = np.bincount(pieces.ravel())[1:]
         keep = np.flatnonzero(sizes >= c.min_pixels)
         keep = keep[np.argsort(-sizes[keep], kind="stable")] + 1  # largest first
         return instances_from_masks(pieces[None] == keep[:, None, None], ["object"] * len(keep), np.ones(len(keep)))
 
-    def planes(self, points: np.ndarray, valid: np.ndarray) -> np.ndarray:
-        """``(H, W)`` bool: the pixels on the large planes of ``points (H, W, 3)`` (camera frame, m)."""
+    def planes(self, points: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(H, W)`` bool: the pixels on (or behind) the large planes of ``points (H, W, 3)`` (camera frame,
+        m); and ``(H, W)`` each pixel's height above the first such plane, m (0 without one)."""
         c = self.config
         rng = np.random.default_rng(c.seed)
-        background = np.zeros(valid.shape, bool)
+        background, faces = np.zeros(valid.shape, bool), np.zeros(valid.shape, bool)
+        heights = None
         for _ in range(c.max_planes):
-            left = valid & ~background
+            left = valid & ~background & ~faces
             if left.sum() < max(3, c.min_plane_fraction * valid.sum()):
                 break
-            normal, offset, _ = ransac_plane(points[left], rng, c.plane_tolerance, c.ransac_iterations,
-                                             c.ransac_points)
-            on = valid & (np.abs(points @ normal + offset) < c.plane_tolerance)
-            if (on & left).sum() < c.min_plane_fraction * valid.sum():
+            fit_tolerance = max(c.plane_tolerance, c.max_plane_tolerance / 2)
+            normal, offset, _ = ransac_plane(points[left], rng, fit_tolerance, c.ransac_iterations, c.ransac_points)
+            height = np.where(valid, points @ normal + offset, np.inf)
+            near = np.abs(height[left]) < fit_tolerance
+            if near.sum() < c.min_plane_fraction * valid.sum():
                 break
+            scatter = 1.4826 * np.median(np.abs(height[left][near]))
+            on = valid & (np.abs(height) < np.clip(3 * scatter, c.plane_tolerance, c.max_plane_tolerance))
             if not (on[0].any() or on[-1].any() or on[:, 0].any() or on[:, -1].any()):
                 break  # an object's face in the middle of the view, not the bed, a wall or the table
-            background |= on
-        return background
+            if (on & left).sum() < c.large_plane_fraction * valid.sum() and (
+                    _narrowest_extent(points[on & left]) < c.min_plane_extent):
+                faces |= on & left  # a box's face, though cut by the border
+                continue
+            background |= on | (valid & (height < 0))
+            heights = height if heights is None else heights
+        return background, np.zeros(valid.shape) if heights is None else np.where(valid, heights, 0.0)
+
+
+def _narrowest_extent(points: np.ndarray) -> float:
+    """Metres: the spread (5th to 95th percentile) of ``points (N, 3)`` along their second principal axis."""
+    centred = points[:: max(1, len(points) // 5000)] - points.mean(axis=0)
+    axis = np.linalg.svd(centred, full_matrices=False)[2][1]
+    low, high = np.percentile(centred @ axis, [5, 95])
+    return float(high - low)
+
+
+def _merge_enclosed(pieces: np.ndarray, heights: np.ndarray) -> np.ndarray:
+    """``pieces`` with each piece that lies inside another's outline in the image (holes filled) and rises no
+    higher above the support than that piece merged into it."""
+    labels = pieces.copy()
+    count = int(pieces.max())
+    objects = ndimage.find_objects(pieces)
+    top = ndimage.maximum(heights, pieces, index=np.arange(1, count + 1)) if count else []
+    for outer in range(1, count + 1):
+        box = objects[outer - 1]
+        if box is None:
+            continue
+        filled = ndimage.binary_fill_holes(pieces[box] == outer)
+        inside = np.unique(pieces[box][filled & (pieces[box] != outer) & (pieces[box] > 0)])
+        for inner in inside:
+            if top[inner - 1] <= top[outer - 1] and np.all(filled[pieces[box] == inner]):
+                labels[labels == inner] = labels[box][pieces[box] == outer][0]
+    return labels
 
 
 def _split_at_depth_jumps(points: np.ndarray, foreground: np.ndarray, edge_distance: float) -> np.ndarray:
@@ -117,3 +165,4 @@ def _split_at_depth_jumps(points: np.ndarray, foreground: np.ndarray, edge_dista
         labels = np.where(better, nb_label, labels)
         best_gap = np.where(better, gap, best_gap)
     return labels
+
