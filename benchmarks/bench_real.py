@@ -109,7 +109,8 @@ def plan_object(observation, mask, config, gripper, cloud, table) -> dict:
     start = time.perf_counter()
     result = run(observation._replace(mask=mask), config)
     row = {"seconds": time.perf_counter() - start, "funnel": {k: int(m.sum()) for k, m in result.stage_masks.items()},
-           "generator": result.config.grasp_generator, "chosen": result.chosen is not None}
+           "generator": result.config.grasp_generator, "chosen": result.chosen is not None,
+           "support": result.support.to_dict(), "rejections": result.rejections}
     if result.chosen is not None:
         pose = result.grasps.poses[result.chosen].astype(np.float64)
         width = float(result.grasps.widths[result.chosen])

@@ -60,15 +60,20 @@ def _check(args) -> int:
     return 0
 
 
-def _json_array(path: str, what: str, key: str, shape: tuple) -> np.ndarray:
-    """``shape`` array from a JSON file holding it bare or under ``key``."""
+def _read_json(path: str, what: str):
+    """What the JSON file ``path`` holds, or an exit naming ``what`` when it is missing or not JSON."""
     file = Path(path)
     if not file.is_file():
         raise SystemExit(f"selgrasp: {what} file not found: {path}")
     try:
-        data = json.loads(file.read_text())
+        return json.loads(file.read_text())
     except json.JSONDecodeError as err:
         raise SystemExit(f"selgrasp: {what} {path} is not valid JSON ({err})") from None
+
+
+def _json_array(path: str, what: str, key: str, shape: tuple) -> np.ndarray:
+    """``shape`` array from a JSON file holding it bare or under ``key``."""
+    data = _read_json(path, what)
     value = np.asarray(data[key] if isinstance(data, dict) and key in data else data, dtype=np.float64)
     if value.shape != shape:
         raise SystemExit(f"selgrasp: {what} {path}: expected {shape} numbers (bare or under {key!r}), "
@@ -82,13 +87,9 @@ def _with_plane(config, text: str):
         collision = dataclasses.replace(config.collision, plane=None)
         support = dataclasses.replace(config.support, estimate=text == "auto")
         return dataclasses.replace(config, collision=collision, support=support)
-    file = Path(text)
-    if not file.is_file():
+    if not Path(text).is_file():
         raise ValueError(f"--plane: expected auto, none or a JSON file, got {text!r} (no such file)")
-    try:
-        data = json.loads(file.read_text())
-    except json.JSONDecodeError as err:
-        raise ValueError(f"--plane: {file} is not valid JSON ({err})") from None
+    file, data = text, _read_json(text, "--plane")
     values, frame = (data.get("plane"), data.get("frame", "camera")) if isinstance(data, dict) else (data, "camera")
     plane = np.asarray(values, dtype=np.float64) if values is not None else np.zeros(0)
     if plane.shape != (4,) or not np.all(np.isfinite(plane)):
@@ -174,10 +175,9 @@ def _plan(args) -> int:
     written = write_outputs(args.out, result, observation, gripper)
     funnel = " -> ".join(f"{name} {int(mask.sum())}" for name, mask in result.stage_masks.items())
     print(f"{result.counts['candidates']} candidates from {result.config.grasp_generator}: {funnel}")
-    if result.support is not None:
-        s = result.support
-        print(f"support plane: {s.source}" + (f" ({100 * s.inlier_share:.0f} % of the scene near the target)"
-                                              if s.source == "estimated" else f" ({s.reason})" if s.reason else ""))
+    s = result.support
+    detail = f"{100 * s.inlier_share:.0f} % of the scene near the target" if s.source == "estimated" else s.reason
+    print(f"support plane: {s.source}" + (f" ({detail})" if detail else ""))
     if result.chosen is None:
         print("no grasp survived every stage (an answer, not an error); the rejected candidates, by reason:")
         for line in describe(result.rejections):

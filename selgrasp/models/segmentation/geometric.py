@@ -18,6 +18,8 @@ from ...kernels.backproject import backproject
 from ...kernels.plane_fit import ransac_plane
 from .protocol import Instances, instances_from_masks
 
+PARALLEL = float(np.cos(np.radians(10.0)))  # planes within 10 degrees of each other are parallel
+
 
 @dataclasses.dataclass(frozen=True)
 class GeometricConfig:
@@ -25,13 +27,13 @@ class GeometricConfig:
     are on it, m (at least; the plane's own scatter, 3 robust sigmas, up to max_plane_tolerance, where the
     sensor is noisier); max_planes: planes removed at most, largest first, each only if it holds at least
     min_plane_fraction of the valid pixels, reaches the image border (an object's own faces do not) and either
-    spans min_plane_extent m both ways or holds large_plane_fraction of the pixels (a box's face does neither;
-    a printer's bed seen from close up does the second); the points behind (below) such a plane are
-    background too (the floor beyond a table, its legs); ransac_iterations / ransac_points: the plane fit's
-    hypotheses and the points it scores them on; edge_distance: neighbouring pixels farther apart than this
-    (3D, m) belong to different instances; min_pixels: smaller pieces are dropped (noise); seed: the fit's
-    random seed. A piece the image shows inside another (a cup's inner bottom inside its rim) that does not
-    rise above it is part of it."""
+    holds large_plane_fraction of the pixels, parallels a plane already removed or does not hide what surrounds
+    it (a box's face, cut by the border, lies in front of its surroundings; a wall has objects in front of it);
+    the points behind (below) the first such plane are background too (the floor beyond a table, its legs);
+    ransac_iterations / ransac_points: the plane fit's hypotheses and the points it scores them on;
+    edge_distance: neighbouring pixels farther apart than this (3D, m) belong to different instances;
+    min_pixels: smaller pieces are dropped (noise); seed: the fit's random seed. A piece the image shows
+    inside another (a cup's inner bottom inside its rim) that does not rise above it is part of it."""
 
     min_depth: float = 0.15
     max_depth: float = 1.5
@@ -39,7 +41,6 @@ class GeometricConfig:
     max_plane_tolerance: float = 0.012
     max_planes: int = 6
     min_plane_fraction: float = 0.05
-    min_plane_extent: float = 0.3
     large_plane_fraction: float = 0.2
     ransac_iterations: int = 200
     ransac_points: int = 4000
@@ -89,7 +90,7 @@ class GeometricSegmenter:
         c = self.config
         rng = np.random.default_rng(c.seed)
         background, faces = np.zeros(valid.shape, bool), np.zeros(valid.shape, bool)
-        heights = None
+        heights, normals = None, []
         for _ in range(c.max_planes):
             left = valid & ~background & ~faces
             if left.sum() < max(3, c.min_plane_fraction * valid.sum()):
@@ -101,24 +102,28 @@ class GeometricSegmenter:
             if near.sum() < c.min_plane_fraction * valid.sum():
                 break
             scatter = 1.4826 * np.median(np.abs(height[left][near]))
-            on = valid & (np.abs(height) < np.clip(3 * scatter, c.plane_tolerance, c.max_plane_tolerance))
+            tolerance = np.clip(3 * scatter, c.plane_tolerance, c.max_plane_tolerance)
+            on = valid & (np.abs(height) < tolerance)
             if not (on[0].any() or on[-1].any() or on[:, 0].any() or on[:, -1].any()):
                 break  # an object's face in the middle of the view, not the bed, a wall or the table
-            if (on & left).sum() < c.large_plane_fraction * valid.sum() and (
-                    _narrowest_extent(points[on & left]) < c.min_plane_extent):
-                faces |= on & left  # a box's face, though cut by the border
+            platform = any(abs(normal @ n) > PARALLEL for n in normals)  # a bed on a table, a table on a floor
+            if ((on & left).sum() < c.large_plane_fraction * valid.sum() and not platform
+                    and _in_front(height, valid, on, tolerance)):
+                faces |= on & left  # a box's face (what lies around it lies behind it), though cut by the border
                 continue
-            background |= on | (valid & (height < 0))
+            first = heights is None  # what lies behind (below) the first plane is background too
+            background |= on | (valid & (height < 0) & first)
             heights = height if heights is None else heights
+            normals.append(normal)
         return background, np.zeros(valid.shape) if heights is None else np.where(valid, heights, 0.0)
 
 
-def _narrowest_extent(points: np.ndarray) -> float:
-    """Metres: the spread (5th to 95th percentile) of ``points (N, 3)`` along their second principal axis."""
-    centred = points[:: max(1, len(points) // 5000)] - points.mean(axis=0)
-    axis = np.linalg.svd(centred, full_matrices=False)[2][1]
-    low, high = np.percentile(centred @ axis, [5, 95])
-    return float(high - low)
+def _in_front(height: np.ndarray, valid: np.ndarray, on: np.ndarray, tolerance: float, ring: int = 3) -> bool:
+    """True when most of what surrounds the plane's pixels ``on`` in the image (``ring`` pixels around, off it
+    by more than ``tolerance``) lies behind it (``height`` < 0): the plane occludes its surroundings, as an
+    object's face does; a wall or a bed has objects in front of it."""
+    around = ndimage.binary_dilation(on, iterations=ring) & ~on & valid & (np.abs(height) > tolerance)
+    return bool(around.any() and (height[around] < 0).mean() > 0.5)
 
 
 def _merge_enclosed(pieces: np.ndarray, heights: np.ndarray) -> np.ndarray:
