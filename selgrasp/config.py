@@ -59,7 +59,10 @@ class AntipodalConfig:
     nearer the fingertips; the 2F-140's pads are 0.07 m long); above_share: with the support's normal
     known, this share of the candidates comes from above (closing level in any direction, the approach down
     the normal tilted by up to max_above_tilt, rad, the fingertips fingertip_clearance m over the object's
-    lowest point or higher, up to its top)."""
+    lowest point or higher, up to its top); centring: how much a grasp off the object's centroid loses of its
+    score (``selgrasp.models.antipodal``: its weight's lever about the pads). Off by default: 0.3 held 45 of 59
+    executed grasps on simulated clutter against 39 without, but on the real frames it leaves two bowls (rims are
+    off-centre) and a brick without a grasp (61 of 70 against 64)."""
 
     num_candidates: int = 2000
     friction: float = 0.8
@@ -73,6 +76,7 @@ class AntipodalConfig:
     above_share: float = 0.5
     max_above_tilt: float = math.radians(30.0)
     fingertip_clearance: float = 0.01
+    centring: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)

@@ -163,3 +163,19 @@ def test_from_above_a_lying_rod_is_grasped_across_with_the_fingertips_over_the_t
     assert np.all(poses[:, :3, 2] @ up < 0)  # from above
     codes = np.asarray(grasps.rejected)
     assert np.all((codes == 0) == np.asarray(grasps.valid)) and set(np.unique(codes)) <= {0, 1, 2, 3}
+
+
+def test_centring_lowers_the_score_of_grasps_off_the_objects_centroid(cylinder):
+    points, normals = cylinder
+    valid, key = np.ones(len(points), bool), jax.random.key(8)
+    plain = AntipodalGenerator(selgrasp.load_gripper(), AntipodalConfig(num_candidates=300))(key, points, valid, normals)
+    centred = AntipodalGenerator(selgrasp.load_gripper(), AntipodalConfig(num_candidates=300, centring=0.5))(
+        key, points, valid, normals)
+    np.testing.assert_array_equal(np.asarray(centred.valid), np.asarray(plain.valid))  # the same candidates
+    ok = np.asarray(plain.valid)
+    ratio = np.asarray(centred.scores)[ok] / np.maximum(np.asarray(plain.scores)[ok], 1e-9)
+    poses = np.asarray(plain.poses)[ok]
+    pads = poses[:, :3, 3] + 0.2 * poses[:, :3, 2]  # near the pads' centre along the approach
+    along_axis = np.abs(pads[:, 1])  # the cylinder's axis runs along camera y through its centroid at y = 0
+    assert np.all((ratio >= 0.5 - 1e-6) & (ratio <= 1 + 1e-6))
+    assert ratio[along_axis > 0.03].mean() < ratio[along_axis < 0.01].mean()  # off the centroid: lower

@@ -31,8 +31,11 @@ candidates, jit-compiled and deterministic for a key:
    to mirror itself). The pads' centre goes midway. It is where the pads are at the grasp's opening, which for
    the 2F-140 is deeper than ``tcp_depth``.
 
-Score = 1 - (theta_max / cone)^2 in [0, 1], theta_max the larger contact angle, cone = atan(mu): 1 for a
-perfect antipodal pair, 0 on the cone's edge (with mu = 0.8, score > 0.8 means both angles < 17.3 deg).
+Score = (1 - (theta_max / cone)^2) (1 - centring lever^2) in [0, 1], theta_max the larger contact angle,
+cone = atan(mu): 1 for a perfect antipodal pair through the object's centroid, 0 on the cone's edge (with mu = 0.8
+and a centred grasp, score > 0.8 means both angles < 17.3 deg); lever: the centroid's distance from the closing
+line, level and across it when the support is known (the arm its weight turns the object about the pads with),
+over the object's radius.
 Grasp frame: x = closing axis, z = approach, y = z x x; origin at the gripper base.
 """
 
@@ -113,9 +116,26 @@ def _sample(key, points, valid, normals, support_normal, config: AntipodalConfig
     ok = (quality >= cos_cone) & (seen_near | seen_far)
     theta = jnp.arccos(jnp.clip(quality, -1.0, 1.0))
     score = jnp.where(ok, jnp.clip(1.0 - (theta / np.arctan(config.friction)) ** 2, 0.0, 1.0), 0.0)
+    lever = _lever(points, usable, centre + depth[:, None] * z, x, support_normal)
+    score = score * (1.0 - config.centring * lever**2)
     paired = jnp.isfinite(distance) & (distance >= config.min_width)  # codes of types.GENERATOR_REJECTIONS
     rejected = jnp.where(ok, 0, jnp.where(~paired, 1, jnp.where(~fits, 2, 3))).astype(jnp.int8)
     return Grasps(poses, widths, score, ok, rejected)
+
+
+def _lever(points, usable, pad_centres, x, up):
+    """``(G,)`` in [0, 1]: how far the object's centroid lies from each grasp's closing line (through the pads'
+    centre along x), over the object's radius: across x and level when the support's normal ``up`` is known
+    (the lever arm of its weight about the grasp), else all the way across x."""
+    weight = usable.astype(points.dtype)
+    mid = (weight @ points) / jnp.maximum(weight.sum(), 1.0)
+    radius = jnp.maximum(jnp.max(jnp.where(usable, jnp.linalg.norm(points - mid, axis=-1), 0.0)), 1e-6)
+    d = mid - pad_centres
+    if up is None:
+        off = jnp.linalg.norm(d - jnp.sum(d * x, axis=-1, keepdims=True) * x, axis=-1)
+    else:
+        off = jnp.abs(jnp.sum(d * _unit(jnp.cross(x, up)), axis=-1))
+    return jnp.minimum(off / radius, 1.0)
 
 
 def _side_on(key, points, usable, normals, rays, support_normal, config: AntipodalConfig, g: int):
