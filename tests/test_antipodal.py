@@ -168,9 +168,10 @@ def test_from_above_a_lying_rod_is_grasped_across_with_the_fingertips_over_the_t
 def test_centring_lowers_the_score_of_grasps_off_the_objects_centroid(cylinder):
     points, normals = cylinder
     valid, key = np.ones(len(points), bool), jax.random.key(8)
-    plain = AntipodalGenerator(selgrasp.load_gripper(), AntipodalConfig(num_candidates=300))(key, points, valid, normals)
-    centred = AntipodalGenerator(selgrasp.load_gripper(), AntipodalConfig(num_candidates=300, centring=0.5))(
-        key, points, valid, normals)
+    gripper = selgrasp.load_gripper()
+    plain = AntipodalGenerator(gripper, AntipodalConfig(num_candidates=300))(key, points, valid, normals)
+    centred = AntipodalGenerator(gripper, AntipodalConfig(num_candidates=300, centring=0.5))(key, points, valid,
+                                                                                          normals)
     np.testing.assert_array_equal(np.asarray(centred.valid), np.asarray(plain.valid))  # the same candidates
     ok = np.asarray(plain.valid)
     ratio = np.asarray(centred.scores)[ok] / np.maximum(np.asarray(plain.scores)[ok], 1e-9)
