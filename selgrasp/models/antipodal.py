@@ -49,7 +49,7 @@ import numpy as np
 
 from ..config import AntipodalConfig
 from ..kernels.normals import estimate_normals
-from ..robot.gripper import GripperModel
+from ..robot.gripper import FINGER_TABLE_SIZE, GripperModel
 from ..types import Grasps
 
 BLOCK = 256  # candidates per step of the pair search: a (BLOCK, N) tile at a time
@@ -211,8 +211,8 @@ class AntipodalGenerator:
         self.gripper = gripper
         self.config = config or AntipodalConfig()
         # base -> pads' centre along +z at each opening (the 2F-140's pads go 2.9 cm deeper as they close)
-        table = gripper.finger_table()[:, 2] if gripper.finger_parts else np.full(2, gripper.tcp_depth)
-        self._pad_depths = jnp.asarray(table, jnp.float32)
+        widths = np.linspace(0.0, gripper.max_width, FINGER_TABLE_SIZE)
+        self._pad_depths = jnp.asarray(gripper.pad_depth(widths), jnp.float32)
         # half the pad's extent across (y) and along (z) the approach: the far side of a pair may touch anywhere
         # under it; a gripper without moving fingers is treated as point contacts (1 mm)
         pad = gripper.finger_parts[0].extents[1:] / 2 if gripper.finger_parts else np.full(2, 0.001)

@@ -174,12 +174,12 @@ class GripperModel:
         return table
 
     def pad_depth(self, widths) -> np.ndarray:
-        """``(K,)`` m: how far along +z from the base the pads' centres are at openings ``widths (K,)`` (the
-        grasp centre of a fixed-opening gripper: ``tcp_depth``)."""
+        """``(K,)`` m: how far along +z from the base the pads' centres are at openings ``widths (K,)`` (the pad
+        is the first finger part; the grasp centre of a fixed-opening gripper: ``tcp_depth``)."""
         widths = np.atleast_1d(np.asarray(widths, np.float64))
         if not self.finger_parts:
             return np.full(widths.shape, self.tcp_depth)
-        centre = np.mean([p.bounds[:, 2].mean() for p in self.finger_parts])
+        centre = float(self.finger_parts[0].bounds[:, 2].mean())
         return np.asarray(self.finger_offset(widths), np.float64)[:, 2] + centre
 
     def fingertip_depth(self, widths) -> np.ndarray:
