@@ -39,7 +39,8 @@ from PIL import Image
 from scipy import ndimage
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks" / "real_tabletop"))
+MASKS = ROOT / "benchmarks" / "real_tabletop" / "masks"
+sys.path.insert(0, str(MASKS.parent))
 
 import make_masks  # noqa: E402
 
@@ -49,14 +50,16 @@ from selgrasp.kernels.backproject import backproject  # noqa: E402
 from selgrasp.models.segmentation import select_at_pixel  # noqa: E402
 from selgrasp.pipeline import run  # noqa: E402
 from selgrasp.robot.grippers import load_gripper  # noqa: E402
+from selgrasp.transforms import project_points  # noqa: E402
 
 PENETRATION_LIMIT = 0.003  # m: a scene point deeper inside the gripper, or the gripper deeper below the table
 MIN_BETWEEN = 20  # target points between the pads for the object to count as held there
-
-
-def raw_cloud(observation) -> np.ndarray:
-    points, valid = backproject(observation.depth, observation.K, None, 0.15, 3.0)
-    return np.asarray(points, np.float64)[np.asarray(valid)]
+_MM = 1e3 * PENETRATION_LIMIT
+ORACLES = (  # (name in the totals, verdict on a chosen grasp's row)
+    (f"collision-free (<= {_MM:g} mm inside)", lambda row: row["penetration_mm"] <= _MM),
+    (f"above the table (<= {_MM:g} mm below)", lambda row: row["below_table_mm"] <= _MM),
+    ("target between the pads", lambda row: row["between"] >= MIN_BETWEEN),
+)
 
 
 def deepest_inside(gripper, pose, width, points) -> float:
@@ -122,20 +125,10 @@ def plan_object(observation, mask, config, gripper, cloud, table) -> dict:
     return row
 
 
-def cloud_of(observation, mask) -> np.ndarray:
+def cloud_of(observation, mask=None) -> np.ndarray:
+    """``(N, 3)`` camera-frame points (m) of the valid pixels of ``mask`` (default: the whole frame, raw)."""
     points, valid = backproject(observation.depth, observation.K, mask, 0.15, 3.0)
     return np.asarray(points, np.float64)[np.asarray(valid)]
-
-
-def table_plane(observation, spec) -> np.ndarray:
-    heights, valid = make_masks.table_heights(observation, spec.get("table_pixel"))
-    points = np.asarray(backproject(observation.depth, observation.K, None, 0.15, 3.0)[0], np.float64)
-    on = (np.abs(heights) < 0.008) & valid
-    flat = points.reshape(*heights.shape, 3)[on]
-    centre = flat.mean(axis=0)
-    normal = np.linalg.svd(flat - centre, full_matrices=False)[2][-1]
-    normal = normal if normal @ -centre > 0 else -normal  # towards the camera
-    return np.append(normal, -normal @ centre)
 
 
 def process_seconds(name: str, mask: np.ndarray) -> float:
@@ -172,7 +165,6 @@ def draw(observation, labels, rows, gripper, path: Path, photo: bool) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
 
-    K = np.asarray(observation.K, np.float64)
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
     if photo:
         ax.imshow(observation.rgb)
@@ -185,9 +177,7 @@ def draw(observation, labels, rows, gripper, path: Path, photo: bool) -> None:
                 bbox={"facecolor": "black", "alpha": 0.4, "pad": 0.5, "linewidth": 0})
         if not row["chosen"]:
             continue
-        edges = glyph(gripper, np.asarray(row["pose"]), row["width"])
-        z = np.maximum(edges[..., 2], 1e-3)
-        uv = np.stack([K[0, 0] * edges[..., 0] / z + K[0, 2], K[1, 1] * edges[..., 1] / z + K[1, 2]], axis=-1)
+        uv = project_points(observation.K, glyph(gripper, np.asarray(row["pose"]), row["width"]))
         ax.add_collection(LineCollection(uv, colors="lime" if row["ok"] else "red", linewidths=1.2))
     ax.set_xlim(0, observation.depth.shape[1])
     ax.set_ylim(observation.depth.shape[0], 0)
@@ -238,7 +228,7 @@ def main() -> int:
     if not make_masks.FRAMES.is_dir():
         print(f"bench_real: skipped: the real frames are not here: {make_masks.FRAMES}")
         return 0
-    specs = json.loads((ROOT / "benchmarks" / "real_tabletop" / "objects.json").read_text())["frames"]
+    specs = json.loads((MASKS.parent / "objects.json").read_text())["frames"]
     names = args.frames.split(",") if args.frames else list(specs)
     config = PipelineConfig.from_yaml(args.config) if args.config else PipelineConfig()
     gripper = load_gripper(config.gripper)
@@ -246,8 +236,8 @@ def main() -> int:
     rows, warm = [], False
     for name in names:
         observation = make_masks.load_frame(name)
-        labels = np.asarray(Image.open(ROOT / "benchmarks" / "real_tabletop" / "masks" / f"{name}.png"))
-        cloud, table = raw_cloud(observation), table_plane(observation, specs[name])
+        labels = np.asarray(Image.open(MASKS / f"{name}.png"))
+        cloud, table = cloud_of(observation), make_masks.table_plane(observation, specs[name].get("table_pixel"))
         frame_rows = []
         for k, obj in enumerate(specs[name]["objects"], start=1):
             mask = labels == k
@@ -257,10 +247,9 @@ def main() -> int:
             row = {"frame": name, "object": obj["name"], **plan_object(observation, mask, config, gripper, cloud,
                                                                       table)}
             row["label_pixel"] = innermost_pixel(mask)
-            row["ok"] = bool(row["chosen"] and row["penetration_mm"] <= 1e3 * PENETRATION_LIMIT
-                             and row["below_table_mm"] <= 1e3 * PENETRATION_LIMIT and row["between"] >= MIN_BETWEEN)
+            row["ok"] = bool(row["chosen"] and all(passes(row) for _, passes in ORACLES))
             try:
-                selected = select_at_pixel(observation, innermost_pixel(mask))
+                selected = select_at_pixel(observation, row["label_pixel"])
                 row["pixel_iou"] = iou(selected.mask, mask)
             except ValueError as err:
                 row["pixel_iou"], row["pixel_error"] = 0.0, str(err)
@@ -275,8 +264,7 @@ def main() -> int:
             draw_3d(observation, {**shown, "mask": labels == 1 + frame_rows.index(shown)}, gripper, cloud,
                     args.out / f"real-{name}-3d.png")
         rows.extend(frame_rows)
-    seconds = [process_seconds(r["frame"], np.asarray(Image.open(ROOT / "benchmarks" / "real_tabletop" / "masks"
-                                                                   / f"{r['frame']}.png")) == 1)
+    seconds = [process_seconds(r["frame"], np.asarray(Image.open(MASKS / f"{r['frame']}.png")) == 1)
                for r in rows[: args.processes]]
     totals = _totals(rows, seconds)
     (args.out / "real.json").write_text(json.dumps({"date": time.strftime("%Y-%m-%d %H:%M"), "versions":
@@ -311,9 +299,7 @@ def _totals(rows: list[dict], process_s: list[float]) -> dict:
     n = len(rows)
     chosen = [r for r in rows if r["chosen"]]
     return {"objects": n, "chosen": f"{len(chosen)} / {n}",
-            "collision-free (<= 3 mm inside)": f"{sum(r['penetration_mm'] <= 3 for r in chosen)} / {len(chosen)}",
-            "above the table (<= 3 mm below)": f"{sum(r['below_table_mm'] <= 3 for r in chosen)} / {len(chosen)}",
-            "target between the pads": f"{sum(r['between'] >= MIN_BETWEEN for r in chosen)} / {len(chosen)}",
+            **{name: f"{sum(passes(r) for r in chosen)} / {len(chosen)}" for name, passes in ORACLES},
             "all three (good grasps)": f"{sum(r['ok'] for r in rows)} / {n}",
             "--target-pixel IoU >= 0.8": f"{sum(r['pixel_iou'] >= 0.8 for r in rows)} / {n}",
             "warm plan median / max (s)": f"{np.median([r['seconds'] for r in rows]):.2f} / "

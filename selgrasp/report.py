@@ -17,6 +17,7 @@ import numpy as np
 from .backend import package_versions
 from .pipeline.pipeline import PlanResult
 from .robot.gripper import GripperModel
+from .transforms import project_points
 from .types import Observation
 
 DRAWN_GRASPS = {"png": 5, "html": 20}  # best survivors drawn
@@ -102,7 +103,6 @@ def _overlay_png(result: PlanResult, obs: Observation, gripper: GripperModel) ->
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
 
-    K = np.asarray(obs.K, np.float64)
     H, W = obs.depth.shape
     fig, ax = plt.subplots(figsize=(W / 100, H / 100))
     ax.imshow(obs.rgb)
@@ -110,16 +110,12 @@ def _overlay_png(result: PlanResult, obs: Observation, gripper: GripperModel) ->
     if plane is not None:  # the scene points on the support plane
         s = result.scene_points
         s = s[np.abs(s @ plane[:3] + plane[3]) < result.config.support.tolerance]
-        ax.scatter(K[0, 0] * s[:, 0] / s[:, 2] + K[0, 2], K[1, 1] * s[:, 1] / s[:, 2] + K[1, 2], s=0.2,
-                   c="tab:cyan", alpha=0.4, linewidths=0)
+        ax.scatter(*project_points(obs.K, s).T, s=0.2, c="tab:cyan", alpha=0.4, linewidths=0)
     if len(result.object_points):
-        p = result.object_points
-        ax.scatter(K[0, 0] * p[:, 0] / p[:, 2] + K[0, 2], K[1, 1] * p[:, 1] / p[:, 2] + K[1, 2], s=0.3, c="yellow")
+        ax.scatter(*project_points(obs.K, result.object_points).T, s=0.3, c="yellow")
     drawn = result.ranking[: DRAWN_GRASPS["png"]]
     for rank, edges in reversed(list(enumerate(_outlines_in_camera(result, gripper, drawn)))):
-        z = np.maximum(edges[..., 2], 1e-3)
-        uv = np.stack([K[0, 0] * edges[..., 0] / z + K[0, 2], K[1, 1] * edges[..., 1] / z + K[1, 2]], axis=-1)
-        ax.add_collection(LineCollection(uv, colors="tab:blue" if rank == 0 else "lime",
+        ax.add_collection(LineCollection(project_points(obs.K, edges), colors="tab:blue" if rank == 0 else "lime",
                                          linewidths=1.5 if rank == 0 else 0.6))
     ax.set_xlim(0, W)
     ax.set_ylim(H, 0)

@@ -66,3 +66,11 @@ def transform_points(T_a_b, p_b) -> np.ndarray:
     """``p_a (N, 3)`` = ``T_a_b (4, 4)`` applied to points ``p_b (N, 3)``."""
     T = np.asarray(T_a_b, dtype=np.float64)
     return np.asarray(p_b, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
+
+
+def project_points(K, p_camera) -> np.ndarray:
+    """``(..., 2)`` pixels (u, v) of ``p_camera (..., 3)`` (camera frame, m) through intrinsics ``K (3, 3)``;
+    depths below 1 mm count as 1 mm (a point behind the camera lands far off the image, not at infinity)."""
+    K, p = np.asarray(K, np.float64), np.asarray(p_camera, np.float64)
+    z = np.maximum(p[..., 2], 1e-3)
+    return np.stack([K[0, 0] * p[..., 0] / z + K[0, 2], K[1, 1] * p[..., 1] / z + K[1, 2]], axis=-1)

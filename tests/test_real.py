@@ -12,7 +12,8 @@ from PIL import Image
 ROOT = Path(__file__).resolve().parents[1]
 FRAMES = ROOT.parent / "shared" / "real" / "tabletop"
 MASKS = ROOT / "benchmarks" / "real_tabletop"
-pytestmark = pytest.mark.skipif(not FRAMES.is_dir(), reason=f"the real frames are not here: {FRAMES}")
+pytestmark = pytest.mark.skipif(not FRAMES.is_dir(), reason=f"needs the real RGB-D frames of ../shared/real/tabletop "
+                                f"(not in the repository), absent: {FRAMES}")
 
 
 @pytest.fixture(scope="module")

@@ -35,17 +35,29 @@ def load_frame(name: str):
                             1000.0)
 
 
-def table_heights(observation, table_pixel=None) -> tuple[np.ndarray, np.ndarray]:
-    """``(H, W)`` height over the table's plane (m) and ``(H, W)`` valid depth."""
+def _frame_points(observation) -> tuple[np.ndarray, np.ndarray]:
+    """``(H, W, 3)`` camera-frame points (m) and ``(H, W)`` valid depth (0.15-3 m)."""
     points, valid = backproject(observation.depth, observation.K, None, 0.15, 3.0)
-    points = np.asarray(points, np.float64).reshape(*observation.depth.shape, 3)
-    valid = np.asarray(valid).reshape(observation.depth.shape)
+    shape = observation.depth.shape
+    return np.asarray(points, np.float64).reshape(*shape, 3), np.asarray(valid).reshape(shape)
+
+
+def table_plane(observation, table_pixel=None) -> np.ndarray:
+    """``(4,)`` (n, d): the table's plane in the camera frame, n . p + d > 0 on the camera's side."""
+    points, valid = _frame_points(observation)
     fit = points[valid]
     if table_pixel is not None:
         u, v = table_pixel
         fit = fit[np.linalg.norm(fit - points[v, u], axis=1) < TABLE_RADIUS]
     normal, offset, _ = ransac_plane(fit[::2], np.random.default_rng(0), 0.008, iterations=500)
-    return points @ normal + offset, valid
+    return np.append(normal, offset)
+
+
+def table_heights(observation, table_pixel=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(H, W)`` height over the table's plane (m) and ``(H, W)`` valid depth."""
+    points, valid = _frame_points(observation)
+    plane = table_plane(observation, table_pixel)
+    return points @ plane[:3] + plane[3], valid
 
 
 def frame_masks(spec: dict, observation) -> np.ndarray:

@@ -105,7 +105,7 @@ def _sample(key, points, valid, normals, support_normal, config: AntipodalConfig
     seen_near, seen_far = jnp.sum(-x * ray_near, axis=-1) < HIDDEN, jnp.sum(x * ray_far, axis=-1) < HIDDEN
     quality = jnp.where(seen_near & seen_far, jnp.minimum(cos_near, cos_far), jnp.where(seen_near, cos_near, cos_far))
     fits = (distance >= config.min_width) & (distance <= max_width - config.width_clearance)
-    quality = jnp.where(fits & jnp.isfinite(distance), quality, -jnp.inf)
+    quality = jnp.where(fits, quality, -jnp.inf)  # no pair under the pads: distance -inf, never fits
     centre = p1 + (0.5 * (t_near + t_far))[:, None] * x
     widths = jnp.minimum(jnp.where(fits, distance, 0.0) + config.width_clearance, max_width)
     pad_depth = jnp.interp(widths, jnp.linspace(0.0, max_width, pad_depths.shape[0]), pad_depths)
@@ -118,7 +118,7 @@ def _sample(key, points, valid, normals, support_normal, config: AntipodalConfig
     score = jnp.where(ok, jnp.clip(1.0 - (theta / np.arctan(config.friction)) ** 2, 0.0, 1.0), 0.0)
     lever = _lever(points, usable, centre + depth[:, None] * z, x, support_normal)
     score = score * (1.0 - config.centring * lever**2)
-    paired = jnp.isfinite(distance) & (distance >= config.min_width)  # codes of types.GENERATOR_REJECTIONS
+    paired = distance >= config.min_width  # codes of types.GENERATOR_REJECTIONS
     rejected = jnp.where(ok, 0, jnp.where(~paired, 1, jnp.where(~fits, 2, 3))).astype(jnp.int8)
     return Grasps(poses, widths, score, ok, rejected)
 

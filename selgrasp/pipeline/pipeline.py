@@ -380,8 +380,9 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     scene, scene_valid = stage("7 scene cloud", _scene_cloud, observation, config)
     scene_points = stage("8 voxel downsampling", _downsample, scene, scene_valid, config, gripper,
                          mount.T_camera_gripper)
+    object_points = np.asarray(points)[np.asarray(inliers)]  # N_f, compacted on the host
     support = stage("8 support plane", _support_plane, config, T_base_camera, scene_points,
-                    np.asarray(points)[np.asarray(inliers)])  # what the camera sees, not the known obstacles
+                    object_points)  # what the camera sees, not the known obstacles
     if known_obstacles is not None:
         obstacles = _obstacles_in_camera(known_obstacles, T_base_camera)
         scene_points = np.concatenate([scene_points, obstacles])
@@ -448,9 +449,8 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
               "scene_points": int(np.sum(scene_valid)), "scene_points_downsampled": len(scene_points),
               "candidates": len(grasps.valid)}
     counts.update({f"grasps_{name}": int(m.sum()) for name, m in masks.items()})
-    points_np, inliers_np = np.asarray(points), np.asarray(inliers)
     return PlanResult(config, grasps, masks, np.asarray(approach), np.asarray(rotation), counts, stage.finish(),
-                      points_np[inliers_np], scene_points, ranking, chosen, T_base_camera, q_current, joints_grasp,
+                      object_points, scene_points, ranking, chosen, T_base_camera, q_current, joints_grasp,
                       ik_cost, trajectory, marks, path_rejections, support, rejections)
 
 
@@ -571,7 +571,7 @@ def _support_plane(config: PipelineConfig, T_base_camera, scene_points, object_p
 
 
 def _support_normal(plane, T_base_camera) -> np.ndarray | None:
-    """Stage 9's up-normal (camera frame): the collision plane's, else the base's +z, else None."""
+    """Stage 9's up-normal (camera frame): the support plane's, else the base's +z, else None."""
     if plane is not None:
         return plane[:3]
     return None if T_base_camera is None else np.asarray(T_base_camera[2, :3], np.float64)

@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+from scipy import ndimage
 
 from ...kernels.backproject import backproject
 from ...types import Observation
@@ -65,10 +66,9 @@ def select_at_pixel(observation: Observation, pixel, segmenter: Segmenter | None
 
 
 def _border_share(mask: np.ndarray) -> float:
-    """The share of the mask's outline pixels that lie on the image border."""
-    inner = np.zeros_like(mask)
-    inner[1:-1, 1:-1] = mask[1:-1, 1:-1] & mask[:-2, 1:-1] & mask[2:, 1:-1] & mask[1:-1, :-2] & mask[1:-1, 2:]
-    outline = mask & ~inner
-    on_border = outline.copy()
-    on_border[1:-1, 1:-1] = False
-    return float(on_border.sum() / max(outline.sum(), 1))
+    """The share of the mask's outline pixels (4-neighbour erosion; beyond the image counts as outside) that lie
+    on the image border."""
+    outline = mask & ~ndimage.binary_erosion(mask)
+    inside = np.zeros_like(mask)
+    inside[1:-1, 1:-1] = True
+    return float((outline & ~inside).sum() / max(outline.sum(), 1))
