@@ -110,7 +110,7 @@ def _overlay_png(result: PlanResult, obs: Observation, gripper: GripperModel) ->
     if plane is not None:  # the scene points on the support plane
         s = result.scene_points
         s = s[np.abs(s @ plane[:3] + plane[3]) < result.config.support.tolerance]
-        ax.scatter(*project_points(obs.K, s).T, s=0.2, c="tab:cyan", alpha=0.4, linewidths=0)
+        ax.scatter(*project_points(obs.K, s).T, s=2.0, c="tab:cyan", alpha=0.25, linewidths=0)
     if len(result.object_points):
         ax.scatter(*project_points(obs.K, result.object_points).T, s=0.3, c="yellow")
     drawn = result.ranking[: DRAWN_GRASPS["png"]]
