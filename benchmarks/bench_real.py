@@ -9,9 +9,9 @@ Per object (masks: ``benchmarks/real_tabletop/masks``, hand-drawn outlines cut t
 - **collision** (exact oracle): the deepest point of the frame's raw cloud (every valid pixel, not
   downsampled) inside the gripper's meshes at the chosen grasp and width (``trimesh`` signed distance, not
   our grids); a grasp with a point more than ``PENETRATION_LIMIT`` inside fails;
-- **table**: the gripper's lowest mesh vertex (at the grasp's width and closed) against the table's plane
-  fitted to the whole frame by ``real_tabletop/make_masks.py`` (the camera cannot see under the object);
-  more than ``PENETRATION_LIMIT`` below fails;
+- **table**: the gripper's lowest mesh vertex (at the grasp's width and closed on the target's raw points)
+  against the table's plane fitted to the whole frame by ``real_tabletop/make_masks.py`` (the camera cannot
+  see under the object); more than ``PENETRATION_LIMIT`` below fails;
 - **between the pads**: target points (its mask's raw points) in the box the pads sweep as they close (across
   the pads' faces, over their width and length); at least ``MIN_BETWEEN`` of them pass; ``covered``: the
   target's extent along the approach inside that box, mm (a grasp by the top 8 mm of a box covers 8);
@@ -77,26 +77,34 @@ def deepest_inside(gripper, pose, width, points) -> float:
     return max(deepest, 0.0)
 
 
-def below_table(gripper, pose, width, plane) -> float:
-    """Metres the gripper's lowest mesh vertex (at ``width`` and closed) lies below ``plane`` (0 if above)."""
+def below_table(gripper, pose, width, plane, target) -> float:
+    """Metres the gripper's lowest mesh vertex lies below ``plane`` (0 if above), open at ``width`` and closed
+    until the target's raw points between the pads stop it (fully where none is there)."""
+    between = in_pad_sweep(gripper, pose, width, target)
     lowest = np.inf
-    for w in (width, 0.0):
+    for w in (width, float(np.ptp(between[:, 0])) if len(between) else 0.0):
         for part in gripper.collision_parts(w):
             v = part.vertices @ pose[:3, :3].T + pose[:3, 3]
             lowest = min(lowest, float((v @ plane[:3] + plane[3]).min()))
     return max(-lowest, 0.0)
 
 
-def between_pads(gripper, pose, width, target) -> tuple[int, float]:
-    """(target points in the box the pads sweep closing, the target's extent along the approach there, m)."""
+def in_pad_sweep(gripper, pose, width, target) -> np.ndarray:
+    """``(M, 3)`` grasp-frame target points in the box the pads sweep as they close (across the pads' faces,
+    over their width and length at ``width``)."""
     offset = gripper.finger_offset(np.array([width]))[0]
     pad = gripper.finger_parts[0].bounds  # finger frame: inner face on x = 0
     local = (target - pose[:3, 3]) @ pose[:3, :3]
     inside = ((np.abs(local[:, 0]) < offset[0]) & (local[:, 1] > offset[1] + pad[0, 1])
               & (local[:, 1] < offset[1] + pad[1, 1]) & (local[:, 2] > offset[2] + pad[0, 2])
               & (local[:, 2] < offset[2] + pad[1, 2]))
-    z = local[inside, 2]
-    return int(inside.sum()), float(np.ptp(z)) if len(z) else 0.0
+    return local[inside]
+
+
+def between_pads(gripper, pose, width, target) -> tuple[int, float]:
+    """(target points in the box the pads sweep closing, the target's extent along the approach there, m)."""
+    z = in_pad_sweep(gripper, pose, width, target)[:, 2]
+    return len(z), float(np.ptp(z)) if len(z) else 0.0
 
 
 def innermost_pixel(mask: np.ndarray) -> tuple[int, int]:
@@ -120,7 +128,7 @@ def plan_object(observation, mask, config, gripper, cloud, table) -> dict:
         target = cloud_of(observation, mask)
         count, covered = between_pads(gripper, pose, width, target)
         row.update(pose=pose.tolist(), width=width, penetration_mm=1e3 * deepest_inside(gripper, pose, width, cloud),
-                   below_table_mm=1e3 * below_table(gripper, pose, width, table), between=count,
+                   below_table_mm=1e3 * below_table(gripper, pose, width, table, target), between=count,
                    covered_mm=1e3 * covered)
     return row
 

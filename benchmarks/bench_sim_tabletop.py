@@ -1,6 +1,7 @@
 """Executed grasps on simulated tabletop clutter: the real-frame benchmark's setting where success can be tried.
 
-    MUJOCO_GL=osmesa .venv/bin/python benchmarks/bench_sim_tabletop.py [--scenes 10] [--kinds all] [--out DIR]
+    MUJOCO_GL=osmesa .venv/bin/python benchmarks/bench_sim_tabletop.py [--scenes 10] [--kinds all] [--config YAML]
+        [--out DIR]
 
 Each seeded scene (MuJoCo, ``selgrasp.sim``): 3-6 procedural objects of the real frames' kinds (boxes,
 cylinders, superquadrics, cups, vessels, unions; ``--kinds all`` adds the printed parts' brackets, gears, clamps
@@ -58,8 +59,10 @@ def main() -> int:
     parser.add_argument("--kinds", default="tabletop", help="tabletop (boxes, cylinders, superquadrics, cups, "
                         "vessels, unions: the real frames' kinds) or all (also the printed parts' brackets, gears, "
                         "clamps and frames)")
+    parser.add_argument("--config", help="YAML PipelineConfig (default: the defaults)")
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "sim-tabletop")
     args = parser.parse_args()
+    config = PipelineConfig.from_yaml(args.config) if args.config else PipelineConfig()
     rows = []
     for seed in range(args.scenes):
         cell, objects, rgbd = scene(seed, KINDS if args.kinds == "all" else TABLETOP_KINDS)
@@ -68,7 +71,7 @@ def main() -> int:
             if mask.sum() < MIN_PIXELS:
                 continue
             start = time.perf_counter()
-            result = run(Observation(rgbd.rgb, rgbd.depth, rgbd.K.astype(np.float32), mask), PipelineConfig())
+            result = run(Observation(rgbd.rgb, rgbd.depth, rgbd.K.astype(np.float32), mask), config)
             row = {"seed": seed, "object": obj.name,
                    "pixels": int(mask.sum()), "support": result.support.source, "plan_s": time.perf_counter() - start,
                    "generator": result.config.grasp_generator}

@@ -60,9 +60,8 @@ class AntipodalConfig:
     known, this share of the candidates comes from above (closing level in any direction, the approach down
     the normal tilted by up to max_above_tilt, rad, the fingertips fingertip_clearance m over the object's
     lowest point or higher, up to its top); centring: how much a grasp off the object's centroid loses of its
-    score (``selgrasp.models.antipodal``: its weight's lever about the pads). Off by default: 0.3 held 45 of 59
-    executed grasps on simulated clutter against 39 without, but on the real frames it leaves two bowls (rims are
-    off-centre) and a brick without a grasp (61 of 70 against 64)."""
+    priority, the order the survivors are tried in (``selgrasp.models.antipodal``: its weight's lever about the
+    pads; the score stage 10 thresholds is not changed, so an off-centre grasp such as a bowl's rim stays)."""
 
     num_candidates: int = 2000
     friction: float = 0.8
@@ -76,7 +75,7 @@ class AntipodalConfig:
     above_share: float = 0.5
     max_above_tilt: float = math.radians(30.0)
     fingertip_clearance: float = 0.01
-    centring: float = 0.0
+    centring: float = 0.3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,7 +120,8 @@ class FilterConfig:
 class CollisionConfig:
     """Stage 11. margin: clearance, m; backend: "auto" | "jax" | "warp" | "numpy"; plane: optional (a, b, c, d)
     with free space a x + b y + c z + d > 0 (|(a, b, c)| = 1, metres) in ``plane_frame`` ("camera" or "base"),
-    checked with the hand open along the approach and closed at the grasp; approach_checks: how many more hand
+    checked with the hand open along the approach and, at the grasp, closed until the target's points stop the pads
+    (``GripperModel.closed_widths``; fully where none lies between them); approach_checks: how many more hand
     poses, evenly spaced back along the approach up to the pre-grasp (``robot.pregrasp_distance``), must be free
     too (0: the grasp pose only, as in the paper); path_margin:
     clearance of the open hand on its way to the pre-grasp (stage 13), m (waypoints are 3 cm apart and a

@@ -55,6 +55,8 @@ class Grasps(NamedTuple):
     valid:  (G,) bool
     rejected: (G,) int8, why the generator left each slot invalid: an index into ``GENERATOR_REJECTIONS`` (0:
             valid); None when the generator gives no reasons
+    priority: (G,) the order among the grasps that pass every stage, higher first (stage 10 thresholds
+            ``scores``, not this); None: by ``scores``
     """
 
     poses: np.ndarray
@@ -62,6 +64,11 @@ class Grasps(NamedTuple):
     scores: np.ndarray
     valid: np.ndarray
     rejected: np.ndarray | None = None
+    priority: np.ndarray | None = None
+
+    def ranking_key(self) -> np.ndarray:
+        """``(G,)`` the survivors' order, higher first: ``priority``, else ``scores``."""
+        return np.asarray(self.scores if self.priority is None else self.priority)
 
 
 GENERATOR_REJECTIONS = ("valid", "no contact pair under the pads", "wider than the gripper opens",

@@ -165,16 +165,19 @@ def test_from_above_a_lying_rod_is_grasped_across_with_the_fingertips_over_the_t
     assert np.all((codes == 0) == np.asarray(grasps.valid)) and set(np.unique(codes)) <= {0, 1, 2, 3}
 
 
-def test_centring_lowers_the_score_of_grasps_off_the_objects_centroid(cylinder):
+def test_centring_ranks_grasps_off_the_objects_centroid_lower_and_leaves_the_scores(cylinder):
     points, normals = cylinder
     valid, key = np.ones(len(points), bool), jax.random.key(8)
     gripper = selgrasp.load_gripper()
-    plain = AntipodalGenerator(gripper, AntipodalConfig(num_candidates=300))(key, points, valid, normals)
+    plain = AntipodalGenerator(gripper, AntipodalConfig(num_candidates=300, centring=0.0))(key, points, valid,
+                                                                                         normals)
     centred = AntipodalGenerator(gripper, AntipodalConfig(num_candidates=300, centring=0.5))(key, points, valid,
                                                                                           normals)
     np.testing.assert_array_equal(np.asarray(centred.valid), np.asarray(plain.valid))  # the same candidates
+    np.testing.assert_array_equal(np.asarray(centred.scores), np.asarray(plain.scores))  # stage 10's threshold
+    np.testing.assert_array_equal(np.asarray(plain.priority), np.asarray(plain.scores))
     ok = np.asarray(plain.valid)
-    ratio = np.asarray(centred.scores)[ok] / np.maximum(np.asarray(plain.scores)[ok], 1e-9)
+    ratio = np.asarray(centred.priority)[ok] / np.maximum(np.asarray(plain.scores)[ok], 1e-9)
     poses = np.asarray(plain.poses)[ok]
     pads = poses[:, :3, 3] + 0.2 * poses[:, :3, 2]  # near the pads' centre along the approach
     along_axis = np.abs(pads[:, 1])  # the cylinder's axis runs along camera y through its centroid at y = 0

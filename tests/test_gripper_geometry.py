@@ -151,3 +151,24 @@ def test_covering_spheres_cover_the_geometry(cubes):
         s = np.concatenate(spheres)
         covered = (np.linalg.norm(pts[:, None] - s[None, :, :3], axis=-1) <= s[None, :, 3]).any(axis=1)
         assert covered.all()
+
+
+def test_closed_widths_stop_on_the_points_between_the_pads():
+    gripper = selgrasp.load_gripper()
+    rng = np.random.default_rng(3)
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = Rotation.random(random_state=4).as_matrix(), [0.1, -0.2, 0.6]
+    depth = gripper.pad_depth(0.07)[0]
+    local = np.stack([rng.choice([-0.025, 0.021], 200), rng.uniform(-0.005, 0.005, 200), depth + rng.uniform(
+        -0.01, 0.01, 200)], -1)  # a 46 mm object between the pads, off the grasp's centre
+    far = local + [0.0, 0.1, 0.0]  # beside the pads, across the approach: not between them
+    poses, widths = np.stack([T, T]), np.array([0.07, 0.1])
+    for points, expected in ((local, [0.046, 0.046]), (far, [0.0, 0.0])):
+        world = points @ T[:3, :3].T + T[:3, 3]
+        np.testing.assert_allclose(gripper.closed_widths(poses, widths, world), expected, atol=1e-5)  # float32
+    fixed = selgrasp.GripperModel.from_mesh(trimesh.creation.box((0.02, 0.02, 0.02)), max_width=0.05)
+    np.testing.assert_array_equal(fixed.closed_widths(poses, widths, local), widths)  # it does not close
+    with pytest.raises(ValueError, match="points"):
+        gripper.closed_widths(poses, widths, local[:, :2])
+    with pytest.raises(ValueError, match="poses, widths"):
+        gripper.closed_widths(poses, widths[:1], local)

@@ -206,6 +206,25 @@ def test_stage_11_keeps_the_orientation_survivors_whose_approach_is_free():
     np.testing.assert_array_equal(result.stage_masks["collision_free"], kept & ~hit)
 
 
+def test_the_survivors_are_ranked_by_the_generators_priority():
+    from selgrasp.config import PipelineConfig
+    from selgrasp.models import make_generator
+    from selgrasp.pipeline.pipeline import run
+
+    observation, _ = _example_observation()
+    config = PipelineConfig(grasp_generator="antipodal", support=SupportConfig(estimate=False))  # no plane: the
+    sampler = make_generator(config, selgrasp.load_gripper())  # fully closed hand's clearance does not come first
+
+    def reversed_priority(*args):  # the sampler's grasps, the lowest score first
+        grasps = sampler(*args)
+        return grasps._replace(priority=1.0 - grasps.scores)
+
+    result = run(observation, config, generator=reversed_priority)
+    key = result.grasps.ranking_key()[result.ranking]
+    assert len(key) > 1 and np.all(np.diff(key) <= 0) and result.chosen == result.ranking[0]
+    np.testing.assert_allclose(key, 1.0 - result.grasps.scores[result.ranking])
+
+
 def test_the_timings_account_for_the_whole_run():
     import time
 
@@ -293,8 +312,9 @@ def test_the_jax_backend_runs_with_a_support_plane_and_agrees_with_the_default()
     assert counts["jax"] == counts["auto"] > 0
 
 
-def test_a_grasp_whose_closing_fingers_reach_the_plane_is_not_collision_free():
-    # the 2F-140's pads go deeper as they close: a level plane between the open and the closed fingertips
+def test_the_hand_closes_on_the_target_above_the_plane_and_closed_fully_it_ranks_later():
+    # the 2F-140's pads go deeper as they close: level planes between the open, the closed-on-the-target and
+    # the fully closed fingertips
     from selgrasp.config import CollisionConfig, PipelineConfig
     from selgrasp.kernels.plane import plane_clearance
     from selgrasp.pipeline.pipeline import RobotState, run
@@ -302,18 +322,27 @@ def test_a_grasp_whose_closing_fingers_reach_the_plane_is_not_collision_free():
     observation, q = _example_observation()
     config = PipelineConfig(grasp_generator="antipodal")  # told the base's +z either way: the same candidates
     first = run(observation, config, RobotState(joints=q))
-    T, width = first.grasps.poses[first.chosen], first.grasps.widths[first.chosen]
     gripper = selgrasp.load_gripper()
     up = first.T_base_camera[2, :3].astype(np.float64)  # the base's +z in the camera frame
-    assert T[:3, 2] @ up < -0.3  # the grasp approaches downwards: closing, the fingertips go lower
-    lowest = [float(np.asarray(plane_clearance(T[None], np.array([w]), *gripper.hull_vertices(), gripper.sdf(),
-                                               np.append(up, 0.0)))[0]) for w in (width, 0.0)]
-    assert lowest[1] < lowest[0] - 0.003
-    plane = (*up, -(lowest[0] + lowest[1]) / 2)
-    second = run(observation, dataclasses.replace(config, collision=CollisionConfig(plane=plane)),
-                 RobotState(joints=q))
-    assert second.stage_masks["orientation"][first.chosen]  # same candidates: only the plane check differs
-    assert not second.stage_masks["collision_free"][first.chosen]
+
+    def lowest(poses, widths):  # the hand's lowest point over the plane through the camera, m
+        return np.asarray(plane_clearance(poses, widths, *gripper.hull_vertices(), gripper.sdf(), np.append(up, 0.0)))
+
+    g, ranked = first.grasps, first.ranking
+    closed = gripper.closed_widths(g.poses[ranked], g.widths[ranked], first.object_points)
+    heights = np.stack([lowest(g.poses[ranked], w) for w in (g.widths[ranked], closed, np.zeros(len(ranked)))])
+    apart = np.flatnonzero((heights[0] - heights[1] > 0.003) & (heights[1] - heights[2] > 0.003))
+    assert len(apart) and np.all(g.poses[ranked[apart], :3, 2] @ up < -0.3)  # downwards: closing goes lower
+    chosen, (at_width, on_target, fully) = ranked[apart[0]], heights[:, apart[0]]
+    for height, free in (((at_width + on_target) / 2, False), ((on_target + fully) / 2, True)):
+        plane = (*up, -height)
+        second = run(observation, dataclasses.replace(config, collision=CollisionConfig(plane=plane)),
+                     RobotState(joints=q))
+        assert second.stage_masks["orientation"][chosen]  # same candidates: only the plane check differs
+        assert second.stage_masks["collision_free"][chosen] == free
+    ranked = second.ranking  # the fully closed hand clear of the plane first, this grasp among the others
+    clear = lowest(second.grasps.poses[ranked], np.zeros(len(ranked))) - height >= 0
+    assert not clear[list(ranked).index(chosen)] and np.all(np.diff(clear.astype(int)) <= 0)
 
 
 def test_every_rejection_has_a_reason_and_the_cli_prints_them(tmp_path, capsys):

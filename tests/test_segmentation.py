@@ -16,17 +16,17 @@ from selgrasp.models.segmentation.protocol import instances_from_masks
 K = np.array([[120.0, 0, 80], [0, 120.0, 60], [0, 0, 1]])
 
 
-def _scene():
+def _scene(raised=()):
     """160 x 120 depth: a floor tilted 30 deg away from the camera, a wall behind it, and on the floor a disk
-    raised 4 cm (the object) whose true mask is returned with it."""
+    raised 4 cm (the object) whose true mask is returned with it; ``raised``: more (mask, height m) raised."""
     v, u = np.mgrid[0:120, 0:160].astype(float)
     rays = np.stack([(u - 80) / 120, (v - 60) / 120, np.ones_like(u)], axis=-1)
     normal = np.array([0.0, -np.cos(np.radians(30)), -np.sin(np.radians(30))])  # facing the camera
     floor = -0.35 / (rays @ normal)  # n . p + 0.35 = 0 along each ray
     depth = np.where(floor > 0, np.minimum(floor, 1.2), 1.2)  # the wall at 1.2 m
     disk = np.hypot(u - 80, v - 85) < 14
-    raised = -(0.35 - 0.04) / (rays @ normal)
-    depth = np.where(disk, raised, depth)
+    for mask, height in ((disk, 0.04), *raised):
+        depth = np.where(mask, -(0.35 - height) / (rays @ normal), depth)
     return depth.astype(np.float32), disk
 
 
@@ -39,6 +39,25 @@ def test_the_object_off_the_planes_is_one_instance_with_its_contour():
     np.testing.assert_allclose(instances.boxes[select_instance(instances, (80, 85))],
                                (u.min(), v.min(), u.max(), v.max()), atol=1)
     assert set(instances.labels) == {"object"} and np.all(instances.scores == 1)
+
+
+def test_a_low_bridge_does_not_join_two_objects_and_a_low_object_stays():
+    v, u = np.mgrid[0:120, 0:160]
+    other = np.hypot(u - 135, v - 85) < 12  # a second 4 cm object
+    disk = np.hypot(u - 80, v - 85) < 14
+    # between them, smeared depth at their feet: from their 4 cm down to 6 mm, 4 mm a pixel (no depth jump)
+    gap = ndimage.distance_transform_edt(~(disk | other))
+    bridge = (abs(v - 85) < 3) & (u > 80) & (u < 135) & ~disk & ~other
+    slab = (abs(u - 30) < 10) & (abs(v - 90) < 8)  # an object 1 cm high, lower than core_height
+    depth, disk = _scene([(bridge, np.clip(0.04 - 0.004 * gap, 0.006, 0.04)), (other, 0.04), (slab, 0.01)])
+    instances = GeometricSegmenter()(None, depth, K)
+    first, second = (instances.masks[select_instance(instances, p)] for p in ((80, 85), (135, 85)))
+    assert (first & disk).sum() / disk.sum() > 0.97 and (second & other).sum() / other.sum() > 0.97
+    assert not (first & other).any() and not (second & disk).any()  # each may take a part of the bridge
+    low = instances.masks[select_instance(instances, (30, 90))]
+    assert (low & slab).sum() / (low | slab).sum() > 0.8
+    joined = GeometricSegmenter(GeometricConfig(core_height=0.0))(None, depth, K)  # without the cores
+    assert joined.masks[select_instance(joined, (80, 85))][85, 135]
 
 
 def test_selection_by_pixel_nearest_and_bad_inputs():
@@ -64,6 +83,8 @@ def test_selection_by_pixel_nearest_and_bad_inputs():
         segment(None, depth, K[:2])
     with pytest.raises(ValueError, match="edge_distance"):
         GeometricConfig(edge_distance=0.0)
+    with pytest.raises(ValueError, match="core_height"):
+        GeometricConfig(core_height=-0.01)
 
 
 def test_a_rendered_printer_scene_gives_the_object():

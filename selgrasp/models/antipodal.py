@@ -31,11 +31,12 @@ candidates, jit-compiled and deterministic for a key:
    to mirror itself). The pads' centre goes midway. It is where the pads are at the grasp's opening, which for
    the 2F-140 is deeper than ``tcp_depth``.
 
-Score = (1 - (theta_max / cone)^2) (1 - centring lever^2) in [0, 1], theta_max the larger contact angle,
-cone = atan(mu): 1 for a perfect antipodal pair through the object's centroid, 0 on the cone's edge (with mu = 0.8
-and a centred grasp, score > 0.8 means both angles < 17.3 deg); lever: the centroid's distance from the closing
-line, level and across it when the support is known (the arm its weight turns the object about the pads with),
-over the object's radius.
+Score = 1 - (theta_max / cone)^2 in [0, 1], theta_max the larger contact angle, cone = atan(mu): 1 for a
+perfect antipodal pair, 0 on the cone's edge (with mu = 0.8, score > 0.8 means both angles < 17.3 deg). Priority
+(the order among the grasps that pass every stage) = score (1 - centring lever^2); lever: the object's centroid's
+distance from the closing line, level and across it when the support is known (the arm its weight turns the
+object about the pads with), over the object's radius. A grasp off the centroid (a bowl's rim) is tried after
+the centred ones, not ruled out.
 Grasp frame: x = closing axis, z = approach, y = z x x; origin at the gripper base.
 """
 
@@ -117,10 +118,9 @@ def _sample(key, points, valid, normals, support_normal, config: AntipodalConfig
     theta = jnp.arccos(jnp.clip(quality, -1.0, 1.0))
     score = jnp.where(ok, jnp.clip(1.0 - (theta / np.arctan(config.friction)) ** 2, 0.0, 1.0), 0.0)
     lever = _lever(points, usable, centre + depth[:, None] * z, x, support_normal)
-    score = score * (1.0 - config.centring * lever**2)
     paired = distance >= config.min_width  # codes of types.GENERATOR_REJECTIONS
     rejected = jnp.where(ok, 0, jnp.where(~paired, 1, jnp.where(~fits, 2, 3))).astype(jnp.int8)
-    return Grasps(poses, widths, score, ok, rejected)
+    return Grasps(poses, widths, score, ok, rejected, score * (1.0 - config.centring * lever**2))
 
 
 def _lever(points, usable, pad_centres, x, up):

@@ -16,9 +16,9 @@
     10  score and orientation       score > min_score, orientation near the current gripper's, and no
                                     approach rising from the support plane (filters.max_approach_rise)
     11  collision check             no point of K_d (and of known obstacles) inside the gripper (the
-                                    engine), the support plane (the hand also closed: fingers that go deeper
-                                    as they close must not reach it; support.clearance above an estimated
-                                    one); also along the approach from the
+                                    engine), the support plane (the hand also closed on the target's cloud:
+                                    fingers that go deeper as they close must not reach it; support.clearance
+                                    above an estimated one); also along the approach from the
                                     pre-grasp (collision.approach_checks), and lifted clear of the known
                                     obstacles
     12  base frame                  T_base_grasp = T_base_camera T_camera_grasp
@@ -27,7 +27,9 @@
                                     above robot.min_link_height); quintic segments along straight lines
                                     to the best one that has them (the hand and the arm checked all along)
 
-Ranking of the survivors: higher score first, then smaller rotation angle to the current gripper
+Ranking of the survivors: those whose hand, closed fully, stays above the support plane first (should the target
+slip or be narrower than its cloud, the fingers do not dig into the support), then higher priority (the
+generator's ``Grasps.priority``, else its score), then smaller rotation angle to the current gripper
 orientation, then smaller IK cost (max joint move from the current joints; only with a robot pose).
 """
 
@@ -128,6 +130,7 @@ class PlanResult:
 
 BETWEEN_STAGES = "between stages"  # timings_ms: run()'s wall time that no stage's entry holds (set-up, glue)
 MOTION_ATTEMPTS = 20  # stage 13 plans paths for at most this many survivors, best first
+CLOSING_POINTS = 512  # target points the closing hand is stopped by at stage 11 (evenly spaced rows)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -413,8 +416,9 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
                         rotation <= f.max_rotation_angle),
                        (f"approach rising more than {np.degrees(f.max_approach_rise):.0f} deg from the support",
                         from_above)])}
-    clear = _collision_stage(stage, grasps, keep, scene_points, gripper, config, plane, plane_margin,
-                             None if known_obstacles is None else obstacles, T_base_camera)
+    clear, closes_clear = _collision_stage(stage, grasps, keep, scene_points, object_points, gripper, config, plane,
+                                           plane_margin, None if known_obstacles is None else obstacles,
+                                           T_base_camera)
     rejections["11 collision check"] = first_failures(keep, list(clear.items()))
     masks = {"generated": grasps.valid, "score": score_ok, "orientation": keep}
     masks["collision_free"] = keep & np.logical_and.reduce(list(clear.values()))
@@ -432,7 +436,8 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
         masks["reachable"] = survivors = survivors & np.isfinite(ik_cost) & arm_clear
     idx = np.flatnonzero(survivors)
     tiebreak = ik_cost[idx] if ik_cost is not None else np.zeros(len(idx))
-    ranking = idx[np.lexsort((tiebreak, np.asarray(rotation)[idx], -grasps.scores[idx]))]
+    ranking = idx[np.lexsort((tiebreak, np.asarray(rotation)[idx], -grasps.ranking_key()[idx],
+                              ~closes_clear[idx]))]
     chosen = int(ranking[0]) if len(ranking) else None
     if joints_grasp is not None and len(ranking):
         motion = MotionInputs(config, gripper, mount, scene_points, grasps.poses, joints_grasp, T_base_camera,
@@ -454,10 +459,13 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
                       ik_cost, trajectory, marks, path_rejections, support, rejections)
 
 
-def _collision_stage(stage, grasps: Grasps, keep, scene_points, gripper, config: PipelineConfig, plane,
-                     plane_margin: float, obstacles, T_base_camera) -> dict[str, np.ndarray]:
+def _collision_stage(stage, grasps: Grasps, keep, scene_points, object_points, gripper, config: PipelineConfig,
+                     plane, plane_margin: float, obstacles,
+                     T_base_camera) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Stage 11 on stage 10's survivors ``keep (G,)``: ``{reason: clear (G,) bool}`` for each test, in order
-    (True where it passes or was not run)."""
+    (True where it passes or was not run; the hand closes on ``object_points``, the target's cloud), and
+    ``(G,)`` bool: the hand closed fully stays above the plane too (a grasp the ranking prefers: should the
+    target slip or be narrower than its cloud, the fingers do not dig into the support)."""
     c, G = config.collision, len(grasps.poses)
     kept = np.flatnonzero(keep)  # the grids check stage 10's survivors only
     every_path, every_width = _approach_corridor(grasps.poses, grasps.widths, c.approach_checks,
@@ -469,20 +477,25 @@ def _collision_stage(stage, grasps: Grasps, keep, scene_points, gripper, config:
                                                   "scene points inside the hand on the approach")}
     clear["scene points inside the hand at the grasp"][kept] = ~hit[0]
     clear["scene points inside the hand on the approach"][kept] = ~hit[1:].any(axis=0)
-    if plane is not None:  # open along the approach; closed at the grasp (the 2F-140's pads go deeper closing)
-        fixed_v, finger_v = gripper.hull_vertices()  # every candidate: the plane kernel keeps one shape
-        poses_plane = np.concatenate([every_path, grasps.poses])
-        widths_plane = np.concatenate([every_width, np.zeros_like(grasps.widths)])
+    closes_clear = np.ones(G, bool)
+    if plane is not None:  # open along the approach; at the grasp closed on the target and closed fully (the
+        fixed_v, finger_v = gripper.hull_vertices()  # 2F-140's pads go deeper closing); one kernel shape
+        sample = object_points[np.linspace(0, len(object_points) - 1, min(len(object_points), CLOSING_POINTS),
+                                           dtype=int)]  # every candidate and few points: few compiled shapes
+        closed = stage("11 the hand closed on the target", gripper.closed_widths, grasps.poses, grasps.widths, sample)
+        poses_plane = np.concatenate([every_path, grasps.poses, grasps.poses])
+        widths_plane = np.concatenate([every_width, closed, np.zeros_like(closed)])
         below = np.asarray(stage("11 collision check (plane)", plane_collisions, poses_plane, widths_plane, fixed_v,
-                                 finger_v, gripper.sdf(), plane, plane_margin))
-        clear["the hand below the support plane"] = ~below.reshape(-1, G).any(axis=0)
+                                 finger_v, gripper.sdf(), plane, plane_margin)).reshape(-1, G)
+        clear["the hand below the support plane"] = ~below[:-1].any(axis=0)
+        closes_clear = ~below[-1]
     if obstacles is not None:  # lifting, the object goes with the hand: only the fixtures can be hit
         clear["lifting into the known obstacles"] = np.ones(G, bool)
         clear["lifting into the known obstacles"][kept] = ~np.asarray(stage(
             "11 collision check (lift)", check_collisions, _lifted(grasps.poses[kept], T_base_camera,
                                                                    config.robot.lift_height),
             obstacles, gripper, grasps.widths[kept], c.margin, c.backend))
-    return clear
+    return clear, closes_clear
 
 
 def plan_motion(ranking, motion: MotionInputs):

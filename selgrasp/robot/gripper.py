@@ -16,6 +16,8 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import trimesh
 
+from ..kernels.closing import closed_opening
+from ..shapes import pad_rows, padded_size
 from ..types import GripperSDF
 
 FINGER_TABLE_SIZE = 65  # widths at which finger_offset is tabulated for the kernels
@@ -190,6 +192,25 @@ class GripperModel:
             return np.full(widths.shape, max(float(p.bounds[1, 2]) for p in self.fixed_parts))
         tip = max(float(p.bounds[1, 2]) for p in self.finger_parts)
         return np.asarray(self.finger_offset(widths), np.float64)[:, 2] + tip
+
+    def closed_widths(self, poses, widths, points) -> np.ndarray:
+        """``(G,)`` m: the opening at which the pads, closing from ``widths (G,)`` at ``poses (G, 4, 4)``
+        (T_frame_grasp), stop on ``points (N, 3)`` (same frame, m): the points' extent across the pads (along x)
+        among those in the box the pads sweep (the first finger part's extent along y and z at the grasp's
+        opening), at most the opening; 0 where no point is there (the hand closes fully). A fixed opening
+        does not close: ``widths``. G and N are padded to powers of two (few compiled kernels)."""
+        poses, widths, points = (np.asarray(a, np.float64) for a in (poses, widths, points))
+        if poses.ndim != 3 or poses.shape[1:] != (4, 4) or widths.shape != poses.shape[:1]:
+            raise ValueError(f"poses, widths: expected (G, 4, 4) and (G,), got {poses.shape} and {widths.shape}")
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise ValueError(f"points: expected (N, 3) metres, got shape {points.shape}")
+        if not self.finger_parts:
+            return widths
+        g, n = padded_size(len(poses)), padded_size(len(points))
+        closed = closed_opening(*(pad_rows(a.astype(np.float32), size, fill) for a, size, fill in (
+            (poses, g, np.eye(4)), (widths, g, 0.0), (points, n, 0.0))), np.arange(n) < len(points), self.sdf(),
+            np.asarray(self.finger_parts[0].bounds, np.float32))
+        return np.asarray(closed, np.float64)[: len(poses)]
 
     def sdf(self) -> GripperSDF:
         """The gripper's SDF grids and covering spheres, built once (seconds) and cached on disk."""

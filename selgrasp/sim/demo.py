@@ -120,11 +120,11 @@ def resampled(config: PipelineConfig) -> PipelineConfig:
 
 def _ranking(plan: PlanResult, variant: str) -> np.ndarray:
     """The variant's candidates, best first: the pipeline's ranking ("full"), or every grasp that passed
-    stage 10 ("stages1-10") or was generated ("stages1-6"), by score, reachable or not."""
+    stage 10 ("stages1-10") or was generated ("stages1-6"), by the generator's ranking key, reachable or not."""
     if variant == "full":
         return plan.ranking
     candidates = np.flatnonzero(plan.stage_masks["orientation" if variant == "stages1-10" else "generated"])
-    return candidates[np.argsort(-plan.grasps.scores[candidates], kind="stable")]
+    return candidates[np.argsort(-plan.grasps.ranking_key()[candidates], kind="stable")]
 
 
 class _Executor:

@@ -1,7 +1,11 @@
 """A weight-free segmenter: the large planes of the depth image (bed, walls, table: within their own scatter,
 and what lies behind them) are background, the rest splits into instances where neighbouring pixels jump apart
-in depth; a piece seen inside another (a cup's inner bottom) joins it. Objects in contact (a mug against a
-bottle, a can standing on a tin) stay one instance: that needs colour or shape, which it does not use.
+in depth; a piece seen inside another (a cup's inner bottom) joins it. Pieces are found among the pixels that
+stand clearly above the support and then grown down to it, so that a low bridge (the smeared depth at two
+objects' feet, a strip of table left by the plane's fit) does not join two objects. Objects in contact above
+that height (a mug against a bottle, a can standing on a tin) stay one instance: on real D435 frames their depth
+runs on smoothly across the contact, and colour edges alone neither close around an object nor stop inside a
+printed one; that needs a learned segmenter.
 
     instances = GeometricSegmenter()(rgb, depth, K)
     target = instances.masks[select_instance(instances, pixel=(u, v))]    # or selection.select_at_pixel
@@ -32,8 +36,13 @@ class GeometricConfig:
     the points behind (below) the first such plane are background too (the floor beyond a table, its legs);
     ransac_iterations / ransac_points: the plane fit's hypotheses and the points it scores them on;
     edge_distance: neighbouring pixels farther apart than this (3D, m) belong to different instances;
-    min_pixels: smaller pieces are dropped (noise); seed: the fit's random seed. A piece the image shows
-    inside another (a cup's inner bottom inside its rim) that does not rise above it is part of it."""
+    core_height: pieces are found among the pixels at least this high above the first plane (m), then grown
+    down to it over at most grow_pixels linked neighbours; what that leaves forms pieces of its own (an object
+    lower than core_height). An object whose taller parts join only through parts lower than this splits (heights
+    from the bed would split the printed parts lying on it; the first plane found there lies below the bed, and
+    on the real tables it is the table's, or the floor's under a small table, where the cut then does not help);
+    min_pixels: smaller pieces are dropped (noise); seed: the fit's random seed. A piece the image shows inside
+    another (a cup's inner bottom inside its rim) that does not rise above it is part of it."""
 
     min_depth: float = 0.15
     max_depth: float = 1.5
@@ -45,6 +54,8 @@ class GeometricConfig:
     ransac_iterations: int = 200
     ransac_points: int = 4000
     edge_distance: float = 0.01
+    core_height: float = 0.015
+    grow_pixels: int = 12
     min_pixels: int = 200
     seed: int = 0
 
@@ -52,6 +63,9 @@ class GeometricConfig:
         for name in ("plane_tolerance", "edge_distance", "ransac_iterations", "ransac_points", "min_pixels"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"segmentation.{name}: expected > 0, got {getattr(self, name)!r}")
+        for name in ("core_height", "grow_pixels"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"segmentation.{name}: expected >= 0, got {getattr(self, name)!r}")
         if not 0 <= self.min_depth < self.max_depth:
             raise ValueError(f"segmentation.min_depth / max_depth: expected 0 <= min < max, got {self.min_depth!r} "
                              f"and {self.max_depth!r}")
@@ -78,7 +92,11 @@ class GeometricSegmenter:
         valid = np.asarray(valid).reshape(depth.shape)
         background, heights = self.planes(points, valid)
         foreground = valid & ~background
-        pieces = _merge_enclosed(_split_at_depth_jumps(points, foreground, c.edge_distance), heights)
+        links = _links(points, foreground, c.edge_distance)
+        pieces = _split_at_depth_jumps(foreground & (heights >= c.core_height), links)
+        pieces = _grow(pieces, foreground, links, c.grow_pixels)
+        low = _split_at_depth_jumps(foreground & (pieces == 0), links)
+        pieces = _merge_enclosed(np.where(low > 0, low + pieces.max(), pieces), heights)
         sizes = np.bincount(pieces.ravel())[1:]
         keep = np.flatnonzero(sizes >= c.min_pixels)
         keep = keep[np.argsort(-sizes[keep], kind="stable")] + 1  # largest first
@@ -145,29 +163,43 @@ def _merge_enclosed(pieces: np.ndarray, heights: np.ndarray) -> np.ndarray:
     return labels
 
 
-def _split_at_depth_jumps(points: np.ndarray, foreground: np.ndarray, edge_distance: float) -> np.ndarray:
-    """``(H, W)`` int labels (0 = none) of the foreground's 4-connected pieces, neighbours linked only when
-    closer than ``edge_distance`` m. Pixels at a jump are labelled after the pieces, from their nearest linked
-    neighbour, so the occluding contours stay in the masks."""
-    linked = []  # per direction: foreground pixel and its neighbour both in, and close
-    shifts = ((0, 1), (0, -1), (1, 0), (-1, 0))
-    for dv, du in shifts:
-        nb_points = np.roll(points, (-dv, -du), axis=(0, 1))
-        nb_in = np.roll(foreground, (-dv, -du), axis=(0, 1))
-        edge = np.zeros(foreground.shape, bool)  # the neighbour beyond the image border does not exist
-        if dv:
-            edge[-1 if dv > 0 else 0, :] = True
-        else:
-            edge[:, -1 if du > 0 else 0] = True
-        gap = np.linalg.norm(points - nb_points, axis=-1)
-        linked.append((gap, foreground & nb_in & ~edge))
-    at_jump = foreground & np.any([f & (g >= edge_distance) for g, f in linked], axis=0)
-    pieces, _ = ndimage.label(foreground & ~at_jump)
-    labels, best_gap = pieces.copy(), np.full(foreground.shape, np.inf)
-    for (dv, du), (gap, ok) in zip(shifts, linked, strict=True):
-        nb_label = np.roll(pieces, (-dv, -du), axis=(0, 1))
-        better = at_jump & ok & (nb_label > 0) & (gap < edge_distance) & (gap < best_gap)
-        labels = np.where(better, nb_label, labels)
-        best_gap = np.where(better, gap, best_gap)
-    return labels
+SHIFTS = ((0, 1), (0, -1), (1, 0), (-1, 0))  # (dv, du) to the 4 neighbours
 
+
+def _links(points: np.ndarray, foreground: np.ndarray, edge_distance: float) -> list[np.ndarray]:
+    """Per neighbour of ``SHIFTS``: ``(H, W)`` bool, the pixel and that neighbour both in ``foreground`` and
+    closer than ``edge_distance`` m in ``points (H, W, 3)`` (no neighbour beyond the image border)."""
+    links = []
+    for dv, du in SHIFTS:
+        beyond = np.zeros(foreground.shape, bool)
+        if dv:
+            beyond[-1 if dv > 0 else 0, :] = True
+        else:
+            beyond[:, -1 if du > 0 else 0] = True
+        gap = np.linalg.norm(points - np.roll(points, (-dv, -du), axis=(0, 1)), axis=-1)
+        links.append(foreground & np.roll(foreground, (-dv, -du), axis=(0, 1)) & ~beyond & (gap < edge_distance))
+    return links
+
+
+def _split_at_depth_jumps(region: np.ndarray, links: list[np.ndarray]) -> np.ndarray:
+    """``(H, W)`` int labels (0 = none) of ``region``'s 4-connected pieces, neighbours joined only where
+    ``links`` (``_links``) does. Pixels at a jump (some neighbour in the region, not linked) are labelled after
+    the pieces, from a linked neighbour, so that the occluding contours stay in the masks."""
+    linked = sum(ok & np.roll(region, (-dv, -du), axis=(0, 1)) for (dv, du), ok in zip(SHIFTS, links, strict=True))
+    neighbours = ndimage.correlate(region.astype(int), [[0, 1, 0], [1, 0, 1], [0, 1, 0]], mode="constant")
+    at_jump = region & (linked < neighbours)
+    pieces, _ = ndimage.label(region & ~at_jump)
+    return _grow(pieces, region, links, 1)
+
+
+def _grow(labels: np.ndarray, region: np.ndarray, links: list[np.ndarray], steps: int) -> np.ndarray:
+    """``labels`` spread over the unlabelled pixels of ``region``, ``steps`` linked neighbours at most."""
+    for _ in range(steps):
+        grown = labels.copy()
+        for (dv, du), ok in zip(SHIFTS, links, strict=True):
+            neighbour = np.roll(labels, (-dv, -du), axis=(0, 1))
+            grown = np.where((grown == 0) & region & ok & (neighbour > 0), neighbour, grown)
+        if np.array_equal(grown, labels):
+            break
+        labels = grown
+    return labels
