@@ -263,7 +263,8 @@ def _ablation(args) -> int:
 def _make_grasp_data(args) -> int:
     from .sim.grasp_data import GraspDataConfig, make_grasp_data
 
-    config = GraspDataConfig(views=args.views, grasps=args.grasps, printer=args.printer)
+    config = GraspDataConfig(views=args.views, grasps=args.grasps, printer=args.printer,
+                             depth_noise=args.depth_noise)
     summary = make_grasp_data(args.out, args.objects, seed=args.seed, config=config, workers=args.workers,
                               progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
     print(f"{args.out}: {summary['objects']} objects, {summary['grasps']} grasps labelled "
@@ -488,6 +489,9 @@ def main(argv: list[str] | None = None) -> int:
     grasp_data.add_argument("--seed", type=int, default=0, help="first object seed")
     grasp_data.add_argument("--printer", action="store_true",
                             help="inside the printer, seen and grasped from its open front, reachable by the arm")
+    grasp_data.add_argument("--depth-noise", choices=("random", "d435"), default="random",
+                            help="each view's depth noise drawn (edges dropped or flying, holes, ripple), or the "
+                            "SDK's default (edges dropped)")
     grasp_data.add_argument("--workers", type=int, default=1, help="processes")
     grasp_data.set_defaults(run=_make_grasp_data)
 

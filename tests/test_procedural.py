@@ -61,6 +61,8 @@ def test_grasp_data_shard_shapes_and_labels(tmp_path):
     from selgrasp.sim.grasp_data import POINTS, REASONS, GraspDataConfig, make_grasp_data
     from selgrasp.sim.trials import TrialConfig
 
+    with pytest.raises(ValueError, match="depth_noise"):
+        GraspDataConfig(depth_noise="kinect")
     summary = make_grasp_data(tmp_path, 1, seed=4, config=GraspDataConfig(views=2, grasps=12))
     data = np.load(tmp_path / "object_000004.npz")
     G, screened = len(data["success"]), data["screened"]

@@ -7,7 +7,7 @@ mujoco = pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
 
 import trimesh  # noqa: E402
 
-from selgrasp.sim.camera import Intrinsics, d435_noise, look_at, render  # noqa: E402
+from selgrasp.sim.camera import DepthNoise, Intrinsics, d435_noise, look_at, render  # noqa: E402
 from selgrasp.sim.cell import (  # noqa: E402
     NOSLIP_ITERATIONS,
     build_cell,
@@ -89,6 +89,32 @@ def test_d435_noise_model():
     expected_rms = 0.5**2 * 0.08 / (616.4 * 0.050)
     assert abs(np.std(noisy[:, 102:] - 0.8) - 0.8**2 * 0.08 / (616.4 * 0.05)) < 0.4e-3
     assert np.std(left - 0.5) < expected_rms + 0.3e-3 and np.abs(np.mean(left - 0.5)) < 2e-4
+
+
+def test_flying_pixels_holes_and_ripple():
+    depth = np.full((200, 200), 0.5, np.float32)
+    depth[:, 100:] = 0.8  # a 30 cm jump: occlusion edge
+    quiet = d435_noise(depth, 616.4, np.random.default_rng(1))
+    np.testing.assert_array_equal(d435_noise(depth, 616.4, np.random.default_rng(1), DepthNoise()), quiet)
+    fly = d435_noise(depth, 616.4, np.random.default_rng(1), DepthNoise(edge="fly", edge_width=2))
+    edge = fly[:, 97:103]
+    assert np.all(edge > 0.49) and np.all(edge < 0.81)  # valid, between the two surfaces
+    assert np.mean((edge > 0.52) & (edge < 0.78)) > 0.5  # mostly neither: flying
+    np.testing.assert_array_equal(fly[:, :96], quiet[:, :96])  # away from the edge: untouched
+    holes = d435_noise(depth, 616.4, np.random.default_rng(2), DepthNoise(holes=0.05, hole_radius=3.0))
+    lost = np.mean(holes[:, 110:] == 0)
+    assert 0.03 < lost < 0.08  # about the share asked for (blobs overlap a little)
+    flat = np.full((200, 200), 1.0, np.float32)
+    rippled = d435_noise(flat, 616.4, np.random.default_rng(3), DepthNoise(ripple=0.004, ripple_length=8.0))
+    plain = d435_noise(flat, 616.4, np.random.default_rng(3))
+    assert 0.003 < np.std(rippled - plain) < 0.005  # 4 mm at 1 m
+    smooth = rippled - plain
+    assert np.corrcoef(smooth[:, :-4].ravel(), smooth[:, 4:].ravel())[0, 1] > 0.7  # correlated over pixels
+    for bad in (dict(edge="blur"), dict(holes=1.0), dict(edge_width=0), dict(ripple=-0.001)):
+        with pytest.raises(ValueError):
+            DepthNoise(**bad)
+    draws = [DepthNoise.random(np.random.default_rng(k)) for k in range(40)]
+    assert {d.edge for d in draws} == {"drop", "fly"} and max(d.holes for d in draws) <= 0.03
 
 
 def test_the_simulated_ur5_is_the_pipelines_kinematics():

@@ -3,13 +3,13 @@
 For each object (``selgrasp.sim.procedural``, drawn from the object's seed): a cell with the bed and the free
 gripper (no printer frame: the object is seen and grasped from every side), the object dropped and settled;
 ``views`` single-view observations as the pipeline sees them (camera at 0.3-0.5 m, 25-65 degrees above the
-bed, any azimuth, any roll about the optical axis; D435 noise; the simulator's mask; stages 4-6 of the
-pipeline: back-projection, outlier removal) kept as ``points`` of ``POINTS`` inliers. Candidate grasps: the
-antipodal sampler's on every view (the pipeline's stage 9) and random ones aimed at the object, then hard
-examples: copies of the grasps that held, turned ~10 degrees about the pads' centre and shifted ~1 cm (near
-misses and near hits). Each is first screened against the bed plane (``kernels.plane``; a grasp into the bed
-is first made up to 2 cm shallower): hits are labelled "hit the printer" without a trial; the rest,
-``grasps`` per object, by free-floating trials (``TrialRunner``).
+bed, any azimuth, any roll about the optical axis; D435 noise, its edges, holes and ripple drawn per view; the
+simulator's mask; stages 4-6 of the pipeline: back-projection, outlier removal) kept as ``points`` of ``POINTS``
+inliers. Candidate grasps: the antipodal sampler's on every view (the pipeline's stage 9) and random ones aimed
+at the object, then hard examples: copies of the grasps that held, turned ~10 degrees about the pads' centre
+and shifted ~1 cm (near misses and near hits). Each is first screened against the bed plane (``kernels.plane``;
+a grasp into the bed is first made up to 2 cm shallower): hits are labelled "hit the printer" without a trial;
+the rest, ``grasps`` per object, by free-floating trials (``TrialRunner``).
 
 One shard per object, ``DIR/object_<seed>.npz``:
   points          (V, POINTS, 3) float16, camera frame of each view, m
@@ -44,7 +44,7 @@ from ..robot.mount import HandEyeMount
 from ..robot.paths import level_out
 from ..transforms import invert_rigid, transform_points
 from ..types import Observation
-from .camera import orbit, render
+from .camera import DepthNoise, orbit, render
 from .cell import build_cell, default_robot_base, frame_points, object_poses, settle
 from .demo import ENTRY_DISTANCE
 from .objects import SimObject
@@ -69,7 +69,9 @@ REASONS = ("held", "collision at pre-grasp", "hit the printer", "nothing grasped
 class GraspDataConfig:
     """views: observations per object; grasps: trials per object, of which ``perturbed`` and ``random`` are
     fractions (the rest antipodal); position_noise m and angle_noise rad of the perturbed copies; printer:
-    the object inside the printer (``PRINTER_DATA``) instead of on a frameless bed."""
+    the object inside the printer (``PRINTER_DATA``) instead of on a frameless bed; depth_noise: "random" (each
+    view's drawn by ``camera.DepthNoise.random``: edges dropped or flying, holes, ripple, as real frames vary) or
+    "d435" (the SDK's default: edges dropped)."""
 
     views: int = 4
     grasps: int = 160
@@ -78,6 +80,11 @@ class GraspDataConfig:
     position_noise: float = 0.01
     angle_noise: float = np.radians(10.0)
     printer: bool = False  # the printer's frame and enclosure around the bed (``PRINTER_DATA``)
+    depth_noise: str = "random"
+
+    def __post_init__(self):
+        if self.depth_noise not in ("random", "d435"):
+            raise ValueError(f"depth_noise: expected 'random' or 'd435', got {self.depth_noise!r}")
 
 
 def _camera_pose(rng: np.random.Generator, target: np.ndarray, printer: bool) -> np.ndarray:
@@ -149,7 +156,7 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
         if len(views) == cfg.views:
             break
         T_wc = _camera_pose(rng, target, cfg.printer)
-        rgbd = render(cell, T_wc, noise=True, rng=rng)
+        rgbd = render(cell, T_wc, noise=DepthNoise.random(rng) if cfg.depth_noise == "random" else True, rng=rng)
         mask = rgbd.segmentation == 0
         if mask.sum() < 50:
             continue
