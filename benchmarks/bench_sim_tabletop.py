@@ -29,13 +29,12 @@ from selgrasp.config import PipelineConfig
 from selgrasp.pipeline import run
 from selgrasp.robot.grippers import load_gripper
 from selgrasp.sim.camera import orbit, render
-from selgrasp.sim.cell import PrinterConfig, build_cell, settle
+from selgrasp.sim.cell import TABLETOP, build_cell, settle
 from selgrasp.sim.procedural import KINDS, random_object
 from selgrasp.sim.trials import TrialRunner
 from selgrasp.types import Observation
 
 ROOT = Path(__file__).resolve().parents[1]
-TABLE = PrinterConfig(bed_side=0.6, bed_top=0.06)  # the bed as a 60 cm table slab; no frame or enclosure
 MIN_PIXELS = 500
 TABLETOP_KINDS = ("box", "cylinder", "superquadric", "cup", "vessel", "union")  # the real frames' kinds of object
 
@@ -46,9 +45,9 @@ def scene(seed: int, kinds_from=TABLETOP_KINDS):
     kinds = [kinds_from[k] for k in rng.integers(len(kinds_from), size=rng.integers(3, 7))]
     objects = [random_object(rng, kind=kind, size_range=(0.04, 0.12), name=f"{kind}{i}")
                for i, kind in enumerate(kinds)]
-    cell = build_cell(objects, TABLE, seed=seed, free_gripper=load_gripper(), frame=False)
+    cell = build_cell(objects, TABLETOP, seed=seed, free_gripper=load_gripper(), frame=False)
     settle(cell)
-    centre = np.array([0.0, 0.0, TABLE.bed_top])
+    centre = np.array([0.0, 0.0, TABLETOP.bed_top])
     camera = orbit(centre, rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(35, 70)), rng.uniform(0.6, 1.0))
     return cell, objects, render(cell, camera, noise=True, rng=rng)
 

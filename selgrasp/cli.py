@@ -102,6 +102,15 @@ def _with_plane(config, text: str):
     return dataclasses.replace(config, collision=collision)
 
 
+def _int_pair(text: str) -> tuple[int, int]:
+    """argparse type: "LOW,HIGH" -> (LOW, HIGH), two integers."""
+    try:
+        low, high = (int(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LOW,HIGH (two integers), got {text!r}") from None
+    return low, high
+
+
 def _mask_at_pixel(observation, text: str, max_width: float) -> np.ndarray:
     """The object at (or nearest) the pixel ``text`` = "u,v" (``models.segmentation.select_at_pixel``)."""
     from .models.segmentation import select_at_pixel
@@ -263,8 +272,11 @@ def _ablation(args) -> int:
 def _make_grasp_data(args) -> int:
     from .sim.grasp_data import GraspDataConfig, make_grasp_data
 
-    config = GraspDataConfig(views=args.views, grasps=args.grasps, printer=args.printer,
-                             depth_noise=args.depth_noise)
+    try:
+        config = GraspDataConfig(views=args.views, grasps=args.grasps, printer=args.printer,
+                                 depth_noise=args.depth_noise, clutter=args.clutter)
+    except ValueError as err:
+        raise SystemExit(f"selgrasp make-grasp-data: {err}") from None
     summary = make_grasp_data(args.out, args.objects, seed=args.seed, config=config, workers=args.workers,
                               progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
     print(f"{args.out}: {summary['objects']} objects, {summary['grasps']} grasps labelled "
@@ -492,6 +504,9 @@ def main(argv: list[str] | None = None) -> int:
     grasp_data.add_argument("--depth-noise", choices=("random", "d435"), default="random",
                             help="each view's depth noise drawn (edges dropped or flying, holes, ripple), or the "
                             "SDK's default (edges dropped)")
+    grasp_data.add_argument("--clutter", type=_int_pair, default=(0, 0), metavar="LOW,HIGH",
+                            help="other objects around the target on a 60 cm table, drawn from LOW..HIGH "
+                            "(default 0,0: the target alone on the bed)")
     grasp_data.add_argument("--workers", type=int, default=1, help="processes")
     grasp_data.set_defaults(run=_make_grasp_data)
 

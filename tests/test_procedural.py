@@ -113,3 +113,25 @@ def test_printer_grasp_data_comes_from_the_front_and_screens_what_the_arm_cannot
     top_down[:3, :3] = np.diag([1.0, -1.0, -1.0])
     top_down[:3, 3] = [-0.05, 0.0, 0.30]
     assert not reach(top_down[None])[0]
+
+
+def test_cluttered_grasp_data_keeps_the_scene_around_the_target(tmp_path):
+    pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    from selgrasp.sim.cell import TABLETOP
+    from selgrasp.sim.grasp_data import SCENE_POINTS, SCENE_RADIUS, GraspDataConfig, make_grasp_data
+
+    with pytest.raises(ValueError, match="clutter"):
+        GraspDataConfig(clutter=(3, 2))
+    with pytest.raises(ValueError, match="clutter"):
+        GraspDataConfig(clutter=(1, 2), printer=True)
+    make_grasp_data(tmp_path, 1, seed=7, config=GraspDataConfig(views=2, grasps=8, clutter=(3, 3)))
+    data = np.load(tmp_path / "object_000007.npz")
+    assert int(data["clutter"]) == 3 and data["scene_points"].shape == (2, SCENE_POINTS, 3)
+    for v in range(2):  # around the target's points, in the same camera frame, and the table among them
+        scene, target = (data[k][v].astype(np.float64) for k in ("scene_points", "points"))
+        assert np.all(np.linalg.norm(scene - target.mean(axis=0), axis=1) < SCENE_RADIUS + 0.02)  # a subset's mean
+        T = data["T_world_camera"][v].astype(np.float64)
+        height = scene @ T[:3, :3].T[:, 2] + T[2, 3]  # world z
+        assert np.mean(np.abs(height - TABLETOP.bed_top) < 0.004) > 0.2
+    distance = np.linalg.norm(data["T_world_camera"][:, :3, 3] - data["T_world_object"][:3, 3], axis=1)
+    assert np.all((distance > 0.3) & (distance < 1.1))

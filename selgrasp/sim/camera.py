@@ -175,8 +175,10 @@ def d435_noise(depth: np.ndarray, fx: float, rng: np.random.Generator, noise: De
         size = 2 * noise.edge_width + 1
         near = ndimage.minimum_filter(np.where(z > 0, z, np.inf), size)
         far = ndimage.maximum_filter(z, size)
+        seen = np.isfinite(near)  # some surface around
+        near = np.where(seen, near, far)
         flying = near + rng.uniform(size=z.shape) * (far - near)
-        noisy = np.where(jump & np.isfinite(near), np.round(flying * 1000.0) / 1000.0, noisy)
+        noisy = np.where(jump & seen, np.round(flying * 1000.0) / 1000.0, noisy)
     if noise.holes:
         seeds = rng.random(z.shape) < noise.holes / (np.pi * noise.hole_radius**2)
         noisy[ndimage.distance_transform_edt(~seeds) <= noise.hole_radius] = 0.0

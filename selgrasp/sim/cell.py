@@ -54,6 +54,9 @@ class PrinterConfig:
     wall: float = 0.005
 
 
+TABLETOP = PrinterConfig(bed_side=0.6, bed_top=0.06)  # the bed as a 60 cm table slab (use with frame=False)
+
+
 @dataclasses.dataclass
 class Cell:
     """A compiled cell. objects: names in body order; sim_objects: the objects themselves; object_bodies:

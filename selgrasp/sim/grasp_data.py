@@ -13,13 +13,15 @@ the rest, ``grasps`` per object, by free-floating trials (``TrialRunner``).
 
 One shard per object, ``DIR/object_<seed>.npz``:
   points          (V, POINTS, 3) float16, camera frame of each view, m
+  scene_points    (V, SCENE_POINTS, 3) float16, the scene around the target in each view (the bed or table,
+                  the neighbours; not the target), camera frame, m
   T_world_camera  (V, 4, 4) float32
   T_world_grasp   (G, 4, 4) float32 (grasp frame at the gripper base, +z approach, +x closing)
   T_world_object  (4, 4) float32, the settled object's mesh frame
   widths          (G,) float32 m;  source (G,) int8: 0 antipodal, 1 perturbed, 2 random
   success         (G,) bool;       reason (G,) int8, index into ``REASONS``
   screened        (G,) bool: labelled by the bed-plane screen, not by a trial
-  kind, size, seed                 the object's kind, largest extent (m) and seed
+  kind, size, seed, clutter        the object's kind, largest extent (m), seed and how many others lay around it
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..config import PipelineConfig
+from ..kernels.backproject import backproject
 from ..kernels.collision import check_collisions
 from ..kernels.plane import plane_clearance
 from ..models.antipodal import AntipodalGenerator
@@ -45,7 +48,7 @@ from ..robot.paths import level_out
 from ..transforms import invert_rigid, transform_points
 from ..types import Observation
 from .camera import DepthNoise, orbit, render
-from .cell import build_cell, default_robot_base, frame_points, object_poses, settle
+from .cell import TABLETOP, build_cell, default_robot_base, frame_points, object_poses, settle
 from .demo import ENTRY_DISTANCE
 from .objects import SimObject
 from .pool import process_pool
@@ -61,6 +64,8 @@ POINTS = 1024
 FRONT_AZIMUTH, FRONT_ELEVATION, FRONT_DESCENT, PRINTER_LIFT = 35.0, (15.0, 40.0), (10.0, 60.0), 0.03
 ARM_MARGIN, HAND_STEPS = 0.005, 3  # m; hand poses checked between the entry and the pre-grasp
 LIFT_GAP, MAX_LIFT = 0.003, 0.02  # m: grasps into the bed are moved back along the approach (see _Labeller)
+TABLE_DISTANCE = (0.35, 1.0)  # m: cameras over a cluttered table, a wrist's or a fixed one's
+SCENE_POINTS, SCENE_RADIUS = 1024, 0.15  # scene points kept per view, within this of the target's centroid (m)
 REASONS = ("held", "collision at pre-grasp", "hit the printer", "nothing grasped", "dropped", "slipped",
            "unreachable")
 
@@ -71,7 +76,9 @@ class GraspDataConfig:
     fractions (the rest antipodal); position_noise m and angle_noise rad of the perturbed copies; printer:
     the object inside the printer (``PRINTER_DATA``) instead of on a frameless bed; depth_noise: "random" (each
     view's drawn by ``camera.DepthNoise.random``: edges dropped or flying, holes, ripple, as real frames vary) or
-    "d435" (the SDK's default: edges dropped)."""
+    "d435" (the SDK's default: edges dropped); clutter: (low, high), how many other procedural objects (any kind,
+    4-12 cm) are dropped with the target, drawn uniformly; with any, the bed is a 60 cm table slab
+    (``cell.TABLETOP``) seen from a wrist's or a fixed camera's 0.35-1.0 m, and the trials meet the neighbours."""
 
     views: int = 4
     grasps: int = 160
@@ -81,19 +88,23 @@ class GraspDataConfig:
     angle_noise: float = np.radians(10.0)
     printer: bool = False  # the printer's frame and enclosure around the bed (``PRINTER_DATA``)
     depth_noise: str = "random"
+    clutter: tuple[int, int] = (0, 0)
 
     def __post_init__(self):
         if self.depth_noise not in ("random", "d435"):
             raise ValueError(f"depth_noise: expected 'random' or 'd435', got {self.depth_noise!r}")
+        low, high = self.clutter
+        if not 0 <= low <= high or (high and self.printer):
+            raise ValueError(f"clutter: expected 0 <= low <= high, and (0, 0) inside the printer, got {self.clutter}")
 
 
-def _camera_pose(rng: np.random.Generator, target: np.ndarray, printer: bool) -> np.ndarray:
+def _camera_pose(rng: np.random.Generator, target: np.ndarray, printer: bool, table: bool = False) -> np.ndarray:
     if printer:  # from the open front (-x), as the wrist camera looks in
         spread = np.radians(FRONT_AZIMUTH)
         azimuth, elevation = np.pi + rng.uniform(-spread, spread), np.radians(rng.uniform(*FRONT_ELEVATION))
     else:
-        azimuth, elevation = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(25, 65))
-    T = orbit(target, azimuth, elevation, rng.uniform(0.3, 0.5))
+        azimuth, elevation = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(25, 75 if table else 65))
+    T = orbit(target, azimuth, elevation, rng.uniform(*TABLE_DISTANCE if table else (0.3, 0.5)))
     roll = np.eye(4)
     roll[:3, :3] = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi)).as_matrix()
     return T @ roll
@@ -131,19 +142,24 @@ def _perturb(rng, T: np.ndarray, cfg: GraspDataConfig, pad_depth: float) -> np.n
 
 def make_object_data(seed: int, config: GraspDataConfig | None = None) -> dict:
     """The shard of the object drawn from ``seed`` (see the module docstring), as a dict of arrays."""
+    cfg = config or GraspDataConfig()
     rng = np.random.default_rng(seed)
-    return label_object(random_object(rng), seed, config, rng)
+    target = random_object(rng)
+    others = [random_object(rng, size_range=(0.04, 0.12), name=f"clutter{k}")
+              for k in range(rng.integers(cfg.clutter[0], cfg.clutter[1] + 1))]
+    return label_object(target, seed, cfg, rng, others)
 
 
 def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = None,
-                 rng: np.random.Generator | None = None) -> dict:
+                 rng: np.random.Generator | None = None, others=()) -> dict:
     """Views and labelled grasps of ``obj`` dropped on the bed of a frameless cell (``config.printer``: inside
-    the printer) from ``seed`` (the module docstring's recipe; ``rng`` draws the views and grasps, default one
-    from ``seed``), as a shard's dict."""
+    the printer; with ``others``, SimObjects, on a table slab among them) from ``seed`` (the module docstring's
+    recipe; ``rng`` draws the views and grasps, default one from ``seed``), as a shard's dict."""
     cfg = config or GraspDataConfig()
     rng = rng if rng is not None else np.random.default_rng(seed)
     gripper = load_gripper()
-    cell = build_cell([obj], seed=seed, free_gripper=gripper, frame=cfg.printer)
+    cell = build_cell([obj, *others], TABLETOP if others else None, seed=seed, free_gripper=gripper,
+                      frame=cfg.printer)
     settle(cell)
     T_obj = object_poses(cell)[0]
     surface = obj.mesh.sample(2000, seed=seed) @ T_obj[:3, :3].T + T_obj[:3, 3]
@@ -151,11 +167,11 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     pipeline = PipelineConfig()
     generator = AntipodalGenerator(gripper, pipeline.generator)
     up = np.array([0.0, 0.0, 1.0])
-    views, cameras, candidates = [], [], []
+    views, scenes, cameras, candidates = [], [], [], []
     for v in range(cfg.views * 3):  # views where the object is seen too little are drawn again
         if len(views) == cfg.views:
             break
-        T_wc = _camera_pose(rng, target, cfg.printer)
+        T_wc = _camera_pose(rng, target, cfg.printer, table=bool(others))
         rgbd = render(cell, T_wc, noise=DepthNoise.random(rng) if cfg.depth_noise == "random" else True, rng=rng)
         mask = rgbd.segmentation == 0
         if mask.sum() < 50:
@@ -166,6 +182,7 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
             continue
         keep = rng.choice(np.flatnonzero(inliers), POINTS, replace=inliers.sum() < POINTS)
         views.append(points[keep])
+        scenes.append(_scene_near(rng, rgbd, ~mask, points[inliers].mean(axis=0)))
         cameras.append(T_wc)
         grasps = generator(jax.random.key(seed * 100 + v), points, inliers, normals, T_wc[:3, :3].T @ up)
         ok = np.flatnonzero(np.asarray(grasps.valid))
@@ -193,9 +210,20 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
         poses, widths = np.stack(labeller.poses)[pick], np.array(labeller.widths)[pick]
         labeller.add(_perturb(rng, poses, cfg, pad_depth), widths, 1, budget)
     shard = labeller.arrays()
-    return dict(points=np.stack(views).astype(np.float16), T_world_camera=np.stack(cameras).astype(np.float32),
-                T_world_object=T_obj.astype(np.float32), **shard,
-                kind=np.array(obj.name), size=np.float32(np.ptp(surface, 0).max()), seed=np.int64(seed))
+    return dict(points=np.stack(views).astype(np.float16), scene_points=np.stack(scenes).astype(np.float16),
+                T_world_camera=np.stack(cameras).astype(np.float32), T_world_object=T_obj.astype(np.float32),
+                **shard, kind=np.array(obj.name), size=np.float32(np.ptp(surface, 0).max()), seed=np.int64(seed),
+                clutter=np.int64(len(others)))
+
+
+def _scene_near(rng, rgbd, around: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """``(SCENE_POINTS, 3)`` camera-frame points of ``rgbd`` outside the target (pixels ``around``) within
+    ``SCENE_RADIUS`` of ``centre`` (drawn with replacement where fewer; the centre itself where none)."""
+    points, valid = (np.asarray(a) for a in backproject(rgbd.depth, rgbd.K, around))
+    near = np.flatnonzero(valid & (np.linalg.norm(points - centre, axis=1) < SCENE_RADIUS))
+    if not len(near):
+        return np.tile(centre, (SCENE_POINTS, 1))
+    return points[rng.choice(near, SCENE_POINTS, replace=len(near) < SCENE_POINTS)]
 
 
 class _ArmReach:
