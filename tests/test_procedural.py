@@ -6,10 +6,10 @@ import pytest
 import trimesh
 
 from selgrasp.sim.objects import OBJECTS, SimObject
-from selgrasp.sim.procedural import KINDS, random_object
+from selgrasp.sim.procedural import KINDS, TABLE_KINDS, random_object
 
 
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", KINDS + TABLE_KINDS)
 def test_every_kind_is_a_union_of_convex_parts_in_the_size_range(kind):
     rng = np.random.default_rng(3)
     for _ in range(3):
@@ -124,9 +124,13 @@ def test_cluttered_grasp_data_keeps_the_scene_around_the_target(tmp_path):
         GraspDataConfig(clutter=(3, 2))
     with pytest.raises(ValueError, match="clutter"):
         GraspDataConfig(clutter=(1, 2), printer=True)
-    make_grasp_data(tmp_path, 1, seed=7, config=GraspDataConfig(views=2, grasps=8, clutter=(3, 3)))
+    with pytest.raises(ValueError, match="kinds"):
+        GraspDataConfig(kinds=("box", "teapot"))
+    config = GraspDataConfig(views=2, grasps=8, clutter=(3, 3), kinds=TABLE_KINDS)
+    make_grasp_data(tmp_path, 1, seed=7, config=config)
     data = np.load(tmp_path / "object_000007.npz")
     assert int(data["clutter"]) == 3 and data["scene_points"].shape == (2, SCENE_POINTS, 3)
+    assert str(data["kind"]) in TABLE_KINDS
     for v in range(2):  # around the target's points, in the same camera frame, and the table among them
         scene, target = (data[k][v].astype(np.float64) for k in ("scene_points", "points"))
         assert np.all(np.linalg.norm(scene - target.mean(axis=0), axis=1) < SCENE_RADIUS + 0.02)  # a subset's mean

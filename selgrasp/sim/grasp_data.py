@@ -52,7 +52,7 @@ from .cell import TABLETOP, build_cell, default_robot_base, frame_points, object
 from .demo import ENTRY_DISTANCE
 from .objects import SimObject
 from .pool import process_pool
-from .procedural import random_object
+from .procedural import KINDS, TABLE_KINDS, random_object
 from .trials import TrialConfig, TrialRunner
 
 POINTS = 1024
@@ -78,7 +78,9 @@ class GraspDataConfig:
     view's drawn by ``camera.DepthNoise.random``: edges dropped or flying, holes, ripple, as real frames vary) or
     "d435" (the SDK's default: edges dropped); clutter: (low, high), how many other procedural objects (any kind,
     4-12 cm) are dropped with the target, drawn uniformly; with any, the bed is a 60 cm table slab
-    (``cell.TABLETOP``) seen from a wrist's or a fixed camera's 0.35-1.0 m, and the trials meet the neighbours."""
+    (``cell.TABLETOP``) seen from a wrist's or a fixed camera's 0.35-1.0 m, and the trials meet the neighbours;
+    kinds: the procedural kinds the target and its neighbours are drawn from (None: ``procedural.KINDS``, as the
+    shipped weights' data; add ``procedural.TABLE_KINDS`` for tubes, mugs, bowls, plates and bananas)."""
 
     views: int = 4
     grasps: int = 160
@@ -89,8 +91,12 @@ class GraspDataConfig:
     printer: bool = False  # the printer's frame and enclosure around the bed (``PRINTER_DATA``)
     depth_noise: str = "random"
     clutter: tuple[int, int] = (0, 0)
+    kinds: tuple[str, ...] | None = None
 
     def __post_init__(self):
+        unknown = set(self.kinds or ()) - set(KINDS + TABLE_KINDS)
+        if unknown or self.kinds == ():
+            raise ValueError(f"kinds: expected some of {list(KINDS + TABLE_KINDS)}, got {self.kinds}")
         if self.depth_noise not in ("random", "d435"):
             raise ValueError(f"depth_noise: expected 'random' or 'd435', got {self.depth_noise!r}")
         low, high = self.clutter
@@ -144,8 +150,11 @@ def make_object_data(seed: int, config: GraspDataConfig | None = None) -> dict:
     """The shard of the object drawn from ``seed`` (see the module docstring), as a dict of arrays."""
     cfg = config or GraspDataConfig()
     rng = np.random.default_rng(seed)
-    target = random_object(rng)
-    others = [random_object(rng, size_range=(0.04, 0.12), name=f"clutter{k}")
+    def kind():
+        return None if cfg.kinds is None else cfg.kinds[rng.integers(len(cfg.kinds))]
+
+    target = random_object(rng, kind())
+    others = [random_object(rng, kind(), size_range=(0.04, 0.12), name=f"clutter{k}")
               for k in range(rng.integers(cfg.clutter[0], cfg.clutter[1] + 1))]
     return label_object(target, seed, cfg, rng, others)
 

@@ -5,7 +5,9 @@ MuJoCo collides it exactly as drawn and no convex decomposition is needed. Kinds
 box, cylinder, superquadric (convex, exponents 0.3-1.8), union (2-4 primitives touching: L, T, dumbbell shapes),
 bracket (L or U extrusions of plates), gear (hub and teeth, optionally a bore), clamp (C frame with a screw),
 vessel (thin-walled body of revolution with a floor), cup (thin-walled open box: a difference of two boxes), frame
-(a plate with a rectangular hole). The largest extent is drawn from ``size_range`` (paper objects: 3-12 cm),
+(a plate with a rectangular hole); and, in ``TABLE_KINDS``, what real tables show besides: tube (an open thin-walled
+cylinder), mug (a vessel with a handle), bowl (a wide shallow vessel), plate (a thin flat box or disk), banana (a
+curved, tapered rod). The largest extent is drawn from ``size_range`` (paper objects: 3-12 cm),
 walls and plates are 3-8 mm thick, mass is PLA x fill fraction. The object is then turned at random (it is
 dropped in that pose and settles) and set to rest on z = 0.
 
@@ -21,6 +23,9 @@ from scipy.spatial.transform import Rotation
 from .objects import FILL_FRACTION, PLA_DENSITY, SimObject
 
 KINDS = ("box", "cylinder", "superquadric", "union", "bracket", "gear", "clamp", "vessel", "cup", "frame")
+# kinds a real table shows that KINDS lacks; drawn only when asked for (``random_object``'s draws from KINDS, and
+# so every seed's object, stay as they were)
+TABLE_KINDS = ("tube", "mug", "bowl", "plate", "banana")
 
 
 def _box(centre, half) -> np.ndarray:
@@ -143,17 +148,59 @@ def _parts(kind: str, rng: np.random.Generator) -> list[np.ndarray]:
         return [_box((0, sy - rim / 2, 0), (sx, rim / 2, t / 2)), _box((0, -sy + rim / 2, 0), (sx, rim / 2, t / 2)),
                 _box((sx - rim / 2, 0, 0), (rim / 2, sy - rim, t / 2)),
                 _box((-sx + rim / 2, 0, 0), (rim / 2, sy - rim, t / 2))]
-    raise ValueError(f"kind: expected one of {list(KINDS)}, got {kind!r}")
+    return _table_parts(kind, rng)
+
+
+def _table_parts(kind: str, rng: np.random.Generator) -> list[np.ndarray]:
+    """``_parts`` of the kinds in ``TABLE_KINDS``."""
+    u = rng.uniform
+    if kind == "tube":
+        radius, half, wall = u(0.1, 0.3), u(0.3, 0.5), u(0.03, 0.06)
+        return _wall_ring(np.array([[radius, -half], [radius, half]]), wall, int(rng.integers(8, 13)))
+    if kind == "mug":
+        height, radius, wall = u(0.5, 0.9), u(0.25, 0.4), u(0.03, 0.06)
+        parts = _wall_ring(np.array([[radius, 0.0], [radius, height]]), wall, 10)
+        parts.append(_cylinder((0, 0, wall / 2), radius, wall / 2))
+        reach, thick = u(0.15, 0.3) * height, u(0.05, 0.08)  # the handle: a half ring beside the wall
+        angles = np.linspace(-np.pi / 2, np.pi / 2, 6)
+        arc = np.column_stack([radius - wall / 2 + reach * np.cos(angles), np.zeros(6),
+                               height / 2 + 0.3 * height * np.sin(angles)])
+        cube = _box((0, 0, 0), (thick / 2, thick / 2, thick / 2))
+        return parts + [np.concatenate([a + cube, b + cube]) for a, b in zip(arc[:-1], arc[1:], strict=True)]
+    if kind == "bowl":
+        radius, height, wall = u(0.4, 0.5), u(0.15, 0.3), u(0.03, 0.05)
+        z = np.linspace(0.0, height, 4)
+        r = radius * (u(0.45, 0.7) + (1 - u(0.45, 0.7)) * np.sin(0.5 * np.pi * z / height))
+        return _wall_ring(np.column_stack([r, z]), wall, 12) + [_cylinder((0, 0, wall / 2), r[0], wall / 2)]
+    if kind == "plate":
+        thick = u(0.02, 0.06)
+        if rng.random() < 0.5:
+            return [_box((0, 0, 0), (u(0.2, 0.5), u(0.1, 0.4), thick / 2))]
+        return [_cylinder((0, 0, 0), u(0.2, 0.5), thick / 2, sections=24)]
+    if kind == "banana":  # tapered disks along an arc, each pair's hull a segment
+        bend, thick, count = u(0.5, 1.2), u(0.06, 0.12), int(rng.integers(5, 8))
+        angles = np.linspace(-bend / 2, bend / 2, count + 1)
+        centres = np.column_stack([np.sin(angles), np.zeros_like(angles), -np.cos(angles)]) / bend
+        taper = thick * (0.55 + 0.45 * np.cos(np.pi * np.linspace(-0.5, 0.5, count + 1)))
+        a = np.linspace(0, 2 * np.pi, 10, endpoint=False)
+
+        def disk(k):  # in the plane across the arc's tangent
+            tangent = np.array([np.cos(angles[k]), 0.0, np.sin(angles[k])])
+            side = np.cross(tangent, [0.0, 1.0, 0.0])
+            return centres[k] + taper[k] * (np.cos(a)[:, None] * side + np.sin(a)[:, None] * [0.0, 1.0, 0.0])
+
+        return [np.concatenate([disk(k), disk(k + 1)]) for k in range(count)]
+    raise ValueError(f"kind: expected one of {list(KINDS + TABLE_KINDS)}, got {kind!r}")
 
 
 def random_object(rng: np.random.Generator, kind: str | None = None, size_range=(0.03, 0.12),
                   name: str | None = None) -> SimObject:
-    """A random object of ``kind`` (default: drawn from ``KINDS``) whose largest extent (of its bounding box as
-    built, before it is turned) is drawn uniformly from ``size_range`` (m), turned at random and resting on
-    z = 0; ``name`` defaults to the kind."""
+    """A random object of ``kind`` (of ``KINDS`` or ``TABLE_KINDS``; default: drawn from ``KINDS``) whose largest
+    extent (of its bounding box as built, before it is turned) is drawn uniformly from ``size_range`` (m), turned
+    at random and resting on z = 0; ``name`` defaults to the kind."""
     kind = kind if kind is not None else KINDS[rng.integers(len(KINDS))]
-    if kind not in KINDS:
-        raise ValueError(f"kind: expected one of {list(KINDS)}, got {kind!r}")
+    if kind not in KINDS + TABLE_KINDS:
+        raise ValueError(f"kind: expected one of {list(KINDS + TABLE_KINDS)}, got {kind!r}")
     if not 0 < size_range[0] <= size_range[1]:
         raise ValueError(f"size_range: expected 0 < low <= high (m), got {size_range}")
     parts = _parts(kind, rng)
