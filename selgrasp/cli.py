@@ -357,7 +357,7 @@ def _train_generator(args) -> int:
 
     import jax
 
-    from .models.graspnet import bundled_weights, load_weights, save_weights
+    from .models.graspnet import ModelConfig, bundled_weights, load_weights, save_weights
     from .models.graspnet.train import TrainConfig, train
 
     cfg = TrainConfig(steps=args.steps, clouds=args.clouds, learning_rate=args.learning_rate, seed=args.seed,
@@ -371,8 +371,12 @@ def _train_generator(args) -> int:
               file=sys.stderr, flush=True)
 
     init = load_weights(args.init) if args.init else None
-    model, log = train(args.data, load_gripper(), args.checkpoints, cfg, progress=show,
-                       max_seconds=None if args.max_minutes is None else 60 * args.max_minutes, init=init)
+    try:
+        model, log = train(args.data, load_gripper(), args.checkpoints, cfg,
+                           ModelConfig(scene_points=args.scene_points), progress=show, init=init,
+                           max_seconds=None if args.max_minutes is None else 60 * args.max_minutes)
+    except ValueError as err:
+        raise SystemExit(f"selgrasp train-generator: {err}") from None
     out = Path(args.out) if args.out else bundled_weights()
     steps = log["train"][-1]["step"] if log["train"] else 0
     card = dict(model="selgrasp GraspNet (PointNet++ encoder, conditional VAE, evaluator)", data=str(args.data),
@@ -543,6 +547,9 @@ def main(argv: list[str] | None = None) -> int:
     trainer.add_argument("--seed", type=int, default=0)
     trainer.add_argument("--vae-max-approach", type=float, default=180.0,
                          help="deg: the VAE learns only held grasps approaching this near the view's axis")
+    trainer.add_argument("--scene-points", type=int, default=0,
+                         help="scene points around the object the model sees with it (0: the object alone; shards "
+                         "need scene_points; ignored with --init, whose model decides)")
     trainer.add_argument("--init", help="fine-tune these weights (an earlier train-generator's) instead of scratch")
     trainer.add_argument("--checkpoints", default="checkpoints/graspnet", help="resumable state (git-ignored)")
     trainer.add_argument("--max-minutes", type=float, help="stop (and checkpoint) after this long")

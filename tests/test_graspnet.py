@@ -334,3 +334,56 @@ def test_auto_is_the_learned_generator_when_the_support_is_known(gripper):
     assert generator_name(dataclasses.replace(config, grasp_generator="antipodal"), support_known=True) == "antipodal"
     with pytest.raises(ValueError, match="auto"):
         make_generator(config, gripper)
+
+
+def _walled_shards(folder, objects=8):
+    """Toy shards where only the scene tells success: the same blob, a wall beside it on a side drawn per
+    object; grasps whose hand comes from the wall's side fail."""
+    rng = np.random.default_rng(9)
+    T_wc = np.eye(4)
+    T_wc[:3, :3] = Rotation.from_euler("x", np.pi - 0.7).as_matrix()
+    T_wc[:3, 3] = [0.0, 0.3, 0.4]
+    for o in range(objects):
+        world = rng.normal(0, 0.02, (256, 3)) + [0, 0, 0.1]
+        side = rng.choice([-1.0, 1.0])
+        wall = np.column_stack([np.full(256, 0.07 * side), rng.uniform(-0.08, 0.08, 256), rng.uniform(0.05, 0.2, 256)])
+        R = Rotation.random(80, random_state=rng).as_matrix()
+        T = np.tile(np.eye(4), (80, 1, 1))
+        T[:, :3, :3] = R
+        T[:, :3, 3] = world.mean(0) - 0.15 * R[:, :, 2]
+        success = R[:, 0, 2] * side > 0.2  # the approach points at the wall: the hand comes from the other side
+        to_camera = [(p - T_wc[:3, 3]) @ T_wc[:3, :3] for p in (world, np.concatenate([world[:64], wall]))]
+        np.savez(folder / f"object_{o:06d}.npz", points=to_camera[0][None].astype(np.float16),
+                 scene_points=to_camera[1][None].astype(np.float16), T_world_camera=T_wc[None].astype(np.float32),
+                 T_world_grasp=T.astype(np.float32), widths=np.full(80, 0.06, np.float32),
+                 source=np.zeros(80, np.int8), success=success, reason=np.where(success, 0, 3).astype(np.int8),
+                 kind=np.array("box"), size=np.float32(0.08), seed=np.int64(o))
+
+
+def test_a_model_that_sees_the_scene_learns_what_the_scene_decides(tmp_path, gripper):
+    import dataclasses
+
+    _walled_shards(tmp_path)
+    cfg = TrainConfig(steps=150, clouds=8, positives=2, evaluated=16, learning_rate=3e-3, validation=0.0,
+                      checkpoint_every=1000)
+    seeing = dataclasses.replace(TINY, scene_points=64)
+    blind, blind_log = train(tmp_path, gripper, tmp_path / "blind", cfg, TINY)
+    model, log = train(tmp_path, gripper, tmp_path / "seeing", cfg, seeing)
+    print("evaluator accuracy, blind / seeing:", blind_log["train"][-1]["accuracy"], log["train"][-1]["accuracy"])
+    assert log["train"][-1]["accuracy"] > blind_log["train"][-1]["accuracy"] + 0.1
+    with pytest.raises(ValueError, match="scene"):
+        model.encode(jnp.zeros((128, 3)))
+    generator = GraspNetGenerator(gripper, GraspNetConfig(num_candidates=32, refine_steps=0), model)
+    assert generator.wants_scene and not GraspNetGenerator(gripper, GraspNetConfig(refine_steps=0), blind).wants_scene
+    data = np.load(tmp_path / "object_000000.npz")
+    points, scene = (data[k][0].astype(np.float32) for k in ("points", "scene_points"))
+    up = Rotation.from_euler("x", np.pi - 0.7).as_matrix().T @ [0.0, 0.0, 1.0]  # world +z, camera frame
+    grasps = generator(jax.random.key(1), points, np.ones(len(points), bool), support_normal=up,
+                       scene_points=scene)
+    assert np.all(np.asarray(grasps.valid)) and np.all(np.isfinite(np.asarray(grasps.scores)))
+    with pytest.raises(ValueError, match="scene_points"):
+        generator(jax.random.key(1), points, np.ones(len(points), bool), support_normal=up)
+    (tmp_path / "old").mkdir()
+    _toy_shards(tmp_path / "old")  # shards without scene points
+    with pytest.raises(ValueError, match="scene_points"):
+        train(tmp_path / "old", gripper, tmp_path / "x", cfg, seeing)

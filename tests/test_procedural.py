@@ -117,8 +117,9 @@ def test_printer_grasp_data_comes_from_the_front_and_screens_what_the_arm_cannot
 
 def test_cluttered_grasp_data_keeps_the_scene_around_the_target(tmp_path):
     pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    from selgrasp.models.graspnet.model import SCENE_RADIUS
     from selgrasp.sim.cell import TABLETOP
-    from selgrasp.sim.grasp_data import SCENE_POINTS, SCENE_RADIUS, GraspDataConfig, make_grasp_data
+    from selgrasp.sim.grasp_data import SCENE_POINTS, GraspDataConfig, make_grasp_data
 
     with pytest.raises(ValueError, match="clutter"):
         GraspDataConfig(clutter=(3, 2))

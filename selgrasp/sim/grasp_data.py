@@ -14,7 +14,7 @@ the rest, ``grasps`` per object, by free-floating trials (``TrialRunner``).
 One shard per object, ``DIR/object_<seed>.npz``:
   points          (V, POINTS, 3) float16, camera frame of each view, m
   scene_points    (V, SCENE_POINTS, 3) float16, the scene around the target in each view (the bed or table,
-                  the neighbours; not the target), camera frame, m
+                  the neighbours, the target), camera frame, m
   T_world_camera  (V, 4, 4) float32
   T_world_grasp   (G, 4, 4) float32 (grasp frame at the gripper base, +z approach, +x closing)
   T_world_object  (4, 4) float32, the settled object's mesh frame
@@ -39,6 +39,7 @@ from ..kernels.backproject import backproject
 from ..kernels.collision import check_collisions
 from ..kernels.plane import plane_clearance
 from ..models.antipodal import AntipodalGenerator
+from ..models.graspnet.model import SCENE_RADIUS
 from ..pipeline import object_cloud
 from ..robot import ur5
 from ..robot.arm_clearance import ArmClearance
@@ -65,7 +66,7 @@ FRONT_AZIMUTH, FRONT_ELEVATION, FRONT_DESCENT, PRINTER_LIFT = 35.0, (15.0, 40.0)
 ARM_MARGIN, HAND_STEPS = 0.005, 3  # m; hand poses checked between the entry and the pre-grasp
 LIFT_GAP, MAX_LIFT = 0.003, 0.02  # m: grasps into the bed are moved back along the approach (see _Labeller)
 TABLE_DISTANCE = (0.35, 1.0)  # m: cameras over a cluttered table, a wrist's or a fixed one's
-SCENE_POINTS, SCENE_RADIUS = 1024, 0.15  # scene points kept per view, within this of the target's centroid (m)
+SCENE_POINTS = 1024  # scene points kept per view, within graspnet's SCENE_RADIUS of the target's centroid
 REASONS = ("held", "collision at pre-grasp", "hit the printer", "nothing grasped", "dropped", "slipped",
            "unreachable")
 
@@ -191,7 +192,7 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
             continue
         keep = rng.choice(np.flatnonzero(inliers), POINTS, replace=inliers.sum() < POINTS)
         views.append(points[keep])
-        scenes.append(_scene_near(rng, rgbd, ~mask, points[inliers].mean(axis=0)))
+        scenes.append(_scene_near(rng, rgbd, points[inliers].mean(axis=0)))
         cameras.append(T_wc)
         grasps = generator(jax.random.key(seed * 100 + v), points, inliers, normals, T_wc[:3, :3].T @ up)
         ok = np.flatnonzero(np.asarray(grasps.valid))
@@ -225,10 +226,11 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
                 clutter=np.int64(len(others)))
 
 
-def _scene_near(rng, rgbd, around: np.ndarray, centre: np.ndarray) -> np.ndarray:
-    """``(SCENE_POINTS, 3)`` camera-frame points of ``rgbd`` outside the target (pixels ``around``) within
-    ``SCENE_RADIUS`` of ``centre`` (drawn with replacement where fewer; the centre itself where none)."""
-    points, valid = (np.asarray(a) for a in backproject(rgbd.depth, rgbd.K, around))
+def _scene_near(rng, rgbd, centre: np.ndarray) -> np.ndarray:
+    """``(SCENE_POINTS, 3)`` camera-frame points of ``rgbd`` (the target's too, as the pipeline's scene cloud
+    has them) within ``SCENE_RADIUS`` of ``centre`` (drawn with replacement where fewer; the centre itself where
+    none)."""
+    points, valid = (np.asarray(a) for a in backproject(rgbd.depth, rgbd.K))
     near = np.flatnonzero(valid & (np.linalg.norm(points - centre, axis=1) < SCENE_RADIUS))
     if not len(near):
         return np.tile(centre, (SCENE_POINTS, 1))

@@ -21,8 +21,10 @@ from ...kernels.plane import plane_clearance
 from ...robot.gripper import GripperModel
 from ...types import Grasps
 from .frames import canonical_frame
-from .model import SCALE, GraspNet
+from .model import SCALE, SCENE_RADIUS, GraspNet
 from .weights import load_weights
+
+AROUND_POINTS = 4096  # scene points near the object the encoder's draw is made from (fixed: one compilation)
 
 
 def _rotation(w):
@@ -52,19 +54,28 @@ def _to_camera(T_camera_canon, R, t, w, max_width):
 
 @functools.partial(jax.jit, static_argnames=("config",))
 def sample_grasps(model: GraspNet, key, points, valid, support_normal, max_width, config: GraspNetConfig,
-                  sdf=None, scene_points=None, scene_valid=None, support_plane=None, hull=None):
+                  sdf=None, scene_points=None, scene_valid=None, support_plane=None, hull=None, around=None,
+                  around_valid=None):
     """The jit-compiled core: ``Grasps`` (K = ``config.num_candidates``, camera frame) for the cloud
     ``points (N, 3)`` / ``valid (N,)`` (camera frame, m) resting on the support with up-normal
     ``support_normal (3,)``; refined against ``scene_points (M, 3)`` / ``scene_valid (M,)`` when given (and
     ``config.refine_steps`` > 0), and against ``support_plane (4,)`` (n, d: free where n . p + d > 0) when
-    given too; ``sdf``: the gripper's ``GripperSDF``, ``hull``: its ``hull_vertices()`` (with the plane)."""
+    given too; ``sdf``: the gripper's ``GripperSDF``, ``hull``: its ``hull_vertices()`` (with the plane);
+    ``around (A, 3)`` / ``around_valid (A,)``: the scene near the object the encoder sees (a model with
+    ``scene_points``)."""
     k_points, k_latent = jax.random.split(key)
     T_canon_camera = canonical_frame(points, valid, support_normal)
     T_camera_canon = _rigid_inverse(T_canon_camera)
     p = valid.astype(jnp.float32)
     pick = jax.random.choice(k_points, points.shape[0], (model.config.points,), p=p / jnp.maximum(p.sum(), 1.0))
     cloud = (points[pick] @ T_canon_camera[:3, :3].T + T_canon_camera[:3, 3]) / SCALE
-    features = model.encode(cloud)
+    scene = None
+    if model.config.scene_points:
+        q = around_valid.astype(jnp.float32)
+        near = jax.random.choice(jax.random.fold_in(key, 1), around.shape[0], (model.config.scene_points,),
+                                 p=q / jnp.sum(q))
+        scene = (around[near] @ T_canon_camera[:3, :3].T + T_canon_camera[:3, 3]) / SCALE
+    features = model.encode(cloud, scene)
     latent = jax.random.normal(k_latent, (config.num_candidates, model.config.latent))
     R, t, w = jax.vmap(model.decode, in_axes=(None, 0))(features, latent)
     evaluate = jax.vmap(model.evaluate, in_axes=(None, 0, 0, 0))
@@ -127,8 +138,9 @@ class GraspNetGenerator:
 
     @property
     def wants_scene(self) -> bool:
-        """True when it refines (the pipeline then passes the downsampled scene as ``scene_points``)."""
-        return self.config.refine_steps > 0
+        """True when it refines or its model sees the scene (the pipeline then passes the downsampled scene as
+        ``scene_points``)."""
+        return self.config.refine_steps > 0 or self.model.config.scene_points > 0
 
     def __call__(self, key, points, valid, normals=None, support_normal=None, scene_points=None,
                  scene_valid=None, support_plane=None) -> Grasps:
@@ -142,7 +154,12 @@ class GraspNetGenerator:
         support_normal = jnp.asarray(support_normal, jnp.float32)
         if support_normal.shape != (3,) or not np.isclose(float(jnp.linalg.norm(support_normal)), 1.0, atol=1e-4):
             raise ValueError(f"support_normal: expected a (3,) unit vector, got {np.asarray(support_normal)}")
-        sdf = hull = None
+        sdf = hull = around = around_valid = None
+        if self.model.config.scene_points:
+            if scene_points is None:
+                raise ValueError(f"scene_points: this model sees the scene around the object "
+                                 f"(scene_points = {self.model.config.scene_points}): pass the scene cloud")
+            around, around_valid = self._around(points, valid, scene_points, scene_valid)
         if scene_points is not None:
             scene_points, scene_valid = self._near_scene(points, valid, scene_points, scene_valid)
             sdf = _jax_sdf(self.gripper)
@@ -153,7 +170,23 @@ class GraspNetGenerator:
             hull = tuple(jnp.asarray(v, jnp.float32) for v in self.gripper.hull_vertices())
             support_plane = jnp.asarray(support_plane) if scene_points is not None else None
         return sample_grasps(self.model, key, points, valid, support_normal, float(self.gripper.max_width),
-                             self.config, sdf, scene_points, scene_valid, support_plane, hull)
+                             self.config, sdf, scene_points, scene_valid, support_plane, hull, around, around_valid)
+
+    def _around(self, points, valid, scene_points, scene_valid, size: int = AROUND_POINTS):
+        """The valid scene points within ``SCENE_RADIUS`` of the object's centroid (the object's own points
+        where none is), ``size`` of them at most (evenly spaced rows), padded: ``(size, 3)`` and ``(size,)``."""
+        scene = np.asarray(scene_points, np.float32)
+        keep = np.ones(len(scene), bool) if scene_valid is None else np.asarray(scene_valid, bool)
+        if scene.ndim != 2 or scene.shape[1] != 3 or keep.shape != scene.shape[:1]:
+            raise ValueError(f"scene_points, scene_valid: expected (M, 3) and (M,), got {scene.shape}, {keep.shape}")
+        own = np.asarray(points, np.float32)[np.asarray(valid, bool)]
+        centre = own.mean(axis=0) if len(own) else np.zeros(3, np.float32)
+        near = scene[keep & (np.linalg.norm(scene - centre, axis=1) < SCENE_RADIUS)]
+        near = near if len(near) else own if len(own) else centre[None]
+        near = near[np.linspace(0, len(near) - 1, min(len(near), size), dtype=int)]
+        out = np.zeros((size, 3), np.float32)
+        out[:len(near)] = near
+        return jnp.asarray(out), jnp.asarray(np.arange(size) < len(near))
 
     def _near_scene(self, points, valid, scene_points, scene_valid):
         """The ``config.refine_points`` valid scene points nearest the object's centroid (padded, fixed

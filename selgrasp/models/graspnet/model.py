@@ -22,6 +22,7 @@ import jax.numpy as jnp
 from .pointnet2 import GlobalAbstraction, SetAbstraction, SharedMLP
 
 SCALE = 0.05  # m per canonical unit: the paper's objects are 3-12 cm, i.e. 0.6-2.4 units
+SCENE_RADIUS = 0.15  # m: the scene points a model with ModelConfig.scene_points sees lie this close to the object
 
 
 @dataclasses.dataclass(frozen=True)
@@ -29,7 +30,10 @@ class ModelConfig:
     """Sizes of the networks (saved with the weights). points: P; centres/neighbours/radii (m) of the two
     set-abstraction levels; features: their output channels and the global feature's; latent: L; hidden:
     width of the VAE and evaluator heads; evaluator: width of the evaluator's per-centre layers (it runs
-    once per grasp, so it is kept narrow)."""
+    once per grasp, so it is kept narrow); scene_points: Q scene points within ``SCENE_RADIUS`` of the object
+    (the support, the neighbours, the object itself) encoded with the object's P, each point flagged (1: the
+    object's, 0: the scene's), so that what lies around shapes the proposals and the evaluator (0: the object
+    alone, as the shipped weights)."""
 
     points: int = 1024
     centres: tuple[int, int] = (128, 32)
@@ -39,6 +43,7 @@ class ModelConfig:
     latent: int = 4
     hidden: int = 256
     evaluator: int = 64
+    scene_points: int = 0
 
 
 class CloudFeatures(NamedTuple):
@@ -98,7 +103,7 @@ class GraspNet(eqx.Module):
         keys = jax.random.split(key, 9)
         r1, r2 = (r / SCALE for r in c.radii)
         f1, f2, f3 = c.features
-        self.sa1 = SetAbstraction(c.centres[0], c.neighbours[0], r1, 0, (32, f1), keys[0])
+        self.sa1 = SetAbstraction(c.centres[0], c.neighbours[0], r1, 1 if c.scene_points else 0, (32, f1), keys[0])
         self.sa2 = SetAbstraction(c.centres[1], c.neighbours[1], r2, f1, (f2, f2), keys[1])
         self.whole = GlobalAbstraction(f2, (f3, f3), keys[2])
         self.posterior_mlp = _Head((f3 + 10, c.hidden, c.hidden, 2 * c.latent), keys[3])
@@ -110,9 +115,17 @@ class GraspNet(eqx.Module):
         self.eval_head = _Head((f3 + e + 1, c.hidden, 1), keys[8])
         self.config = config
 
-    def encode(self, points) -> CloudFeatures:
-        """``points (P, 3)`` canonical units -> ``CloudFeatures``."""
-        c1, f1 = self.sa1(points)
+    def encode(self, points, scene=None) -> CloudFeatures:
+        """``points (P, 3)`` canonical units (and, with ``config.scene_points`` Q > 0, ``scene (Q, 3)``, the
+        scene around them) -> ``CloudFeatures``."""
+        if self.config.scene_points:
+            if scene is None or scene.shape != (self.config.scene_points, 3):
+                raise ValueError(f"scene: expected ({self.config.scene_points}, 3) canonical units, got "
+                                 f"{None if scene is None else scene.shape}")
+            flags = jnp.concatenate([jnp.ones(points.shape[0]), jnp.zeros(scene.shape[0])])[:, None]
+            c1, f1 = self.sa1(jnp.concatenate([points, scene]), flags.astype(points.dtype))
+        else:
+            c1, f1 = self.sa1(points)
         c2, f2 = self.sa2(c1, f1)
         return CloudFeatures(c2, f2, self.whole(c2, f2))
 

@@ -51,7 +51,8 @@ class GraspDataset:
     """Observations and grasps, host arrays. clouds (C, P, 3) canonical units; cloud_object (C,) index of
     its object; T_canon_world (C, 4, 4) (m); view_axis (C, 3) the camera's optical axis, canonical frame;
     grasps (O, G, 4, 4) T_world_grasp; widths (O, G) m; success (O, G) bool; grasp_valid (O, G) bool (padding
-    False); screened (O, G) bool (labelled by the bed-plane screen, no trial); objects: shard names."""
+    False); screened (O, G) bool (labelled by the bed-plane screen, no trial); objects: shard names; scenes
+    (C, Q, 3) canonical units, each view's scene points around the object, or None (shards without them)."""
 
     clouds: np.ndarray
     cloud_object: np.ndarray
@@ -63,6 +64,7 @@ class GraspDataset:
     grasp_valid: np.ndarray
     screened: np.ndarray
     objects: list
+    scenes: np.ndarray | None = None
 
     def subset(self, objects: np.ndarray) -> GraspDataset:
         keep = np.isin(self.cloud_object, objects)
@@ -70,7 +72,8 @@ class GraspDataset:
         remap[objects] = np.arange(len(objects))
         return GraspDataset(self.clouds[keep], remap[self.cloud_object[keep]], self.T_canon_world[keep],
                             self.view_axis[keep], self.grasps[objects], self.widths[objects], self.success[objects],
-                            self.grasp_valid[objects], self.screened[objects], [self.objects[k] for k in objects])
+                            self.grasp_valid[objects], self.screened[objects], [self.objects[k] for k in objects],
+                            None if self.scenes is None else self.scenes[keep])
 
 
 def load_dataset(folder) -> GraspDataset:
@@ -80,7 +83,8 @@ def load_dataset(folder) -> GraspDataset:
         raise FileNotFoundError(f"data: no object_*.npz shards in {folder} (make them with selgrasp make-grasp-data)")
     shards = [dict(np.load(p)) for p in paths]
     G = max(len(s["success"]) for s in shards)
-    clouds, owner, frames, axes = [], [], [], []
+    clouds, owner, frames, axes, scenes = [], [], [], [], []
+    with_scene = all("scene_points" in s for s in shards)
     grasps = np.tile(np.eye(4, dtype=np.float32), (len(shards), G, 1, 1))
     widths = np.zeros((len(shards), G), np.float32)
     success, valid, screened = (np.zeros((len(shards), G), bool) for _ in range(3))
@@ -90,15 +94,19 @@ def load_dataset(folder) -> GraspDataset:
         grasps[o, :n], widths[o, :n], success[o, :n], valid[o, :n] = (s["T_world_grasp"], s["widths"], s["success"],
                                                                      True)
         screened[o, :n] = s.get("screened", False)  # shards made before the screen have none
-        for points, T_wc in zip(s["points"].astype(np.float64), s["T_world_camera"].astype(np.float64), strict=True):
+        views = s["scene_points"].astype(np.float64) if with_scene else [None] * len(s["points"])
+        for points, T_wc, scene in zip(s["points"].astype(np.float64), s["T_world_camera"].astype(np.float64), views,
+                                       strict=True):
             T_canon_camera = canonical_frame(points, np.ones(len(points), bool), T_wc[:3, :3].T @ up)
             clouds.append((points @ T_canon_camera[:3, :3].T + T_canon_camera[:3, 3]) / SCALE)
+            if with_scene:
+                scenes.append((scene @ T_canon_camera[:3, :3].T + T_canon_camera[:3, 3]) / SCALE)
             frames.append(T_canon_camera @ np.linalg.inv(T_wc))
             axes.append(T_canon_camera[:3, 2])  # the camera's +z in canonical coordinates
             owner.append(o)
     return GraspDataset(np.stack(clouds).astype(np.float32), np.array(owner), np.stack(frames).astype(np.float32),
                         np.stack(axes).astype(np.float32), grasps, widths, success, valid, screened,
-                        [p.stem for p in paths])
+                        [p.stem for p in paths], np.stack(scenes).astype(np.float32) if with_scene else None)
 
 
 def _draw(rng, data: GraspDataset, cfg: TrainConfig):
@@ -128,11 +136,17 @@ def _draw(rng, data: GraspDataset, cfg: TrainConfig):
     return dict(cloud=clouds, order=order, vae=vae, vae_mask=facing.any(1), evaluated=evaluated)
 
 
-def _batch(data: GraspDataset, draw: dict, rng, max_width: float):
-    """Arrays of one batch, in canonical frames."""
+def _batch(data: GraspDataset, draw: dict, rng, max_width: float, scene_points: int = 0):
+    """Arrays of one batch, in canonical frames; ``scene_points`` Q of each view's scene points, drawn."""
     c, o = draw["cloud"], data.cloud_object[draw["cloud"]]
     points = np.take_along_axis(data.clouds[c], draw["order"][:, :, None], 1)
     points = points + rng.normal(0, 0.001 / SCALE, points.shape).astype(np.float32)
+    scene = np.zeros((len(c), scene_points, 3), np.float32)
+    if scene_points:
+        pick = np.stack([rng.choice(data.scenes.shape[1], scene_points, replace=data.scenes.shape[1] < scene_points)
+                         for _ in c])
+        scene = np.take_along_axis(data.scenes[c], pick[:, :, None], 1)
+        scene = scene + rng.normal(0, 0.001 / SCALE, scene.shape).astype(np.float32)
 
     def grasps(index):
         T = np.einsum("bij,bgjk->bgik", data.T_canon_world[c], data.grasps[o[:, None], index])
@@ -141,15 +155,15 @@ def _batch(data: GraspDataset, draw: dict, rng, max_width: float):
 
     R, t, w, _ = grasps(draw["vae"])
     Re, te, we, label = grasps(draw["evaluated"])
-    return dict(points=points, R=R, t=t, w=w, vae_mask=draw["vae_mask"].astype(np.float32), Re=Re, te=te, we=we,
-                label=label.astype(np.float32))
+    return dict(points=points, scene=scene, R=R, t=t, w=w, vae_mask=draw["vae_mask"].astype(np.float32), Re=Re,
+                te=te, we=we, label=label.astype(np.float32))
 
 
 def losses(model: GraspNet, batch: dict, key, control: jax.Array, cfg: TrainConfig):
     """``(total, parts)``: the VAE's control-point, width and KL terms and the evaluator's cross-entropy,
     means over the batch (control points in canonical units)."""
-    def one(points, R, t, w, mask, Re, te, we, label, key):
-        features = model.encode(points)
+    def one(points, scene, R, t, w, mask, Re, te, we, label, key):
+        features = model.encode(points, scene)
         mean, log_var = jax.vmap(model.posterior, in_axes=(None, 0, 0, 0))(features, R, t, w)
         latent = mean + jnp.exp(0.5 * log_var) * jax.random.normal(key, mean.shape)
         R1, t1, w1 = jax.vmap(model.decode, in_axes=(None, 0))(features, latent)
@@ -165,7 +179,7 @@ def losses(model: GraspNet, batch: dict, key, control: jax.Array, cfg: TrainConf
         return reconstruction, width, kl, bce, accuracy
 
     keys = jax.random.split(key, batch["points"].shape[0])
-    rec, width, kl, bce, accuracy = jax.vmap(one)(batch["points"], batch["R"], batch["t"], batch["w"],
+    rec, width, kl, bce, accuracy = jax.vmap(one)(batch["points"], batch["scene"], batch["R"], batch["t"], batch["w"],
                                                   batch["vae_mask"], batch["Re"], batch["te"], batch["we"],
                                                   batch["label"], keys)
     n = jnp.maximum(jnp.sum(batch["vae_mask"]), 1.0)
@@ -191,6 +205,9 @@ def train(data_folder, gripper: GripperModel, checkpoints, cfg: TrainConfig | No
     cfg = cfg or TrainConfig()
     model_config = init.config if init is not None else model_config or ModelConfig()
     data = load_dataset(data_folder)
+    if model_config.scene_points and data.scenes is None:
+        raise ValueError(f"data: a model with scene_points = {model_config.scene_points} needs shards with "
+                         f"scene_points (make them again with selgrasp make-grasp-data): {data_folder}")
     rng = np.random.default_rng(cfg.seed)
     order = rng.permutation(len(data.objects))
     held = max(1, int(round(cfg.validation * len(order)))) if len(order) > 1 else 0
@@ -223,7 +240,7 @@ def train(data_folder, gripper: GripperModel, checkpoints, cfg: TrainConfig | No
 
     start, sums, count = time.perf_counter(), {}, 0
     while step < cfg.steps:
-        batch = _batch(fit, _draw(rng, fit, cfg), rng, gripper.max_width)
+        batch = _batch(fit, _draw(rng, fit, cfg), rng, gripper.max_width, model_config.scene_points)
         model, state, parts = update(model, state, batch, jax.random.key(step))
         step += 1
         for k, v in parts.items():
@@ -235,8 +252,8 @@ def train(data_folder, gripper: GripperModel, checkpoints, cfg: TrainConfig | No
             sums, count = {}, 0
             if len(val.objects):
                 vrng = np.random.default_rng(12345)
-                rows = [evaluate(model, _batch(val, _draw(vrng, val, cfg), vrng, gripper.max_width),
-                                 jax.random.key(k)) for k in range(4)]
+                rows = [evaluate(model, _batch(val, _draw(vrng, val, cfg), vrng, gripper.max_width,
+                                               model_config.scene_points), jax.random.key(k)) for k in range(4)]
                 log["validation"].append(dict(step=step, **{k: float(np.mean([r[k] for r in rows])) for k in rows[0]}))
             if progress:
                 progress(log["train"][-1], log["validation"][-1] if log["validation"] else None)
