@@ -282,7 +282,7 @@ def _make_grasp_data(args) -> int:
     summary = make_grasp_data(args.out, args.objects, seed=args.seed, config=config, workers=args.workers,
                               progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
     print(f"{args.out}: {summary['objects']} objects, {summary['grasps']} grasps labelled "
-          f"({summary['trials']} by trials), {summary['successes']} held")
+          f"({summary['trials']} by trials), {summary['successes']} held; {summary['unseen']} hidden from every view")
     return 0
 
 

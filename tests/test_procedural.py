@@ -66,7 +66,8 @@ def test_grasp_data_shard_shapes_and_labels(tmp_path):
     summary = make_grasp_data(tmp_path, 1, seed=4, config=GraspDataConfig(views=2, grasps=12))
     data = np.load(tmp_path / "object_000004.npz")
     G, screened = len(data["success"]), data["screened"]
-    assert summary == dict(objects=1, grasps=G, trials=int((~screened).sum()), successes=int(data["success"].sum()))
+    assert summary == dict(objects=1, grasps=G, trials=int((~screened).sum()), successes=int(data["success"].sum()),
+                           unseen=0)
     assert summary["trials"] == 12 and G <= 24
     assert data["points"].shape == (2, POINTS, 3) and data["T_world_camera"].shape == (2, 4, 4)
     assert data["T_world_grasp"].shape == (G, 4, 4) and data["widths"].shape == (G,)
@@ -140,3 +141,17 @@ def test_cluttered_grasp_data_keeps_the_scene_around_the_target(tmp_path):
         assert np.mean(np.abs(height - TABLETOP.bed_top) < 0.004) > 0.2
     distance = np.linalg.norm(data["T_world_camera"][:, :3, 3] - data["T_world_object"][:3, 3], axis=1)
     assert np.all((distance > 0.3) & (distance < 1.1))
+
+
+def test_an_object_no_camera_sees_is_noted_not_fatal(tmp_path, monkeypatch):
+    from selgrasp.sim import grasp_data
+
+    def hidden(seed, config=None):
+        raise grasp_data.Unseen(f"seed {seed}: the object was seen from none of 12 camera poses")
+
+    monkeypatch.setattr(grasp_data, "make_object_data", hidden)
+    summary = grasp_data.make_grasp_data(tmp_path, 2, seed=30)
+    assert summary["objects"] == 0 and summary["unseen"] == 2
+    assert "seen from none" in (tmp_path / "object_000031.unseen").read_text()
+    monkeypatch.setattr(grasp_data, "make_object_data", lambda *a: pytest.fail("a noted seed was drawn again"))
+    assert grasp_data.make_grasp_data(tmp_path, 2, seed=30)["unseen"] == 2  # resumed: nothing left to do

@@ -199,7 +199,7 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
         poses = T_wc @ np.asarray(grasps.poses)[ok]
         candidates.append((poses, np.asarray(grasps.widths)[ok], np.asarray(grasps.scores)[ok]))
     if not views:
-        raise RuntimeError(f"seed {seed}: the object was seen from none of {cfg.views * 3} camera poses")
+        raise Unseen(f"seed {seed}: the object was seen from none of {cfg.views * 3} camera poses")
     antipodal = (np.concatenate([c[0] for c in candidates]), np.concatenate([c[1] for c in candidates]))
     runner = TrialRunner(cell, config=TrialConfig(lift_height=PRINTER_LIFT) if cfg.printer else None)
     reach = _ArmReach(cell, gripper, runner.config.pregrasp_distance) if cfg.printer else None
@@ -328,9 +328,17 @@ class _Labeller:
                     screened=np.array(self.screened, bool), success=reason == REASONS.index("held"), reason=reason)
 
 
+class Unseen(RuntimeError):
+    """The object could not be seen from any camera pose drawn (in clutter, its neighbours can hide it)."""
+
+
 def _write_shard(job) -> tuple[int, int, int]:
     seed, out, config = job
-    data = make_object_data(seed, config)
+    try:
+        data = make_object_data(seed, config)
+    except Unseen as err:  # no shard; the note keeps a resumed run from drawing it again
+        (Path(out) / f"object_{seed:06d}.unseen").write_text(f"{err}\n")
+        return seed, 0, 0
     np.savez_compressed(Path(out) / f"object_{seed:06d}.npz", **data)
     return seed, int(data["success"].sum()), len(data["success"])
 
@@ -338,15 +346,17 @@ def _write_shard(job) -> tuple[int, int, int]:
 def make_grasp_data(out, objects: int, seed: int = 0, config: GraspDataConfig | None = None, workers: int = 1,
                     progress=None) -> dict:
     """Write the shards of ``objects`` objects (seeds ``seed`` .. ``seed + objects - 1``) under ``out``, by
-    ``workers`` processes; shards already there are kept (a run can be resumed). Returns the summary also
+    ``workers`` processes; shards already there are kept (a run can be resumed). An object no camera pose sees
+    (hidden by its neighbours) gets no shard but an ``object_<seed>.unseen`` note. Returns the summary also
     written to ``out/summary.json``: objects, grasps (labelled), trials (of them, the ones not screened),
-    successes."""
+    successes, unseen."""
     if objects < 1:
         raise ValueError(f"objects: expected >= 1, got {objects}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     config = config or GraspDataConfig()
-    jobs = [(s, str(out), config) for s in range(seed, seed + objects) if not (out / f"object_{s:06d}.npz").exists()]
+    jobs = [(s, str(out), config) for s in range(seed, seed + objects)
+            if not any((out / f"object_{s:06d}.{end}").exists() for end in ("npz", "unseen"))]
     if workers <= 1:
         done = map(_write_shard, jobs)
     else:
@@ -358,8 +368,9 @@ def make_grasp_data(out, objects: int, seed: int = 0, config: GraspDataConfig | 
     if workers > 1:
         pool.shutdown()
     shards = [np.load(path) for path in sorted(out.glob("object_*.npz"))]
-    grasps, trials, successes = np.sum([(len(d["success"]), (~d["screened"]).sum(), d["success"].sum())
-                                        for d in shards], axis=0)
-    summary = dict(objects=len(shards), grasps=int(grasps), trials=int(trials), successes=int(successes))
+    counts = [(len(d["success"]), (~d["screened"]).sum(), d["success"].sum()) for d in shards]
+    grasps, trials, successes = np.sum(counts, axis=0) if counts else (0, 0, 0)
+    summary = dict(objects=len(shards), grasps=int(grasps), trials=int(trials), successes=int(successes),
+                   unseen=len(list(out.glob("object_*.unseen"))))
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
     return summary
