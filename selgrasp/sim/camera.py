@@ -160,7 +160,6 @@ def d435_noise(depth: np.ndarray, fx: float, rng: np.random.Generator, noise: De
     if noise.ripple:
         smooth = ndimage.gaussian_filter(rng.normal(size=z.shape), noise.ripple_length)
         noisy = np.where(z > 0, noisy + noise.ripple * z**2 * smooth / max(float(smooth.std()), 1e-12), 0.0)
-    noisy = np.round(noisy * 1000.0) / 1000.0
     jump = np.zeros(z.shape, bool)
     across, down = np.abs(np.diff(z, axis=1)) > noise.edge_jump, np.abs(np.diff(z, axis=0)) > noise.edge_jump
     jump[:, 1:] |= across
@@ -178,7 +177,8 @@ def d435_noise(depth: np.ndarray, fx: float, rng: np.random.Generator, noise: De
         seen = np.isfinite(near)  # some surface around
         near = np.where(seen, near, far)
         flying = near + rng.uniform(size=z.shape) * (far - near)
-        noisy = np.where(jump & seen, np.round(flying * 1000.0) / 1000.0, noisy)
+        noisy = np.where(jump & seen, flying, noisy)
+    noisy = np.round(noisy * 1000.0) / 1000.0  # 1 mm steps
     if noise.holes:
         seeds = rng.random(z.shape) < noise.holes / (np.pi * noise.hole_radius**2)
         noisy[ndimage.distance_transform_edt(~seeds) <= noise.hole_radius] = 0.0

@@ -155,13 +155,20 @@ class GraspNetGenerator:
         if support_normal.shape != (3,) or not np.isclose(float(jnp.linalg.norm(support_normal)), 1.0, atol=1e-4):
             raise ValueError(f"support_normal: expected a (3,) unit vector, got {np.asarray(support_normal)}")
         sdf = hull = around = around_valid = None
-        if self.model.config.scene_points:
-            if scene_points is None:
-                raise ValueError(f"scene_points: this model sees the scene around the object "
-                                 f"(scene_points = {self.model.config.scene_points}): pass the scene cloud")
-            around, around_valid = self._around(points, valid, scene_points, scene_valid)
+        if self.model.config.scene_points and scene_points is None:
+            raise ValueError(f"scene_points: this model sees the scene around the object "
+                             f"(scene_points = {self.model.config.scene_points}): pass the scene cloud")
         if scene_points is not None:
-            scene_points, scene_valid = self._near_scene(points, valid, scene_points, scene_valid)
+            scene, own, centre = _valid_scene(points, valid, scene_points, scene_valid)
+            if self.model.config.scene_points:  # the encoder's: within SCENE_RADIUS (the object's own if none)
+                near = scene[np.linalg.norm(scene - centre, axis=1) < SCENE_RADIUS]
+                near = near if len(near) else own if len(own) else centre[None]
+                around, around_valid = _padded(near[np.linspace(0, len(near) - 1, min(len(near), AROUND_POINTS),
+                                                                dtype=int)], AROUND_POINTS)
+            count = self.config.refine_points  # the refinement's: the nearest (one compilation for every scene)
+            if len(scene) > count:
+                scene = scene[np.argpartition(np.linalg.norm(scene - centre, axis=1), count)[:count]]
+            scene_points, scene_valid = _padded(scene, count)
             sdf = _jax_sdf(self.gripper)
         if support_plane is not None:
             support_plane = np.asarray(support_plane, np.float32)
@@ -172,36 +179,22 @@ class GraspNetGenerator:
         return sample_grasps(self.model, key, points, valid, support_normal, float(self.gripper.max_width),
                              self.config, sdf, scene_points, scene_valid, support_plane, hull, around, around_valid)
 
-    def _around(self, points, valid, scene_points, scene_valid, size: int = AROUND_POINTS):
-        """The valid scene points within ``SCENE_RADIUS`` of the object's centroid (the object's own points
-        where none is), ``size`` of them at most (evenly spaced rows), padded: ``(size, 3)`` and ``(size,)``."""
-        scene = np.asarray(scene_points, np.float32)
-        keep = np.ones(len(scene), bool) if scene_valid is None else np.asarray(scene_valid, bool)
-        if scene.ndim != 2 or scene.shape[1] != 3 or keep.shape != scene.shape[:1]:
-            raise ValueError(f"scene_points, scene_valid: expected (M, 3) and (M,), got {scene.shape}, {keep.shape}")
-        own = np.asarray(points, np.float32)[np.asarray(valid, bool)]
-        centre = own.mean(axis=0) if len(own) else np.zeros(3, np.float32)
-        near = scene[keep & (np.linalg.norm(scene - centre, axis=1) < SCENE_RADIUS)]
-        near = near if len(near) else own if len(own) else centre[None]
-        near = near[np.linspace(0, len(near) - 1, min(len(near), size), dtype=int)]
-        out = np.zeros((size, 3), np.float32)
-        out[:len(near)] = near
-        return jnp.asarray(out), jnp.asarray(np.arange(size) < len(near))
 
-    def _near_scene(self, points, valid, scene_points, scene_valid):
-        """The ``config.refine_points`` valid scene points nearest the object's centroid (padded, fixed
-        size: one compilation for every scene)."""
-        scene = np.asarray(scene_points, np.float32)
-        if scene.ndim != 2 or scene.shape[1] != 3:
-            raise ValueError(f"scene_points: expected (M, 3), got {scene.shape}")
-        keep = np.ones(len(scene), bool) if scene_valid is None else np.asarray(scene_valid, bool)
-        if keep.shape != scene.shape[:1]:
-            raise ValueError(f"scene_valid: expected ({len(scene)},), got {keep.shape}")
-        scene = scene[keep]
-        centre = np.asarray(points)[np.asarray(valid)].mean(axis=0) if bool(np.any(valid)) else np.zeros(3)
-        count = self.config.refine_points
-        if len(scene) > count:
-            scene = scene[np.argpartition(np.linalg.norm(scene - centre, axis=1), count)[:count]]
-        out = np.zeros((count, 3), np.float32)
-        out[:len(scene)] = scene
-        return jnp.asarray(out), jnp.asarray(np.arange(count) < len(scene))
+def _valid_scene(points, valid, scene_points, scene_valid):
+    """``(scene (M', 3), own (N', 3), centre (3,))``: the valid rows of ``scene_points (M, 3)`` /
+    ``scene_valid (M,)`` (default all) and of the object's ``points`` / ``valid``, and the object's centroid."""
+    scene = np.asarray(scene_points, np.float32)
+    if scene.ndim != 2 or scene.shape[1] != 3:
+        raise ValueError(f"scene_points: expected (M, 3), got {scene.shape}")
+    keep = np.ones(len(scene), bool) if scene_valid is None else np.asarray(scene_valid, bool)
+    if keep.shape != scene.shape[:1]:
+        raise ValueError(f"scene_valid: expected ({len(scene)},), got {keep.shape}")
+    own = np.asarray(points, np.float32)[np.asarray(valid, bool)]
+    return scene[keep], own, own.mean(axis=0) if len(own) else np.zeros(3, np.float32)
+
+
+def _padded(rows, size: int):
+    """``rows (R <= size, 3)`` padded with zeros to ``(size, 3)``, and ``(size,)`` which rows are real."""
+    out = np.zeros((size, 3), np.float32)
+    out[:len(rows)] = rows
+    return jnp.asarray(out), jnp.asarray(np.arange(size) < len(rows))
