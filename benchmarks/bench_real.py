@@ -80,7 +80,7 @@ def deepest_inside(gripper, pose, width, points) -> float:
 def below_table(gripper, pose, width, plane, target) -> float:
     """Metres the gripper's lowest mesh vertex lies below ``plane`` (0 if above), open at ``width`` and closed
     until the target's raw points between the pads stop it (fully where none is there)."""
-    between = in_pad_sweep(gripper, pose, width, target)
+    between = gripper.in_pad_sweep(pose, width, target)
     lowest = np.inf
     for w in (width, float(np.ptp(between[:, 0])) if len(between) else 0.0):
         for part in gripper.collision_parts(w):
@@ -89,21 +89,9 @@ def below_table(gripper, pose, width, plane, target) -> float:
     return max(-lowest, 0.0)
 
 
-def in_pad_sweep(gripper, pose, width, target) -> np.ndarray:
-    """``(M, 3)`` grasp-frame target points in the box the pads sweep as they close (across the pads' faces,
-    over their width and length at ``width``)."""
-    offset = gripper.finger_offset(np.array([width]))[0]
-    pad = gripper.finger_parts[0].bounds  # finger frame: inner face on x = 0
-    local = (target - pose[:3, 3]) @ pose[:3, :3]
-    inside = ((np.abs(local[:, 0]) < offset[0]) & (local[:, 1] > offset[1] + pad[0, 1])
-              & (local[:, 1] < offset[1] + pad[1, 1]) & (local[:, 2] > offset[2] + pad[0, 2])
-              & (local[:, 2] < offset[2] + pad[1, 2]))
-    return local[inside]
-
-
 def between_pads(gripper, pose, width, target) -> tuple[int, float]:
     """(target points in the box the pads sweep closing, the target's extent along the approach there, m)."""
-    z = in_pad_sweep(gripper, pose, width, target)[:, 2]
+    z = gripper.in_pad_sweep(pose, width, target)[:, 2]
     return len(z), float(np.ptp(z)) if len(z) else 0.0
 
 

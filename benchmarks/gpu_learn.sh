@@ -9,11 +9,17 @@
 # where every call that has them keeps a copy). $1 names:
 #   mjx          benchmarks/bench_trials.py --mjx on the gearbox (agreement on 200 grasps, 2048-trial batch)
 #   bench        benchmarks/bench_generator.py (stage 9 timings; the bundled weights when present)
-#   data N MIN   selgrasp make-grasp-data for N objects (seeds DATA_SEED.., default 1000) on the CPUs for at
-#                most MIN minutes (resumable; DATA_ARGS="--printer" and the like go to it), then data/grasps back
-#                to $OUT in 15 MB parts (cat grasps.tar.* | tar x)
+#   data N MIN   selgrasp make-grasp-data for N objects (seeds DATA_SEED.., default 1000) on WORKERS CPUs (default
+#                all but two) for at most MIN minutes (resumable; DATA_ARGS="--printer" and the like go to it) into
+#                DATA_DIR (default data/grasps), then that folder back to $OUT in 15 MB parts (cat grasps.tar.* |
+#                tar x, the tar named after the folder)
 #   train MIN    selgrasp train-generator for MIN minutes (resumes from checkpoints/graspnet), weights to $OUT;
 #                TRAIN_ARGS="--vae-max-approach 60" (or "--init selgrasp/assets/models/graspnet.eqx") go to it
+#   both N MIN1 MIN2  data (N, MIN1) into DATA_DIR (default data/more) on all CPUs but four while train trains
+#                MIN2 minutes on data/grasps
+#   mixed N MIN  data for MIN minutes at once on two thirds of the CPUs (cluttered tables: DATA_ARGS, seeds
+#                DATA_SEED.., into data/table) and a third (inside the printer: seeds PRINTER_SEED.., default
+#                50000, into data/printer); both folders back to $OUT (table.tar.*, printer.tar.*)
 #   all N MIN1 MIN2  data (N, MIN1) with mjx beside it, then train MIN2 minutes; the small outputs (MJX
 #                tables, logs, weights, the training checkpoint) in $OUT/results.tar
 #   timing       benchmarks/bench_cell_timing.py --seeds ${SEEDS:-3} on the GPU (with Warp once assembled);
@@ -51,13 +57,15 @@ export JAX_COMPILATION_CACHE_DIR=$PWD/.gpu/jaxcache  # stays on a warm machine: 
 export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0  # every compile, also the sub-second ones (the default keeps >= 1 s)
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader
 mjx() { python3 benchmarks/bench_trials.py --mjx --mjx-objects gearbox --mjx-shared 200 --mjx-solver "${MJX_SOLVER:-cell}" --out "$OUT"; }
-gl() { if [ -d .gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; fi; }
+gl() { if [ -d .gl ] && [ ! -f /tmp/.gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; touch /tmp/.gl; fi; }
 data() {
   gl
+  local dir=${DATA_DIR:-data/grasps} name; name=$(basename "${DATA_DIR:-data/grasps}")
   MUJOCO_GL=egl JAX_PLATFORMS=cpu timeout "$(( $2 * 60 ))" python3 -m selgrasp.cli make-grasp-data --objects "$1" \
-    --out data/grasps --seed "${DATA_SEED:-1000}" --workers "$(( $(nproc) - 2 ))" ${DATA_ARGS:-} > "$OUT/data.log" 2>&1
-  echo "data: $(ls data/grasps | grep -c object_) shards"; tail -2 "$OUT/data.log"
-  tar cf - -C data grasps | split -b 15M - "$OUT/grasps.tar."
+    --out "$dir" --seed "${DATA_SEED:-1000}" --workers "${WORKERS:-$(( $(nproc) - 2 ))}" ${DATA_ARGS:-} \
+    > "$OUT/data-$name.log" 2>&1
+  echo "data: $(ls "$dir" | grep -c object_) shards in $dir"; tail -2 "$OUT/data-$name.log"
+  tar cf - -C "$(dirname "$dir")" "$name" | split -b 15M - "$OUT/$name.tar."
 }
 train() {
   python3 -m selgrasp.cli train-generator --data data/grasps --max-minutes "$1" --checkpoints checkpoints/graspnet \
@@ -122,6 +130,18 @@ case "${1:-mjx}" in
   stash) mkdir -p .gpu/stash && cp .gpu/warp1/* .gpu/stash/ && ls -la .gpu/stash ;;
   data) data "${2:-600}" "${3:-8}" ;;
   train) train "${2:-8}" 2>&1 | tee "$OUT/train.log" | awk 'NR % 10 == 1' ;;
+  both)
+    DATA_DIR=${DATA_DIR:-data/more} WORKERS=$(( $(nproc) - 4 )) data "${2:-600}" "${3:-8}" &
+    train "${4:-8}" 2>&1 | tee "$OUT/train.log" | awk 'NR % 10 == 1'
+    wait
+    ;;
+  mixed)
+    gl
+    DATA_DIR=data/table WORKERS=$(( $(nproc) * 2 / 3 - 1 )) data "${2:-600}" "${3:-8}" &
+    DATA_DIR=data/printer WORKERS=$(( $(nproc) / 3 - 1 )) DATA_SEED=${PRINTER_SEED:-50000} DATA_ARGS="--printer" \
+      data "${2:-600}" "${3:-8}"
+    wait
+    ;;
   all)
     data "${2:-600}" "${3:-5}" &
     data_job=$!

@@ -248,7 +248,8 @@ def _ablation(args) -> int:
 
     objects = list(OBJECTS) if args.objects == "all" else args.objects.split(",")
     generators, variants = args.generators.split(","), args.variants.split(",")
-    total = len(objects) * args.trials * len(generators) * len(variants)
+    trials = [int(s) for s in args.seeds.split(",")] if args.seeds else args.trials
+    total = len(objects) * (len(trials) if args.seeds else trials) * len(generators) * len(variants)
 
     def show(record):
         show.count += 1
@@ -258,8 +259,7 @@ def _ablation(args) -> int:
     show.count = 0
     try:
         overrides = yaml_mapping(args.config) if args.config else None
-        by_generator = run_ablation(objects, args.trials, args.out, generators, variants, args.workers, show,
-                                    overrides)
+        by_generator = run_ablation(objects, trials, args.out, generators, variants, args.workers, show, overrides)
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"selgrasp: {err}") from None
     for generator, summary in by_generator.items():
@@ -392,12 +392,22 @@ def _train_generator(args) -> int:
 
 
 def _eval_generator(args) -> int:
-    from .sim.eval_generator import EvalConfig, eval_figures, evaluate_generators
-    from .sim.objects import OBJECTS, object_file
+    from .sim.eval_generator import EvalConfig, eval_figures, evaluate_generators, held_out_objects
+    from .sim.objects import OBJECTS, load_object, object_file
 
-    paths = args.objects or [object_file(name) for name in OBJECTS]
-    config = EvalConfig(scenes=args.trials, seed=args.seed, tested=args.tested, known_grasps=args.known_grasps)
-    summary, scenes = evaluate_generators(paths, args.generators.split(","), config, args.weights, args.workers,
+    if args.procedural and args.objects:
+        raise SystemExit("selgrasp eval-generator: give --objects or --procedural, not both")
+    if args.procedural:
+        objects = held_out_objects(args.procedural, args.seed)
+    else:
+        paths = [Path(p) for p in args.objects] if args.objects else [object_file(name) for name in OBJECTS]
+        if len({p.stem for p in paths}) != len(paths):
+            raise SystemExit(f"selgrasp eval-generator: --objects: file stems name the objects and must differ, "
+                             f"got {[p.stem for p in paths]}")
+        objects = {p.stem: load_object(p) for p in paths}  # a mesh that is not bundled is decomposed (slow)
+    config = EvalConfig(scenes=args.trials, seed=args.seed, tested=args.tested, known_grasps=args.known_grasps,
+                        setting=args.setting)
+    summary, scenes = evaluate_generators(objects, args.generators.split(","), config, args.weights, args.workers,
                                           progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -406,7 +416,9 @@ def _eval_generator(args) -> int:
     eval_figures(summary, scenes, out)
     for name, objects in summary.items():
         rows = ", ".join(f"{o} {m['top1']:.2f}/{m['top10']:.2f}" for o, m in objects.items())
-        print(f"{name}: top-1/top-10 {rows}; mean top-1 {np.mean([m['top1'] for m in objects.values()]):.3f}")
+        means = {k: np.mean([m[k] for m in objects.values()]) for k in ("top1", "top10", "coverage",
+                                                                        "collision_free", "between")}
+        print(f"{name}: top-1/top-10 {rows}; mean " + ", ".join(f"{k} {v:.3f}" for k, v in means.items()))
     print(f"wrote {out}/eval.json, scenes.json and PNGs")
     return 0
 
@@ -455,7 +467,9 @@ def main(argv: list[str] | None = None) -> int:
                       "(robotiq_2f140)")
     plan.add_argument("--backend", choices=["auto", "jax", "warp", "numpy"], help="collision backend")
     plan.add_argument("--generator", choices=GRASP_GENERATORS, help="stage 9 (default: the config's, auto: "
-                      "graspnet when a plane or robot pose gives the support's up-normal, else antipodal)")
+                      "graspnet+antipodal when a plane file or robot pose gives the support's up-normal, "
+                      "antipodal+graspnet when only the estimated plane does, else antipodal; A+B: B only where "
+                      "A's grasps give no plan)")
     plan.add_argument("--plane", help="the support plane the hand stays above: auto (estimated from the scene "
                       "under the target; the config's default), none, or a JSON file holding (a, b, c, d) with free "
                       'space a x + b y + c z + d > 0, bare or as {"plane": [a, b, c, d], "frame": "camera" or "base"}')
@@ -481,9 +495,11 @@ def main(argv: list[str] | None = None) -> int:
 
     ablation = sub.add_parser("ablation", help="the paper's ablation (Table I) in the simulated cell (resumable)")
     ablation.add_argument("--objects", default="all", help="all, or comma-separated names")
-    ablation.add_argument("--trials", type=int, default=20, help="seeded placements per object")
+    ablation.add_argument("--trials", type=int, default=20, help="seeded placements per object (seeds 0..N-1)")
+    ablation.add_argument("--seeds", help="comma-separated seeds instead of --trials")
     ablation.add_argument("--variants", default="stages1-6,stages1-10,full", help="comma-separated")
-    ablation.add_argument("--generators", default="graspnet", help="comma-separated, of antipodal,graspnet")
+    ablation.add_argument("--generators", default="graspnet", help="comma-separated, of antipodal, graspnet, "
+                          "graspnet+antipodal, antipodal+graspnet")
     ablation.add_argument("--workers", type=int, default=1, help="processes")
     ablation.add_argument("--config", help="YAML of PipelineConfig fields set over the cell's config in every "
                           "trial (say generator: {max_approach_spread: 3.1416}); kept in the records")
@@ -558,6 +574,10 @@ def main(argv: list[str] | None = None) -> int:
 
     evaluation = sub.add_parser("eval-generator", help="grasp generators compared in simulated trials (sim extra)")
     evaluation.add_argument("--objects", nargs="+", help="mesh files (OBJ/STL, metres); default: the six paper objects")
+    evaluation.add_argument("--procedural", type=int, metavar="N", help="instead, N held-out procedural objects "
+                            "(every kind in turn, drawn from seeds --seed..)")
+    evaluation.add_argument("--setting", choices=("printer", "table"), default="printer",
+                            help="inside the printer, or on a cluttered table (2-6 other objects)")
     evaluation.add_argument("--trials", type=int, default=10, help="held-out scenes per object")
     evaluation.add_argument("--generators", default="graspnet,graspnet_refined,antipodal")
     evaluation.add_argument("--weights", help="learned generator's weights (default: the bundled ones)")

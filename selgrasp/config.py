@@ -162,16 +162,20 @@ class RobotConfig:
 
 
 NAMED_GENERATORS = ("antipodal", "graspnet")
-GRASP_GENERATORS = ("auto", *NAMED_GENERATORS)  # auto: see PipelineConfig
+COMBINED_GENERATORS = ("graspnet+antipodal", "antipodal+graspnet")  # both propose, the first's tried first
+GRASP_GENERATORS = ("auto", *NAMED_GENERATORS, *COMBINED_GENERATORS)  # auto: see PipelineConfig
 
 
 @dataclasses.dataclass(frozen=True)
 class PipelineConfig:
     """grasp_generator: stage 9's generator, "antipodal" (settings in ``generator``), "graspnet" (the
-    learned one, settings in ``graspnet``; it needs the support's up-normal: a ``collision.plane`` or a robot
-    pose) or "auto": graspnet where that normal is given (a ``collision.plane`` or a robot pose: the printer
-    cell, where it was measured better), else antipodal (also where only an estimated support plane gives the
-    normal: on real tables the learned generator is not shown to be better)."""
+    learned one, settings in ``graspnet``; it needs the support's up-normal: a ``collision.plane``, a robot
+    pose or an estimated support plane), a pair "A+B" (both: B's grasps are proposed and tried only where A's
+    give no plan, ``models.combined``) or "auto": "graspnet+antipodal" where the normal is given (a
+    ``collision.plane`` or a robot pose: the printer cell, where the learned generator was measured better),
+    "antipodal+graspnet" where only an estimated support plane gives it (real tables: the sampler alone picks
+    67 of the 70 objects of the real development frames, the pair 68), else "antipodal" (benchmarks/RESULTS.md,
+    issue 39)."""
 
     gripper: str = "robotiq_2f140"
     seed: int = 0

@@ -57,6 +57,8 @@ class Grasps(NamedTuple):
             valid); None when the generator gives no reasons
     priority: (G,) the order among the grasps that pass every stage, higher first (stage 10 thresholds
             ``scores``, not this); None: by ``scores``
+    tier:   (G,) int8, the pipeline tries every surviving grasp of a lower tier before any of a higher one
+            (``models.combined``: 0 the first generator's, 1 the second's); None: all one tier
     """
 
     poses: np.ndarray
@@ -65,14 +67,19 @@ class Grasps(NamedTuple):
     valid: np.ndarray
     rejected: np.ndarray | None = None
     priority: np.ndarray | None = None
+    tier: np.ndarray | None = None
 
     def ranking_key(self) -> np.ndarray:
-        """``(G,)`` the survivors' order, higher first: ``priority``, else ``scores``."""
+        """``(G,)`` the survivors' order within a tier, higher first: ``priority``, else ``scores``."""
         return np.asarray(self.scores if self.priority is None else self.priority)
+
+    def tiers(self) -> np.ndarray:
+        """``(G,)`` int: ``tier``, else zeros."""
+        return np.zeros(len(self.valid), int) if self.tier is None else np.asarray(self.tier, int)
 
 
 GENERATOR_REJECTIONS = ("valid", "no contact pair under the pads", "wider than the gripper opens",
-                        "contacts outside the friction cone")
+                        "contacts outside the friction cone", "not generated")
 
 
 class Observation(NamedTuple):

@@ -1,6 +1,7 @@
 """The learned generator: canonical frame, PointNet++ pieces, symmetric loss, sampling, refinement, training
 and weights on disk (tiny networks on CPU)."""
 
+import dataclasses
 import os
 
 import equinox as eqx
@@ -276,6 +277,40 @@ def test_wilson_interval_coverage_and_curve_area():
     assert curve_area([True, False], [0.5, 0.5]) == pytest.approx(0.5)
 
 
+def test_held_out_objects_take_every_kind_in_turn_and_table_settings_are_checked():
+    from selgrasp.sim.eval_generator import ALL_KINDS, EvalConfig, held_out_objects
+
+    objects = held_out_objects(len(ALL_KINDS) + 1, 900_000)
+    assert list(objects)[:2] == ["box_900000", "cylinder_900001"] and list(objects)[-1] == "box_900015"
+    extents = [np.ptp(o.mesh.vertices, axis=0).max() for o in objects.values()]
+    assert 0.04 / np.sqrt(3) < min(extents) and max(extents) < 0.12 * np.sqrt(3)  # 4-12 cm as built, then turned
+    np.testing.assert_allclose(held_out_objects(1, 900_000)["box_900000"].mesh.vertices,
+                               objects["box_900000"].mesh.vertices)  # the same seed, the same shape
+    with pytest.raises(ValueError, match="setting"):
+        EvalConfig(setting="shelf")
+    with pytest.raises(ValueError, match="clutter"):
+        EvalConfig(setting="table", clutter=(3, 1))
+
+
+@pytest.mark.slow
+def test_eval_generator_on_a_table_gives_every_metric_to_a_model_that_sees_the_scene(tmp_path):
+    pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    import json
+
+    from selgrasp.cli import main
+
+    weights = save_weights(GraspNet(dataclasses.replace(TINY, scene_points=32), jax.random.key(0)),
+                           tmp_path / "w.eqx", dict(note="untrained"))
+    out = tmp_path / "eval"
+    assert main(["eval-generator", "--procedural", "1", "--setting", "table", "--trials", "1", "--tested", "3",
+                 "--known-grasps", "40", "--weights", str(weights), "--generators", "graspnet,antipodal",
+                 "--out", str(out)]) == 0
+    summary = json.loads((out / "eval.json").read_text())
+    for per_object in summary.values():
+        m = per_object["box_900000"]
+        assert 0 <= m["between"] <= 1 and 0 <= m["collision_free"] <= 1 and m["trials"] <= 3
+
+
 @pytest.mark.slow
 def test_eval_generator_writes_the_documented_json(tmp_path, gripper):
     pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
@@ -321,7 +356,7 @@ def test_the_vae_can_learn_only_the_grasps_that_face_the_camera(tmp_path):
     assert facing.size and facing.max() <= 60 + 1e-3
 
 
-def test_auto_is_the_learned_generator_when_the_support_is_known(gripper):
+def test_auto_prefers_the_learned_generator_where_the_support_is_given_and_the_sampler_where_estimated(gripper):
     import dataclasses
 
     from selgrasp.config import PipelineConfig
@@ -329,9 +364,12 @@ def test_auto_is_the_learned_generator_when_the_support_is_known(gripper):
 
     config = PipelineConfig()
     assert config.grasp_generator == "auto"
-    assert generator_name(config, support_known=True) == "graspnet"
-    assert generator_name(config, support_known=False) == "antipodal"
-    assert generator_name(dataclasses.replace(config, grasp_generator="antipodal"), support_known=True) == "antipodal"
+    assert generator_name(config, "given") == "graspnet+antipodal"
+    assert generator_name(config, "estimated") == "antipodal+graspnet"
+    assert generator_name(config, None) == "antipodal"
+    assert generator_name(dataclasses.replace(config, grasp_generator="antipodal"), "given") == "antipodal"
+    with pytest.raises(ValueError, match="support"):
+        generator_name(config, True)
     with pytest.raises(ValueError, match="auto"):
         make_generator(config, gripper)
 

@@ -172,3 +172,18 @@ def test_closed_widths_stop_on_the_points_between_the_pads():
         gripper.closed_widths(poses, widths, local[:, :2])
     with pytest.raises(ValueError, match="poses, widths"):
         gripper.closed_widths(poses, widths[:1], local)
+
+
+def test_the_pad_sweep_holds_the_points_between_the_pads_in_the_grasp_frame():
+    gripper = selgrasp.load_gripper()
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = Rotation.random(random_state=5).as_matrix(), [0.1, -0.2, 0.6]
+    depth = gripper.pad_depth(0.08)[0]
+    local = np.array([[0.0, 0.0, depth], [0.03, 0.0, depth], [0.0, 0.1, depth], [0.0, 0.0, depth + 0.2]])
+    inside = gripper.in_pad_sweep(T, 0.08, local @ T[:3, :3].T + T[:3, 3])
+    np.testing.assert_allclose(inside, local[:2], atol=1e-12)  # beside the pads and past the tips: not there
+    assert len(gripper.in_pad_sweep(T, 0.02, local @ T[:3, :3].T + T[:3, 3])) == 1  # 3 cm off: outside 2 cm
+    fixed = selgrasp.GripperModel.from_mesh(trimesh.creation.box((0.02, 0.02, 0.02)), max_width=0.05)
+    assert fixed.in_pad_sweep(T, 0.05, local).shape == (0, 3)
+    with pytest.raises(ValueError, match="pose, points"):
+        gripper.in_pad_sweep(T[:3], 0.08, local)

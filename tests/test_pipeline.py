@@ -41,10 +41,10 @@ def test_plan_writes_every_output(planned):
     assert names <= {p.name for p in planned.iterdir()}
     with np.load(planned / "grasps.npz") as g:
         G = len(g["poses"])
-        assert g["poses"].shape == (G, 4, 4) and G == 1000  # "auto" with a robot pose: the learned generator's K
+        assert g["poses"].shape == (G, 4, 4) and G == 1000  # "auto", a robot pose: the learned one planned alone
         for key in ("widths", "scores", "collision_free", "ik_ok"):
             assert g[key].shape == (G,)
-    assert json.loads((planned / "summary.json").read_text())["config"]["grasp_generator"] == "graspnet"
+    assert json.loads((planned / "summary.json").read_text())["config"]["grasp_generator"] == "graspnet+antipodal"
     html = (planned / "report.html").read_text()
     assert "<canvas" in html and "data:image/png;base64," in html and "http" not in html.split("<script>")[1]
 
@@ -223,6 +223,40 @@ def test_the_survivors_are_ranked_by_the_generators_priority():
     key = result.grasps.ranking_key()[result.ranking]
     assert len(key) > 1 and np.all(np.diff(key) <= 0) and result.chosen == result.ranking[0]
     np.testing.assert_allclose(key, 1.0 - result.grasps.scores[result.ranking])
+
+
+def test_two_generators_combined_try_the_first_ones_grasps_first():
+    from selgrasp.config import PipelineConfig
+    from selgrasp.models import make_generator
+    from selgrasp.models.combined import CombinedGenerator
+    from selgrasp.pipeline.pipeline import FIRST_ALONE, run
+
+    observation, _ = _example_observation()
+    base = PipelineConfig()  # the table estimated: the learned generator has its up-normal
+    alone = run(observation, dataclasses.replace(base, grasp_generator="antipodal"))
+    lazy = run(observation, dataclasses.replace(base, grasp_generator="antipodal+graspnet"))
+    assert lazy.chosen == alone.chosen and lazy.grasps.poses.shape == alone.grasps.poses.shape  # the first alone
+    assert lazy.config.grasp_generator == "antipodal+graspnet"
+    pair = make_generator(dataclasses.replace(base, grasp_generator="antipodal+graspnet"), selgrasp.load_gripper())
+    both = run(observation, base, generator=pair.both())
+    first = alone.grasps.poses.shape[0]
+    assert both.grasps.poses.shape[0] == first + 1000
+    np.testing.assert_array_equal(both.grasps.poses[:first], alone.grasps.poses)  # its grasps, as alone
+    assert both.chosen == alone.chosen  # the sampler's pick stands where it has one
+    survivors = both.stage_masks["collision_free"]
+    assert survivors[first:].any() and np.all(np.diff(both.grasps.tiers()[both.ranking]) >= 0)
+    np.testing.assert_array_equal(both.grasps.ranking_key()[:first], alone.grasps.ranking_key())
+    sampler = make_generator(dataclasses.replace(base, grasp_generator="antipodal"), selgrasp.load_gripper())
+
+    def none_valid(*args):  # the first proposes nothing: the second's grasps are chosen
+        grasps = sampler(*args)
+        return grasps._replace(valid=np.zeros_like(grasps.valid), rejected=None, priority=None)
+
+    learned = make_generator(dataclasses.replace(base, grasp_generator="graspnet"), selgrasp.load_gripper())
+    fallback = run(observation, base, generator=CombinedGenerator(none_valid, learned))  # lazy: two plans
+    assert fallback.chosen is not None and fallback.chosen >= first
+    assert fallback.rejections["9 grasp generation"] == {"not generated": first}
+    assert fallback.timings_ms[FIRST_ALONE] > 0
 
 
 def test_the_timings_account_for_the_whole_run():

@@ -65,7 +65,7 @@ def test_a_lying_brick_gets_a_grasp_with_the_table_estimated(frames):
 
     observation, labels, _ = frames["000007"]
     result = run(observation._replace(mask=labels == 5), PipelineConfig())
-    assert result.support.source == "estimated" and result.config.grasp_generator == "antipodal"
+    assert result.support.source == "estimated" and result.config.grasp_generator == "antipodal+graspnet"
     assert result.chosen is not None
     pose = result.grasps.poses[result.chosen]
     assert pose[:3, 2] @ result.support.plane[:3] < 0  # from above

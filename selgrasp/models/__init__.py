@@ -1,14 +1,20 @@
 """Grasp generators (and, later, segmenters). A generator is anything matching ``GraspGenerator``."""
 
+import dataclasses
+
 from .antipodal import AntipodalConfig, AntipodalGenerator
 from .protocol import GraspGenerator
 
 
-def generator_name(config, support_known: bool) -> str:
-    """The generator ``config.grasp_generator`` stands for: "auto" is "graspnet" when the support's up-normal is
-    known (``support_known``), else "antipodal"."""
+def generator_name(config, support: str | None) -> str:
+    """The generator ``config.grasp_generator`` stands for. "auto", by what is known of the support's up-normal
+    (``support``): "given" (a ``collision.plane`` or a robot pose: the printer cell) -> "graspnet+antipodal";
+    "estimated" (only a plane fitted to the scene: real tables) -> "antipodal+graspnet"; None -> "antipodal"
+    (the learned generator needs the normal). Each was measured better where it is used (``PipelineConfig``)."""
+    if support not in ("given", "estimated", None):
+        raise ValueError(f"support: expected 'given', 'estimated' or None, got {support!r}")
     if config.grasp_generator == "auto":
-        return "graspnet" if support_known else "antipodal"
+        return {"given": "graspnet+antipodal", "estimated": "antipodal+graspnet", None: "antipodal"}[support]
     return config.grasp_generator
 
 
@@ -18,6 +24,12 @@ def make_generator(config, gripper) -> GraspGenerator:
     ``config.graspnet.weights`` or the bundled ones) is imported only when asked for."""
     if config.grasp_generator == "auto":
         raise ValueError('config.grasp_generator: "auto" depends on the scene: resolve it with generator_name')
+    if "+" in config.grasp_generator:  # both, the first's verified grasps tried first (models.combined)
+        from .combined import CombinedGenerator
+
+        first, second = (make_generator(dataclasses.replace(config, grasp_generator=name), gripper)
+                         for name in config.grasp_generator.split("+"))
+        return CombinedGenerator(first, second)
     if config.grasp_generator == "graspnet":
         from .graspnet import GraspNetGenerator
 

@@ -27,10 +27,12 @@
                                     above robot.min_link_height); quintic segments along straight lines
                                     to the best one that has them (the hand and the arm checked all along)
 
-Ranking of the survivors: those whose hand, closed fully, stays above the support plane first (should the target
-slip or be narrower than its cloud, the fingers do not dig into the support), then higher priority (the
-generator's ``Grasps.priority``, else its score), then smaller rotation angle to the current gripper
-orientation, then smaller IK cost (max joint move from the current joints; only with a robot pose).
+Ranking of the survivors: a lower ``Grasps.tier`` first (two generators combined: the first's), then those
+whose hand, closed fully, stays above the support plane (should the target slip or be narrower than its
+cloud, the fingers do not dig into the support), then higher priority (the generator's ``Grasps.priority``,
+else its score), then smaller rotation angle to the current gripper orientation, then smaller IK cost (max
+joint move from the current joints; only with a robot pose). Two generators combined (``models.combined``,
+"antipodal+graspnet"): the first alone plans, and both only where it chose no grasp.
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ from ..kernels.plane import plane_collisions
 from ..kernels.sdf_grid import grid_box, gripper_distance
 from ..kernels.voxel import MAX_CELLS, voxel_downsample
 from ..models import generator_name, make_generator
+from ..models.combined import CombinedGenerator
 from ..models.protocol import GraspGenerator
 from ..robot import ur5
 from ..robot.arm_clearance import ArmClearance
@@ -89,7 +92,8 @@ class PlanResult:
     approach_angle, rotation_angle: (G,) rad, against the current gripper orientation
     counts:         {quantity: int}, the funnel (points and grasps per stage)
     timings_ms:     {stage: milliseconds}, each stage's wall time (its device work waited for), and
-                    ``BETWEEN_STAGES``: the rest of run()'s; they sum to run()'s wall time
+                    ``BETWEEN_STAGES``: the rest of run()'s; they sum to run()'s wall time (``FIRST_ALONE``:
+                    a combined generator's first plan, where it chose nothing)
     object_points:  (N_f, 3) the cleaned object cloud; scene_points (K_d, 3) the downsampled scene (and the
                     known obstacles, when given)
     ranking:        (S,) survivor indices into grasps, best first
@@ -129,6 +133,7 @@ class PlanResult:
 
 
 BETWEEN_STAGES = "between stages"  # timings_ms: run()'s wall time that no stage's entry holds (set-up, glue)
+FIRST_ALONE = "the first generator's plan (none chosen)"  # timings_ms: a lazy CombinedGenerator's first plan
 MOTION_ATTEMPTS = 20  # stage 13 plans paths for at most this many survivors, best first
 CLOSING_POINTS = 512  # target points the closing hand is stopped by at stage 11 (evenly spaced rows)
 
@@ -393,70 +398,82 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
     plane_margin = max(c.margin, config.support.clearance) if support.source == "estimated" else c.margin
     up = _support_normal(plane, T_base_camera)
     if generator is None:  # the result's config names the generator that ran ("auto" resolved)
-        told = support.source == "given" or T_base_camera is not None  # not by an estimate: see PipelineConfig
-        config = dataclasses.replace(config, grasp_generator=generator_name(config, told))
+        known = "given" if support.source == "given" or T_base_camera is not None else (
+            "estimated" if up is not None else None)  # see PipelineConfig
+        config = dataclasses.replace(config, grasp_generator=generator_name(config, known))
         generator = make_generator(config, gripper)
-    if getattr(generator, "wants_scene", False):  # the learned generator refines against the scene (and plane)
-        generator = functools.partial(generator, scene_points=scene_points,
-                                      **({} if plane is None else {"support_plane": plane}))
-    grasps = stage("9 grasp generation", generator, key_grasps, points, inliers, normals, up)
-    grasps = Grasps(*(None if a is None else np.asarray(a) for a in grasps))
-    R_current = mount.T_camera_gripper[:3, :3]
-    keep, score_ok, _, approach, rotation = (np.asarray(a) for a in stage(
-        "10 score and orientation filter", stage10_mask, grasps.valid, grasps.scores, grasps.poses, R_current,
-        f.min_score, f.max_approach_angle, f.max_rotation_angle))
-    rise = np.zeros(len(keep)) if plane is None else grasps.poses[:, :3, 2] @ plane[:3]  # sin of the rise
-    from_above = rise <= np.sin(f.max_approach_rise)
-    keep = keep & from_above  # no hand comes up from under its support
-    rejections = {"9 grasp generation": generation(grasps), "10 score and orientation filter": first_failures(
-        grasps.valid, [(f"score <= {f.min_score:g}", score_ok),
-                       (f"approach more than {np.degrees(f.max_approach_angle):.0f} deg off the gripper's",
-                        approach <= f.max_approach_angle),
-                       (f"rotation more than {np.degrees(f.max_rotation_angle):.0f} deg off the gripper's",
-                        rotation <= f.max_rotation_angle),
-                       (f"approach rising more than {np.degrees(f.max_approach_rise):.0f} deg from the support",
-                        from_above)])}
-    clear, closes_clear = _collision_stage(stage, grasps, keep, scene_points, object_points, gripper, config, plane,
-                                           plane_margin, None if known_obstacles is None else obstacles,
-                                           T_base_camera)
-    rejections["11 collision check"] = first_failures(keep, list(clear.items()))
-    masks = {"generated": grasps.valid, "score": score_ok, "orientation": keep}
-    masks["collision_free"] = keep & np.logical_and.reduce(list(clear.values()))
 
-    joints_grasp = ik_cost = trajectory = arm = None
-    marks, path_rejections = {}, {}
-    survivors = masks["collision_free"]
-    if T_base_camera is not None:
-        joints_grasp, ik_cost, arm_clear, arm = stage("12-13 base frame, IK and arm clearance", _reachability,
-                                                      grasps.poses, T_base_camera, q_current, mount, config,
-                                                      scene_points, survivors)
-        rejections["12-13 IK and arm clearance"] = first_failures(survivors, [
-            ("no IK (entry, pre-grasp, grasp or lift)", np.isfinite(ik_cost)),
-            ("the arm meets the scene or goes below robot.min_link_height", arm_clear)])
-        masks["reachable"] = survivors = survivors & np.isfinite(ik_cost) & arm_clear
-    idx = np.flatnonzero(survivors)
-    tiebreak = ik_cost[idx] if ik_cost is not None else np.zeros(len(idx))
-    ranking = idx[np.lexsort((tiebreak, np.asarray(rotation)[idx], -grasps.ranking_key()[idx],
-                              ~closes_clear[idx]))]
-    chosen = int(ranking[0]) if len(ranking) else None
-    if joints_grasp is not None and len(ranking):
-        motion = MotionInputs(config, gripper, mount, scene_points, grasps.poses, joints_grasp, T_base_camera,
-                              q_current, arm)
-        chosen, trajectory, marks, joints, path_rejections = stage("13 quintic trajectory", plan_motion, ranking,
-                                                                   motion)
-        if chosen is not None:
-            joints_grasp[chosen] = joints
-        rejections["13 path"] = dict(path_rejections)
-        if chosen is None and len(ranking) > MOTION_ATTEMPTS:
-            rejections["13 path"][f"not tried (beyond the best {MOTION_ATTEMPTS})"] = len(ranking) - MOTION_ATTEMPTS
+    def plan(generator) -> PlanResult:  # stages 9-13
+        if getattr(generator, "wants_scene", False):  # the learned generator refines against the scene (and plane)
+            generator = functools.partial(generator, scene_points=scene_points,
+                                          **({} if plane is None else {"support_plane": plane}))
+        grasps = stage("9 grasp generation", generator, key_grasps, points, inliers, normals, up)
+        grasps = Grasps(*(None if a is None else np.asarray(a) for a in grasps))
+        R_current = mount.T_camera_gripper[:3, :3]
+        keep, score_ok, _, approach, rotation = (np.asarray(a) for a in stage(
+            "10 score and orientation filter", stage10_mask, grasps.valid, grasps.scores, grasps.poses, R_current,
+            f.min_score, f.max_approach_angle, f.max_rotation_angle))
+        rise = np.zeros(len(keep)) if plane is None else grasps.poses[:, :3, 2] @ plane[:3]  # sin of the rise
+        from_above = rise <= np.sin(f.max_approach_rise)
+        keep = keep & from_above  # no hand comes up from under its support
+        rejections = {"9 grasp generation": generation(grasps), "10 score and orientation filter": first_failures(
+            grasps.valid, [(f"score <= {f.min_score:g}", score_ok),
+                           (f"approach more than {np.degrees(f.max_approach_angle):.0f} deg off the gripper's",
+                            approach <= f.max_approach_angle),
+                           (f"rotation more than {np.degrees(f.max_rotation_angle):.0f} deg off the gripper's",
+                            rotation <= f.max_rotation_angle),
+                           (f"approach rising more than {np.degrees(f.max_approach_rise):.0f} deg from the support",
+                            from_above)])}
+        clear, closes_clear = _collision_stage(stage, grasps, keep, scene_points, object_points, gripper, config, plane,
+                                               plane_margin, None if known_obstacles is None else obstacles,
+                                               T_base_camera)
+        rejections["11 collision check"] = first_failures(keep, list(clear.items()))
+        masks = {"generated": grasps.valid, "score": score_ok, "orientation": keep}
+        masks["collision_free"] = keep & np.logical_and.reduce(list(clear.values()))
 
-    counts = {"object_points": int(np.sum(valid)), "object_points_filtered": int(np.sum(inliers)),
-              "scene_points": int(np.sum(scene_valid)), "scene_points_downsampled": len(scene_points),
-              "candidates": len(grasps.valid)}
-    counts.update({f"grasps_{name}": int(m.sum()) for name, m in masks.items()})
-    return PlanResult(config, grasps, masks, np.asarray(approach), np.asarray(rotation), counts, stage.finish(),
-                      object_points, scene_points, ranking, chosen, T_base_camera, q_current, joints_grasp,
-                      ik_cost, trajectory, marks, path_rejections, support, rejections)
+        joints_grasp = ik_cost = trajectory = arm = None
+        marks, path_rejections = {}, {}
+        survivors = masks["collision_free"]
+        if T_base_camera is not None:
+            joints_grasp, ik_cost, arm_clear, arm = stage("12-13 base frame, IK and arm clearance", _reachability,
+                                                          grasps.poses, T_base_camera, q_current, mount, config,
+                                                          scene_points, survivors)
+            rejections["12-13 IK and arm clearance"] = first_failures(survivors, [
+                ("no IK (entry, pre-grasp, grasp or lift)", np.isfinite(ik_cost)),
+                ("the arm meets the scene or goes below robot.min_link_height", arm_clear)])
+            masks["reachable"] = survivors = survivors & np.isfinite(ik_cost) & arm_clear
+        idx = np.flatnonzero(survivors)
+        tiebreak = ik_cost[idx] if ik_cost is not None else np.zeros(len(idx))
+        ranking = idx[np.lexsort((tiebreak, np.asarray(rotation)[idx], -grasps.ranking_key()[idx],
+                                  ~closes_clear[idx], grasps.tiers()[idx]))]
+        chosen = int(ranking[0]) if len(ranking) else None
+        if joints_grasp is not None and len(ranking):
+            motion = MotionInputs(config, gripper, mount, scene_points, grasps.poses, joints_grasp, T_base_camera,
+                                  q_current, arm)
+            chosen, trajectory, marks, joints, path_rejections = stage("13 quintic trajectory", plan_motion, ranking,
+                                                                       motion)
+            if chosen is not None:
+                joints_grasp[chosen] = joints
+            rejections["13 path"] = dict(path_rejections)
+            if chosen is None and len(ranking) > MOTION_ATTEMPTS:
+                rejections["13 path"][f"not tried (beyond the best {MOTION_ATTEMPTS})"] = len(ranking) - MOTION_ATTEMPTS
+
+        counts = {"object_points": int(np.sum(valid)), "object_points_filtered": int(np.sum(inliers)),
+                  "scene_points": int(np.sum(scene_valid)), "scene_points_downsampled": len(scene_points),
+                  "candidates": len(grasps.valid)}
+        counts.update({f"grasps_{name}": int(m.sum()) for name, m in masks.items()})
+        return PlanResult(config, grasps, masks, np.asarray(approach), np.asarray(rotation), counts, stage.finish(),
+                          object_points, scene_points, ranking, chosen, T_base_camera, q_current, joints_grasp,
+                          ik_cost, trajectory, marks, path_rejections, support, rejections)
+
+    if isinstance(generator, CombinedGenerator) and generator.lazy:  # the first alone, both where it has no plan
+        perceived, started = dict(stage.timings_ms), time.perf_counter()
+        alone = plan(generator.first)
+        if alone.chosen is not None:
+            return alone
+        stage.timings_ms = {**perceived, FIRST_ALONE: 1e3 * (time.perf_counter() - started)}
+        generator = generator.both()
+    return plan(generator)
 
 
 def _collision_stage(stage, grasps: Grasps, keep, scene_points, object_points, gripper, config: PipelineConfig,

@@ -193,6 +193,23 @@ class GripperModel:
         tip = max(float(p.bounds[1, 2]) for p in self.finger_parts)
         return np.asarray(self.finger_offset(widths), np.float64)[:, 2] + tip
 
+    def in_pad_sweep(self, pose, width: float, points) -> np.ndarray:
+        """``(M, 3)``: those of ``points (N, 3)`` (frame of ``pose (4, 4)``, T_frame_grasp, m) in the box the pads
+        sweep as they close from ``width`` (m), in the grasp frame: across the pads' faces, over the first finger
+        part's extent along y and z. A gripper without moving fingers has no sweep: ``(0, 3)``."""
+        pose, points = np.asarray(pose, np.float64), np.asarray(points, np.float64)
+        if pose.shape != (4, 4) or points.ndim != 2 or points.shape[1] != 3:
+            raise ValueError(f"pose, points: expected (4, 4) and (N, 3), got {pose.shape} and {points.shape}")
+        local = (points - pose[:3, 3]) @ pose[:3, :3]
+        if not self.finger_parts:
+            return local[:0]
+        offset = np.asarray(self.finger_offset(np.array([width])), np.float64)[0]
+        pad = self.finger_parts[0].bounds  # finger frame: inner face on x = 0
+        inside = ((np.abs(local[:, 0]) < offset[0]) & (local[:, 1] > offset[1] + pad[0, 1])
+                  & (local[:, 1] < offset[1] + pad[1, 1]) & (local[:, 2] > offset[2] + pad[0, 2])
+                  & (local[:, 2] < offset[2] + pad[1, 2]))
+        return local[inside]
+
     def closed_widths(self, poses, widths, points) -> np.ndarray:
         """``(G,)`` m: the opening at which the pads, closing from ``widths (G,)`` at ``poses (G, 4, 4)``
         (T_frame_grasp), stop on ``points (N, 3)`` (same frame, m): the points' extent across the pads (along x)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import NAMED_GENERATORS, PipelineConfig
+from ..config import COMBINED_GENERATORS, NAMED_GENERATORS, PipelineConfig
 from .demo import VARIANTS, default_segmentation
 from .eval_generator import wilson
 from .objects import OBJECTS
@@ -84,25 +84,28 @@ def summarise(records: list[dict], variants=VARIANTS) -> dict:
     return summary
 
 
-def run_ablation(objects, trials: int, out, generators=("graspnet",), variants=("stages1-6", "stages1-10", "full"),
+def run_ablation(objects, trials, out, generators=("graspnet",), variants=("stages1-6", "stages1-10", "full"),
                  workers: int = 1, progress=None, overrides: dict | None = None) -> dict:
     """Run (or finish) the ablation into ``out`` (see the module docstring); returns ``{generator: summary}``
-    (the first generator's is ``out/ablation.json``). ``objects``: names from ``OBJECTS``; ``trials``: seeds per object;
+    (the first generator's is ``out/ablation.json``). ``objects``: names from ``OBJECTS``; ``trials``: seeds per
+    object (0..trials-1), or a list of the seeds; ``generators``: stage 9's names (``config.NAMED_GENERATORS``
+    or ``COMBINED_GENERATORS``);
     ``progress``: called with each new record; ``overrides``: ``PipelineConfig`` fields over the demo's config
     in every trial (``demo.run_demo``; kept in the records)."""
     PipelineConfig.from_dict(overrides or {})  # unknown keys fail here, not in every trial
-    if trials < 1:
-        raise ValueError(f"trials: expected >= 1, got {trials}")
+    seeds = list(range(trials)) if isinstance(trials, int) else [int(s) for s in trials]
+    if not seeds or min(seeds) < 0:
+        raise ValueError(f"trials: expected >= 1 or a list of seeds >= 0, got {trials}")
     if unknown := [o for o in objects if o not in OBJECTS]:
         raise ValueError(f"objects: {unknown} are not among {list(OBJECTS)}")
-    if unknown := [g for g in generators if g not in NAMED_GENERATORS]:
-        raise ValueError(f"generators: {unknown} are not among {list(NAMED_GENERATORS)}")
+    if unknown := [g for g in generators if g not in NAMED_GENERATORS + COMBINED_GENERATORS]:
+        raise ValueError(f"generators: {unknown} are not among {list(NAMED_GENERATORS + COMBINED_GENERATORS)}")
     if unknown := [v for v in variants if v not in VARIANTS]:
         raise ValueError(f"variants: {unknown} are not among {list(VARIANTS)}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     jobs = [CellJob(o, seed, v, g, overrides=overrides)
-            for g in generators for v in variants for o in objects for seed in range(trials)]
+            for g in generators for v in variants for o in objects for seed in seeds]
     records = run_records(jobs, out / "records.jsonl", workers, progress)
     by_generator = {g: summarise([r for r in records if r["generator"] == g], variants) for g in generators}
     (out / "ablation.json").write_text(json.dumps(by_generator[generators[0]], indent=1))

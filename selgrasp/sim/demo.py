@@ -124,7 +124,7 @@ def _ranking(plan: PlanResult, variant: str) -> np.ndarray:
     if variant == "full":
         return plan.ranking
     candidates = np.flatnonzero(plan.stage_masks["orientation" if variant == "stages1-10" else "generated"])
-    return candidates[np.argsort(-plan.grasps.ranking_key()[candidates], kind="stable")]
+    return candidates[np.lexsort((-plan.grasps.ranking_key()[candidates], plan.grasps.tiers()[candidates]))]
 
 
 class _Executor:
@@ -214,7 +214,7 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
              overrides: dict | None = None) -> DemoResult:
     """The whole experiment for one object (see the module docstring); ``config`` defaults to the
     pipeline's with the printer bed as the collision plane, ``HAND_MARGIN``, the robot's ``LIFT_HEIGHT``,
-    ``ENTRY_DISTANCE`` and ``LINK_HEIGHT``, and stage 9's ``generator`` ("antipodal" or "graspnet");
+    ``ENTRY_DISTANCE`` and ``LINK_HEIGHT``, and stage 9's ``generator`` ("antipodal", "graspnet" or a pair);
     ``segmentation``: "model" or "truth" (default: ``default_segmentation()``); ``pose``: (x, y, yaw) of the
     object on the bed (world m, rad; ``cell.place_object``) instead of the seed's random one (the seed still
     draws the camera noise); ``execute``: False stops once a grasp and its path are planned (reason

@@ -1,14 +1,19 @@
-"""Grasp generators compared in simulated trials inside the printer (``selgrasp eval-generator``).
+"""Grasp generators compared in simulated trials (``selgrasp eval-generator``), inside the printer or on a table.
 
-For every object and held-out scene seed: the object dropped on the bed of the full printer cell, one view
-from in front of the printer (20-40 degrees above the bed, 0.3-0.4 m; D435 noise; the simulator's mask),
-stages 4-8 of the pipeline (object cloud, outlier removal, scene cloud, 5 mm voxels) and, as the demo gives
-the pipeline, the printer frame's CAD points (the gantry and posts the camera does not see). Every generator
-gets the same observation and key and proposes ``candidates`` grasps; the same filter keeps those whose gripper,
-at the grasp and along the approach from the pre-grasp 8 cm back (``collision.approach_checks`` more poses),
-holds no scene point and stays above the bed's plane (stage 11), ranked by the generator's score. The best
-``tested`` of them are tried free-floating (``TrialRunner``: hitting the printer fails). Per generator and
-object:
+For every object and held-out scene seed, in ``EvalConfig.setting``:
+- "printer": the object dropped on the bed of the full printer cell, one view from in front of the printer
+  (20-40 degrees above the bed, 0.3-0.4 m), and, as the demo gives the pipeline, the printer frame's CAD points
+  (the gantry and posts the camera does not see);
+- "table": the object dropped among ``clutter`` other procedural objects (any kind, 4-12 cm) on a 60 cm table
+  slab (``cell.TABLETOP``), one view from a wrist's or a fixed camera's 0.35-1.0 m, 25-75 degrees down (as
+  ``make-grasp-data --clutter``'s views);
+then D435 noise, the simulator's mask and stages 4-8 of the pipeline (object cloud, outlier removal, scene
+cloud, 5 mm voxels). Every generator gets the same observation, key, scene cloud and support (a model that
+sees the scene gets the scene cloud; only "graspnet_refined" refines) and proposes ``candidates`` grasps;
+the same filter keeps those whose gripper, at the grasp and along the approach from the pre-grasp 8 cm back
+(``collision.approach_checks`` more poses), holds no scene point and stays above the support's plane (stage
+11), ranked by the generator's score. The best ``tested`` of them are tried free-floating (``TrialRunner``;
+in the printer, hitting it fails). Per generator and object:
   top1       fraction of scenes whose best grasp held; top10: fraction of the best-10 grasps that held
   coverage   fraction of the object's known-good grasps within ``coverage_distance`` m and
              ``coverage_angle`` rad (either finger assignment) of a tested grasp, positions compared between
@@ -17,6 +22,8 @@ object:
   coverage_auc  area under the success-coverage curve of 6-DOF GraspNet: the best k tested grasps, k =
              1..tested, success = fraction of them held, against the coverage they reach; mean over scenes
   collision_free  fraction of the generator's valid candidates the filter keeps
+  between    fraction of the tested grasps with the object between the pads: at least ``MIN_BETWEEN`` of
+             ``SURFACE_SAMPLES`` points of its mesh's surface in the box the pads sweep as they close
 with Wilson 95 % intervals on the rates.
 """
 
@@ -37,13 +44,16 @@ from ..pipeline import object_cloud, scene_cloud
 from ..robot.grippers import load_gripper
 from ..types import Observation
 from .camera import orbit, render
-from .cell import build_cell, frame_points, object_poses, settle
-from .grasp_data import GraspDataConfig, label_object
-from .objects import load_object
+from .cell import TABLETOP, build_cell, frame_points, object_poses, settle
+from .grasp_data import GraspDataConfig, label_object, view_pose
 from .pool import process_pool
+from .procedural import KINDS, TABLE_KINDS, random_object
 from .trials import TrialConfig, TrialRunner
 
 GENERATORS = ("graspnet", "graspnet_refined", "antipodal")
+ALL_KINDS = KINDS + TABLE_KINDS
+SETTINGS = ("printer", "table")
+SURFACE_SAMPLES, MIN_BETWEEN = 2000, 20  # the object between the pads: 1 % of its surface in their sweep
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,7 +63,8 @@ class EvalConfig:
     match the pipeline's gripper model to about 1 mm at rest and the hand follows its moves within 2 mm; 6 mm
     was chosen when a compliant weld let it overshoot 10 mm); coverage_distance m,
     coverage_angle rad; known_views and known_grasps: the labelling that finds the object's known-good
-    grasps."""
+    grasps; setting: "printer" or "table" (the module docstring); clutter: (low, high) other objects around
+    the target on the table, drawn uniformly."""
 
     scenes: int = 10
     seed: int = 900_000
@@ -64,6 +75,14 @@ class EvalConfig:
     coverage_angle: float = math.radians(30.0)
     known_views: int = 8
     known_grasps: int = 400
+    setting: str = "printer"
+    clutter: tuple[int, int] = (2, 6)
+
+    def __post_init__(self):
+        if self.setting not in SETTINGS:
+            raise ValueError(f"setting: expected one of {list(SETTINGS)}, got {self.setting!r}")
+        if not 0 <= self.clutter[0] <= self.clutter[1]:
+            raise ValueError(f"clutter: expected 0 <= low <= high, got {self.clutter}")
 
 
 def wilson(successes: int, trials: int, z: float = 1.96) -> tuple[float, float]:
@@ -122,32 +141,50 @@ def _generators(gripper, names, candidates: int, weights):
     return out
 
 
-def evaluate_scene(obj, scene_seed: int, known: np.ndarray, names, config: EvalConfig, weights=None) -> dict:
-    """One scene of the ``SimObject`` ``obj`` for every generator of ``names``: {name: record} with the
-    tested grasps' outcomes, the coverage curve, the candidate counts."""
-    gripper = load_gripper()
-    pipeline = PipelineConfig(seed=scene_seed)
-    cell = build_cell([obj], seed=scene_seed, free_gripper=gripper)
-    settle(cell)
+def _scene(obj, scene_seed: int, config: EvalConfig, gripper):
+    """The settled cell of one scene (see the module docstring), its rng after the draws, T_world_object and
+    the view's T_world_camera."""
     rng = np.random.default_rng(scene_seed)
+    table = config.setting == "table"
+    others = [random_object(rng, ALL_KINDS[rng.integers(len(ALL_KINDS))], size_range=(0.04, 0.12),
+                            name=f"clutter{k}")
+              for k in range(rng.integers(config.clutter[0], config.clutter[1] + 1))] if table else []
+    cell = build_cell([obj, *others], TABLETOP if table else None, seed=scene_seed, free_gripper=gripper,
+                      frame=not table)
+    settle(cell)
     T_world_object = object_poses(cell)[0]
     target = obj.mesh.vertices.mean(axis=0) @ T_world_object[:3, :3].T + T_world_object[:3, 3]
-    T_wc = _front_camera(rng, target)
+    T_wc = view_pose(rng, target, printer=False, table=True) if table else _front_camera(rng, target)
+    return cell, rng, T_world_object, T_wc
+
+
+def evaluate_scene(obj, scene_seed: int, known: np.ndarray, names, config: EvalConfig, weights=None) -> dict:
+    """One scene of the ``SimObject`` ``obj`` for every generator of ``names``: {name: record} with the
+    tested grasps' outcomes, the coverage curve, the candidate counts, how many have the object between the
+    pads."""
+    gripper = load_gripper()
+    pipeline = PipelineConfig(seed=scene_seed)
+    cell, rng, T_world_object, T_wc = _scene(obj, scene_seed, config, gripper)
     rgbd = render(cell, T_wc, noise=True, rng=rng)
     mask = rgbd.segmentation == 0
     obs = Observation(rgbd.rgb, rgbd.depth, rgbd.K, mask)
     points, inliers, normals = object_cloud(obs, pipeline)
-    fixtures = (frame_points(cell) - T_wc[:3, 3]) @ T_wc[:3, :3]  # the printer's CAD, camera frame
-    scene_points = np.concatenate([scene_cloud(obs, pipeline), fixtures])
+    scene_points = scene_cloud(obs, pipeline)
+    if config.setting == "printer":
+        fixtures = (frame_points(cell) - T_wc[:3, 3]) @ T_wc[:3, :3]  # the printer's CAD, camera frame
+        scene_points = np.concatenate([scene_points, fixtures])
     up = T_wc[:3, :3].T @ np.array([0.0, 0.0, 1.0])
-    bed = np.array([*up, T_wc[2, 3] - cell.printer.bed_top])  # camera frame: n . p + d > 0 above the bed
+    support = np.array([*up, T_wc[2, 3] - cell.printer.bed_top])  # camera frame: n . p + d > 0 above the bed
     hull = gripper.hull_vertices()
     runner = TrialRunner(cell, config=TrialConfig())
     known_world = T_world_object @ known
+    surface = obj.mesh.sample(SURFACE_SAMPLES, seed=scene_seed) @ T_world_object[:3, :3].T + T_world_object[:3, 3]
     depth = float(np.asarray(gripper.finger_offset(np.array([gripper.max_width])))[0, 2])
     records = {}
     for name, generator in _generators(gripper, names, config.candidates, weights).items():
-        kwargs = dict(scene_points=scene_points, support_plane=bed) if name == "graspnet_refined" else {}
+        # a model that sees the scene gets it for "graspnet" too (whose refine_steps = 0: no refinement)
+        wants = getattr(generator, "wants_scene", False)
+        kwargs = dict(scene_points=scene_points, support_plane=support) if wants else {}
         grasps = generator(jax.random.key(scene_seed), points, inliers, normals, up, **kwargs)
         poses, widths = np.asarray(grasps.poses, np.float64), np.asarray(grasps.widths, np.float64)
         valid = np.asarray(grasps.valid) & bool(mask.sum() >= 50)
@@ -156,13 +193,15 @@ def evaluate_scene(obj, scene_seed: int, known: np.ndarray, names, config: EvalC
             P = poses.copy()
             P[:, :3, 3] -= back * poses[:, :3, 2]
             free[free] &= ~check_collisions(P[free], scene_points, gripper, widths[free], config.margin, "jax")
-            free[free] &= ~np.asarray(plane_collisions(P[free], widths[free], *hull, gripper.sdf(), bed,
+            free[free] &= ~np.asarray(plane_collisions(P[free], widths[free], *hull, gripper.sdf(), support,
                                                        config.margin))
         order = np.flatnonzero(free)[np.argsort(-np.asarray(grasps.scores)[free], kind="stable")][: config.tested]
         T_world = T_wc @ poses[order]
         results = [runner.run(T, w) for T, w in zip(T_world, widths[order], strict=True)]
         held = np.array([r.success for r in results], bool)
-        records[name] = dict(held=held.tolist(), reasons=[r.reason for r in results],
+        between = [len(gripper.in_pad_sweep(T, w, surface)) >= MIN_BETWEEN
+                   for T, w in zip(T_world, widths[order], strict=True)]
+        records[name] = dict(held=held.tolist(), reasons=[r.reason for r in results], between=between,
                              coverage=coverage(known_world, T_world, config.coverage_distance,
                                                config.coverage_angle, depth).tolist(),
                              valid=int(valid.sum()), collision_free=int(free.sum()),
@@ -191,12 +230,14 @@ def summarise(scenes: dict) -> dict:
             top10 = [h for r in rows for h in r["held"][:10]]
             trials = sum(len(r["held"]) for r in rows)
             valid, free = sum(r["valid"] for r in rows), sum(r["collision_free"] for r in rows)
+            between = [b for r in rows for b in r["between"]]
             out.setdefault(name, {})[obj] = dict(
                 top1=top1 / len(rows), top1_ci=wilson(top1, len(rows)),
                 top10=float(np.mean(top10)) if top10 else 0.0, top10_ci=wilson(int(np.sum(top10)), len(top10)),
                 coverage=float(np.mean([r["coverage"][-1] if r["coverage"] else 0.0 for r in rows])),
                 coverage_auc=float(np.mean([curve_area(r["held"], r["coverage"]) for r in rows])),
-                collision_free=free / max(valid, 1), trials=trials, scenes=len(rows))
+                collision_free=free / max(valid, 1), between=float(np.mean(between)) if between else 0.0,
+                between_ci=wilson(int(np.sum(between)), len(between)), trials=trials, scenes=len(rows))
     return out
 
 
@@ -209,16 +250,25 @@ def _known_job(job):
     return known_good_grasps(obj, seed, config)
 
 
-def evaluate_generators(paths, names=GENERATORS, config: EvalConfig | None = None, weights=None,
+def held_out_objects(count: int, seed: int) -> dict:
+    """``{name: SimObject}``: ``count`` procedural objects of every kind (``procedural.KINDS`` and
+    ``TABLE_KINDS``, in turn), 4-12 cm, drawn from seeds ``seed``.. (``make-grasp-data`` draws its objects from
+    its own seeds: keep these apart, as the default 900 000 is), named ``<kind>_<seed>``."""
+    objects = {}
+    for k in range(count):
+        kind = ALL_KINDS[k % len(ALL_KINDS)]
+        objects[f"{kind}_{seed + k}"] = random_object(np.random.default_rng(seed + k), kind, (0.04, 0.12),
+                                                      name=f"{kind}_{seed + k}")
+    return objects
+
+
+def evaluate_generators(objects: dict, names=GENERATORS, config: EvalConfig | None = None, weights=None,
                         workers: int = 1, progress=None) -> tuple[dict, dict]:
-    """Every generator of ``names`` on every object mesh of ``paths`` (see the module docstring). Returns
-    ``(summary, scenes)``: {generator: {object stem: metrics}} and {object stem: [per-scene records]}."""
+    """Every generator of ``names`` on every ``SimObject`` of ``objects`` ({name: object}: ``load_object`` of
+    a mesh, ``held_out_objects``) (see the module docstring). Returns ``(summary, scenes)``: {generator:
+    {object name: metrics}} and {object name: [per-scene records]}."""
     config = config or EvalConfig()
-    paths = [Path(p) for p in paths]
-    stems = [p.stem for p in paths]
-    if len(set(stems)) != len(stems):
-        raise ValueError(f"objects: file stems name the objects and must differ, got {stems}")
-    objects = [load_object(p) for p in paths]  # once each: a mesh that is not bundled is decomposed (slow)
+    stems, objects = list(objects), list(objects.values())
     pool = None
     if workers > 1:
         pool = process_pool(workers)

@@ -105,7 +105,9 @@ class GraspDataConfig:
             raise ValueError(f"clutter: expected 0 <= low <= high, and (0, 0) inside the printer, got {self.clutter}")
 
 
-def _camera_pose(rng: np.random.Generator, target: np.ndarray, printer: bool, table: bool = False) -> np.ndarray:
+def view_pose(rng: np.random.Generator, target: np.ndarray, printer: bool, table: bool = False) -> np.ndarray:
+    """A training view's T_world_camera looking at ``target (3,)`` (world, m): from the printer's open front, over a
+    cluttered table (``table``: ``TABLE_DISTANCE``, 25-75 degrees down) or over a frameless bed, rolled at random."""
     if printer:  # from the open front (-x), as the wrist camera looks in
         spread = np.radians(FRONT_AZIMUTH)
         azimuth, elevation = np.pi + rng.uniform(-spread, spread), np.radians(rng.uniform(*FRONT_ELEVATION))
@@ -181,7 +183,7 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     for v in range(cfg.views * 3):  # views where the object is seen too little are drawn again
         if len(views) == cfg.views:
             break
-        T_wc = _camera_pose(rng, target, cfg.printer, table=bool(others))
+        T_wc = view_pose(rng, target, cfg.printer, table=bool(others))
         rgbd = render(cell, T_wc, noise=DepthNoise.random(rng) if cfg.depth_noise == "random" else True, rng=rng)
         mask = rgbd.segmentation == 0
         if mask.sum() < 50:
