@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, available_backends, check_collisions, load_gripper
-from .config import GRASP_GENERATORS, NAMED_GENERATORS
+from .config import COMBINED_GENERATORS, GRASP_GENERATORS, NAMED_GENERATORS
 from .robot.grippers import GRIPPERS
 
 
@@ -487,7 +487,9 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--object", default="bar_clamp", choices=OBJECTS)
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--variant", default="full", choices=["full", "stages1-10", "stages1-6"])
-    demo.add_argument("--generator", default="graspnet", choices=NAMED_GENERATORS, help="stage 9")
+    demo.add_argument("--generator", default="graspnet", choices=NAMED_GENERATORS + COMBINED_GENERATORS,
+                      help="stage 9 (default: the paper's, the learned one; graspnet+antipodal: the library's "
+                      "default with a robot pose)")
     demo.add_argument("--segmentation", choices=["model", "truth"],
                       help="stage 3: the bundled Mask R-CNN (default, with the torch extra) or the simulator's mask")
     demo.add_argument("--out", default="results/demo", help="output folder")

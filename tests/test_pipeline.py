@@ -238,6 +238,8 @@ def test_two_generators_combined_try_the_first_ones_grasps_first():
     assert lazy.chosen == alone.chosen and lazy.grasps.poses.shape == alone.grasps.poses.shape  # the first alone
     assert lazy.config.grasp_generator == "antipodal+graspnet"
     pair = make_generator(dataclasses.replace(base, grasp_generator="antipodal+graspnet"), selgrasp.load_gripper())
+    assert run(observation, base, generator=pair).chosen == alone.chosen
+    assert pair.second._generator is None  # never needed: the learned generator's weights were not even loaded
     both = run(observation, base, generator=pair.both())
     first = alone.grasps.poses.shape[0]
     assert both.grasps.poses.shape[0] == first + 1000

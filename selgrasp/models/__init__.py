@@ -25,11 +25,11 @@ def make_generator(config, gripper) -> GraspGenerator:
     if config.grasp_generator == "auto":
         raise ValueError('config.grasp_generator: "auto" depends on the scene: resolve it with generator_name')
     if "+" in config.grasp_generator:  # both, the first's verified grasps tried first (models.combined)
-        from .combined import CombinedGenerator
+        from .combined import CombinedGenerator, Deferred
 
-        first, second = (make_generator(dataclasses.replace(config, grasp_generator=name), gripper)
+        first, second = (dataclasses.replace(config, grasp_generator=name)
                          for name in config.grasp_generator.split("+"))
-        return CombinedGenerator(first, second)
+        return CombinedGenerator(make_generator(first, gripper), Deferred(lambda: make_generator(second, gripper)))
     if config.grasp_generator == "graspnet":
         from .graspnet import GraspNetGenerator
 

@@ -53,6 +53,27 @@ class CombinedGenerator:
                       np.repeat(np.arange(2, dtype=np.int8), [len(first.valid), len(second.valid)]))
 
 
+class Deferred:
+    """A generator built by ``build()`` on first use (its ``wants_scene`` or a call): a pair's second, which
+    most plans never call, costs nothing there (the learned generator's weights take ~1.3 s to load)."""
+
+    def __init__(self, build):
+        self._build, self._generator = build, None
+
+    @property
+    def generator(self):
+        if self._generator is None:
+            self._generator = self._build()
+        return self._generator
+
+    @property
+    def wants_scene(self) -> bool:
+        return getattr(self.generator, "wants_scene", False)
+
+    def __call__(self, *args, **kwargs) -> Grasps:
+        return self.generator(*args, **kwargs)
+
+
 def _reasons(grasps: Grasps) -> np.ndarray:
     """``(G,)`` int8 rejection codes; a generator that gives none: "not generated" on its invalid slots."""
     if grasps.rejected is not None:

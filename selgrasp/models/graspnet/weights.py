@@ -12,6 +12,7 @@ from pathlib import Path
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from .model import GraspNet, ModelConfig
 
@@ -37,7 +38,8 @@ def save_weights(model: GraspNet, path, card: dict) -> Path:
 def load_weights(path=None) -> GraspNet:
     """The model saved at ``path`` (default: the bundled weights), as float32. Loaded once per file version
     (path and modification times): the model is immutable, so every caller shares it (the pipeline asks
-    for it on each run; building and casting it takes ~15 ms on a CPU and ~80 ms with JAX on a GPU)."""
+    for it on each run). The first load in a process takes ~1.3 s on a 2-core CPU (built from its shapes:
+    initialising it for real first took 10 s of small compiles)."""
     path = Path(path) if path is not None else bundled_weights()
     meta_path = path.with_suffix(".json")
     if not path.is_file() or not meta_path.is_file():
@@ -50,5 +52,10 @@ def load_weights(path=None) -> GraspNet:
 def _load(path: Path, _weights_mtime: int, _meta_mtime: int) -> GraspNet:
     meta = json.loads(path.with_suffix(".json").read_text())
     config = ModelConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in meta["config"].items()})
-    like = _cast(GraspNet(config, jax.random.key(0)), jnp.float16)
-    return _cast(eqx.tree_deserialise_leaves(path, like), jnp.float32)
+    shapes = eqx.filter_eval_shape(GraspNet, config, jax.random.key(0))  # no arrays made, nothing compiled
+    like = jax.tree_util.tree_map(
+        lambda a: jax.ShapeDtypeStruct(a.shape, jnp.float16) if jnp.issubdtype(a.dtype, jnp.floating) else a,
+        shapes, is_leaf=lambda a: isinstance(a, jax.ShapeDtypeStruct))
+    loaded = eqx.tree_deserialise_leaves(path, like)
+    return jax.tree_util.tree_map(  # cast by NumPy: one XLA convert per leaf shape would compile each
+        lambda a: jnp.asarray(np.asarray(a, np.float32)) if eqx.is_inexact_array(a) else a, loaded)
