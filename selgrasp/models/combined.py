@@ -18,10 +18,10 @@ class CombinedGenerator:
 
     ``tier`` puts every grasp of the first before every grasp of the second, each keeping its own order (its
     ``ranking_key`` as ``priority``), so the pipeline tries the second's only where none of the first's
-    survives. ``scene_points`` and ``support_plane`` go to
-    the generators that want the scene (``wants_scene``). The first gets ``key`` (its grasps are those it
-    gives alone), the second ``jax.random.fold_in(key, 1)``. ``lazy``: ``selgrasp.pipeline.run`` plans with
-    the first alone and calls this (both) only where that plan chose no grasp.
+    survives. ``scene_points`` and ``support_plane`` go to the generators that want the scene
+    (``wants_scene``). The first gets ``key`` (its grasps are those it gives alone), the second
+    ``jax.random.fold_in(key, 1)``. ``lazy``: ``selgrasp.pipeline.run`` plans with the first alone and calls
+    this (both) only where that plan chose no grasp. Either may be a ``Deferred`` one.
     """
 
     def __init__(self, first, second, lazy: bool = True):

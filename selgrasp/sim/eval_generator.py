@@ -12,8 +12,9 @@ cloud, 5 mm voxels). Every generator gets the same observation, key, scene cloud
 sees the scene gets the scene cloud; only "graspnet_refined" refines) and proposes ``candidates`` grasps;
 the same filter keeps those whose gripper, at the grasp and along the approach from the pre-grasp 8 cm back
 (``collision.approach_checks`` more poses), holds no scene point and stays above the support's plane (stage
-11), ranked by the generator's score. The best ``tested`` of them are tried free-floating (``TrialRunner``;
-in the printer, hitting it fails). Per generator and object:
+11), ranked by the generator's ``ranking_key`` (the sampler's centring priority, the learned generator's
+score). The best ``tested`` of them are tried free-floating (``TrialRunner``; in the printer, hitting it
+fails). Per generator and object:
   top1       fraction of scenes whose best grasp held; top10: fraction of the best-10 grasps that held
   coverage   fraction of the object's known-good grasps within ``coverage_distance`` m and
              ``coverage_angle`` rad (either finger assignment) of a tested grasp, positions compared between
@@ -195,7 +196,8 @@ def evaluate_scene(obj, scene_seed: int, known: np.ndarray, names, config: EvalC
             free[free] &= ~check_collisions(P[free], scene_points, gripper, widths[free], config.margin, "jax")
             free[free] &= ~np.asarray(plane_collisions(P[free], widths[free], *hull, gripper.sdf(), support,
                                                        config.margin))
-        order = np.flatnonzero(free)[np.argsort(-np.asarray(grasps.scores)[free], kind="stable")][: config.tested]
+        key = np.asarray(grasps.ranking_key())  # the pipeline's order: the sampler's priority, else the score
+        order = np.flatnonzero(free)[np.argsort(-key[free], kind="stable")][: config.tested]
         T_world = T_wc @ poses[order]
         results = [runner.run(T, w) for T, w in zip(T_world, widths[order], strict=True)]
         held = np.array([r.success for r in results], bool)
