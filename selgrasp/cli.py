@@ -406,7 +406,7 @@ def _eval_generator(args) -> int:
                              f"got {[p.stem for p in paths]}")
         objects = {p.stem: load_object(p) for p in paths}  # a mesh that is not bundled is decomposed (slow)
     config = EvalConfig(scenes=args.trials, seed=args.seed, tested=args.tested, known_grasps=args.known_grasps,
-                        setting=args.setting)
+                        setting=args.setting, seat_depth=args.seat_depth)
     summary, scenes = evaluate_generators(objects, args.generators.split(","), config, args.weights, args.workers,
                                           progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
     out = Path(args.out)
@@ -581,6 +581,8 @@ def main(argv: list[str] | None = None) -> int:
     evaluation.add_argument("--setting", choices=("printer", "table"), default="printer",
                             help="inside the printer, or on a cluttered table (2-6 other objects)")
     evaluation.add_argument("--trials", type=int, default=10, help="held-out scenes per object")
+    evaluation.add_argument("--seat-depth", type=float, help="the learned generator's graspnet.seat_depth, m "
+                            "(default: off)")
     evaluation.add_argument("--generators", default="graspnet,graspnet_refined,antipodal")
     evaluation.add_argument("--weights", help="learned generator's weights (default: the bundled ones)")
     evaluation.add_argument("--seed", type=int, default=900_000, help="first scene seed")

@@ -425,3 +425,25 @@ def test_a_model_that_sees_the_scene_learns_what_the_scene_decides(tmp_path, gri
     _toy_shards(tmp_path / "old")  # shards without scene points
     with pytest.raises(ValueError, match="scene_points"):
         train(tmp_path / "old", gripper, tmp_path / "x", cfg, seeing)
+
+
+def test_seating_puts_the_object_deep_between_the_pads_and_fits_the_opening(gripper):
+    from selgrasp.models.graspnet.generator import _seat
+    from selgrasp.models.graspnet.model import SCALE
+
+    rng = np.random.default_rng(2)
+    cloud = rng.uniform([-0.02, -0.01, 0.0], [0.02, 0.01, 0.06], (500, 3)) / SCALE  # 4 x 2 x 6 cm, top at 6 cm
+    R = np.stack([np.diag([1.0, -1.0, -1.0])] * 2)  # approach -z (down onto the top), closing along x
+    t = np.array([[0.0, 0.0, 0.30], [0.5, 0.0, 0.30]]) / SCALE  # above it; the second 50 cm to the side
+    widths = np.linspace(0.0, gripper.max_width, 64)
+    pad = gripper.finger_parts[0].extents
+    pads = (jnp.asarray(gripper.pad_depth(widths), jnp.float32), float(pad[1] / 2), float(pad[2] / 2))
+    config = GraspNetConfig(seat_depth=0.025, seat_clearance=0.01)
+    w = np.full(2, 0.9)
+    t1, w1 = (np.asarray(a) for a in _seat(jnp.asarray(R), jnp.asarray(t), jnp.asarray(w), jnp.asarray(cloud), pads,
+                                           gripper.max_width, config))
+    centre = t1[0, 2] * SCALE - gripper.pad_depth(w1[0] * gripper.max_width)[0]  # the pads' centre height, m
+    seated = 0.06 - 0.025 + gripper.pad_depth(0.9 * gripper.max_width)[0]  # the pads' centre 2.5 cm under the top
+    assert abs(t1[0, 2] * SCALE - seated) < 1e-3
+    assert 0.0 < centre < 0.04 and abs(w1[0] * gripper.max_width - 0.06) < 0.002  # 4 cm + 2 x 1 cm; then closed
+    np.testing.assert_allclose(np.r_[t1[1], w1[1]], np.r_[t[1], w[1]], rtol=0, atol=1e-5)  # none between its fingers

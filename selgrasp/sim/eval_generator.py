@@ -65,7 +65,8 @@ class EvalConfig:
     was chosen when a compliant weld let it overshoot 10 mm); coverage_distance m,
     coverage_angle rad; known_views and known_grasps: the labelling that finds the object's known-good
     grasps; setting: "printer" or "table" (the module docstring); clutter: (low, high) other objects around
-    the target on the table, drawn uniformly."""
+    the target on the table, drawn uniformly; seat_depth: the learned generator's ``GraspNetConfig.seat_depth``
+    (None: off, its default)."""
 
     scenes: int = 10
     seed: int = 900_000
@@ -78,6 +79,7 @@ class EvalConfig:
     known_grasps: int = 400
     setting: str = "printer"
     clutter: tuple[int, int] = (2, 6)
+    seat_depth: float | None = None
 
     def __post_init__(self):
         if self.setting not in SETTINGS:
@@ -125,7 +127,7 @@ def coverage(known: np.ndarray, tested: np.ndarray, distance: float, angle: floa
     return np.cumsum(close, axis=1).astype(bool).mean(axis=0) if close.size else np.zeros(len(tested))
 
 
-def _generators(gripper, names, candidates: int, weights):
+def _generators(gripper, names, candidates: int, weights, seat_depth=None):
     from ..models.graspnet import GraspNetGenerator, load_weights
 
     out = {}
@@ -135,8 +137,8 @@ def _generators(gripper, names, candidates: int, weights):
             out[name] = AntipodalGenerator(gripper, AntipodalConfig(num_candidates=candidates))
         elif name in ("graspnet", "graspnet_refined"):
             steps = GraspNetConfig().refine_steps if name == "graspnet_refined" else 0
-            out[name] = GraspNetGenerator(gripper, GraspNetConfig(num_candidates=candidates, refine_steps=steps),
-                                          model)
+            config = GraspNetConfig(num_candidates=candidates, refine_steps=steps, seat_depth=seat_depth)
+            out[name] = GraspNetGenerator(gripper, config, model)
         else:
             raise ValueError(f"generators: expected names from {list(GENERATORS)}, got {name!r}")
     return out
@@ -182,7 +184,7 @@ def evaluate_scene(obj, scene_seed: int, known: np.ndarray, names, config: EvalC
     surface = obj.mesh.sample(SURFACE_SAMPLES, seed=scene_seed) @ T_world_object[:3, :3].T + T_world_object[:3, 3]
     depth = float(np.asarray(gripper.finger_offset(np.array([gripper.max_width])))[0, 2])
     records = {}
-    for name, generator in _generators(gripper, names, config.candidates, weights).items():
+    for name, generator in _generators(gripper, names, config.candidates, weights, config.seat_depth).items():
         # a model that sees the scene gets it for "graspnet" too (whose refine_steps = 0: no refinement)
         wants = getattr(generator, "wants_scene", False)
         kwargs = dict(scene_points=scene_points, support_plane=support) if wants else {}

@@ -18,7 +18,7 @@ from ...config import GraspNetConfig
 from ...kernels import _collision_jax
 from ...kernels.collision import _jax_sdf
 from ...kernels.plane import plane_clearance
-from ...robot.gripper import GripperModel
+from ...robot.gripper import FINGER_TABLE_SIZE, GripperModel
 from ...types import Grasps
 from .frames import canonical_frame
 from .model import SCALE, SCENE_RADIUS, GraspNet
@@ -47,6 +47,27 @@ def _rigid_inverse(T):
     return jnp.eye(4).at[:3, :3].set(R.T).at[:3, 3].set(-R.T @ t)
 
 
+def _seat(R, t, w, cloud, pads, max_width, config: GraspNetConfig):
+    """Grasps ``(R (K, 3, 3), t (K, 3), w (K,))`` (canonical) seated on ``cloud (P, 3)`` (canonical units):
+    moved along the approach so the pads' centre lies ``config.seat_depth`` past the cloud's nearest point
+    between the fingers (within the opening across x, the pad's half-width along y), then opened to the
+    points' extent across x within the pads' reach plus ``seat_clearance`` on each side. ``pads``: (centre
+    depth table over openings 0..max_width, half-width, half-length), m. A grasp with no point between its
+    fingers is kept as it is."""
+    depths, half_width, half_length = pads
+    local = jnp.einsum("kij,kpi->kpj", R, cloud[None] - t[:, None])  # R^T (p - t)
+    band = (jnp.abs(local[..., 0]) < w[:, None] * max_width / SCALE / 2) & (jnp.abs(local[..., 1]) < half_width / SCALE)
+    nearest = jnp.min(jnp.where(band, local[..., 2], jnp.inf), axis=1)
+    centre = jnp.interp(w, jnp.linspace(0.0, 1.0, depths.shape[0]), depths) / SCALE
+    found = jnp.isfinite(nearest)
+    shift = jnp.where(found, nearest + config.seat_depth / SCALE - centre, 0.0)
+    z = local[..., 2] - shift[:, None]
+    held = band & (jnp.abs(z - centre[:, None]) < half_length / SCALE)
+    extent = jnp.max(jnp.where(held, jnp.abs(local[..., 0]), 0.0), axis=1) * 2 * SCALE
+    w = jnp.where(found, jnp.clip((extent + 2 * config.seat_clearance) / max_width, 0.0, 1.0), w)
+    return t + shift[:, None] * R[:, :, 2], w
+
+
 def _to_camera(T_camera_canon, R, t, w, max_width):
     pose = jnp.zeros((R.shape[0], 4, 4)).at[:, :3, :3].set(R).at[:, :3, 3].set(t * SCALE).at[:, 3, 3].set(1.0)
     return T_camera_canon @ pose, w * max_width
@@ -55,14 +76,14 @@ def _to_camera(T_camera_canon, R, t, w, max_width):
 @functools.partial(jax.jit, static_argnames=("config",))
 def sample_grasps(model: GraspNet, key, points, valid, support_normal, max_width, config: GraspNetConfig,
                   sdf=None, scene_points=None, scene_valid=None, support_plane=None, hull=None, around=None,
-                  around_valid=None):
+                  around_valid=None, pads=None):
     """The jit-compiled core: ``Grasps`` (K = ``config.num_candidates``, camera frame) for the cloud
     ``points (N, 3)`` / ``valid (N,)`` (camera frame, m) resting on the support with up-normal
     ``support_normal (3,)``; refined against ``scene_points (M, 3)`` / ``scene_valid (M,)`` when given (and
     ``config.refine_steps`` > 0), and against ``support_plane (4,)`` (n, d: free where n . p + d > 0) when
     given too; ``sdf``: the gripper's ``GripperSDF``, ``hull``: its ``hull_vertices()`` (with the plane);
     ``around (A, 3)`` / ``around_valid (A,)``: the scene near the object the encoder sees (a model with
-    ``scene_points``)."""
+    ``scene_points``); ``pads``: the gripper's pad geometry for ``config.seat_depth`` (see ``_seat``)."""
     k_points, k_latent = jax.random.split(key)
     T_canon_camera = canonical_frame(points, valid, support_normal)
     T_camera_canon = _rigid_inverse(T_canon_camera)
@@ -78,6 +99,8 @@ def sample_grasps(model: GraspNet, key, points, valid, support_normal, max_width
     features = model.encode(cloud, scene)
     latent = jax.random.normal(k_latent, (config.num_candidates, model.config.latent))
     R, t, w = jax.vmap(model.decode, in_axes=(None, 0))(features, latent)
+    if config.seat_depth is not None:
+        t, w = _seat(R, t, w, cloud, pads, max_width, config)
     evaluate = jax.vmap(model.evaluate, in_axes=(None, 0, 0, 0))
 
     if scene_points is not None and config.refine_steps > 0:
@@ -176,8 +199,14 @@ class GraspNetGenerator:
                 raise ValueError(f"support_plane: expected (a, b, c, d) with |(a, b, c)| = 1, got {support_plane}")
             hull = tuple(jnp.asarray(v, jnp.float32) for v in self.gripper.hull_vertices())
             support_plane = jnp.asarray(support_plane) if scene_points is not None else None
+        pads = None
+        if self.config.seat_depth is not None:
+            widths = np.linspace(0.0, self.gripper.max_width, FINGER_TABLE_SIZE)
+            pad = self.gripper.finger_parts[0].extents if self.gripper.finger_parts else np.full(3, 0.002)
+            pads = (jnp.asarray(self.gripper.pad_depth(widths), jnp.float32), float(pad[1] / 2), float(pad[2] / 2))
         return sample_grasps(self.model, key, points, valid, support_normal, float(self.gripper.max_width),
-                             self.config, sdf, scene_points, scene_valid, support_plane, hull, around, around_valid)
+                             self.config, sdf, scene_points, scene_valid, support_plane, hull, around, around_valid,
+                             pads)
 
 
 def _valid_scene(points, valid, scene_points, scene_valid):
