@@ -15,8 +15,6 @@
 #                tar x, the tar named after the folder)
 #   train MIN    selgrasp train-generator for MIN minutes (resumes from checkpoints/graspnet), weights to $OUT;
 #                TRAIN_ARGS="--vae-max-approach 60" (or "--init selgrasp/assets/models/graspnet.eqx") go to it
-#   both N MIN1 MIN2  data (N, MIN1) into DATA_DIR (default data/more) on all CPUs but four while train trains
-#                MIN2 minutes on data/grasps
 #   mixed N MIN  data for MIN minutes at once on two thirds of the CPUs (cluttered tables: DATA_ARGS, seeds
 #                DATA_SEED.., into data/table) and a third (inside the printer: seeds PRINTER_SEED.., default
 #                50000, into data/printer); both folders back to $OUT (table.tar.*, printer.tar.*)
@@ -130,11 +128,6 @@ case "${1:-mjx}" in
   stash) mkdir -p .gpu/stash && cp .gpu/warp1/* .gpu/stash/ && ls -la .gpu/stash ;;
   data) data "${2:-600}" "${3:-8}" ;;
   train) train "${2:-8}" 2>&1 | tee "$OUT/train.log" | awk 'NR % 10 == 1' ;;
-  both)
-    DATA_DIR=${DATA_DIR:-data/more} WORKERS=$(( $(nproc) - 4 )) data "${2:-600}" "${3:-8}" &
-    train "${4:-8}" 2>&1 | tee "$OUT/train.log" | awk 'NR % 10 == 1'
-    wait
-    ;;
   mixed)
     gl
     DATA_DIR=data/table WORKERS=$(( $(nproc) * 2 / 3 - 1 )) data "${2:-600}" "${3:-8}" &

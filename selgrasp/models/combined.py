@@ -9,6 +9,7 @@ import jax
 import numpy as np
 
 from ..types import GENERATOR_REJECTIONS, Grasps
+from .protocol import scene_arguments
 
 
 class CombinedGenerator:
@@ -27,9 +28,11 @@ class CombinedGenerator:
     def __init__(self, first, second, lazy: bool = True):
         self.first, self.second, self.lazy = first, second, lazy
 
-    def both(self) -> CombinedGenerator:
-        """This pair, not lazy: one call proposes both generators' grasps."""
-        return CombinedGenerator(self.first, self.second, lazy=False)
+    def both(self, first_grasps: Grasps | None = None) -> CombinedGenerator:
+        """This pair, not lazy: one call proposes both generators' grasps (``first_grasps``: what the first
+        already gave for the same key and cloud, used instead of calling it again)."""
+        first = self.first if first_grasps is None else lambda *args, **kwargs: first_grasps
+        return CombinedGenerator(first, self.second, lazy=False)
 
     @property
     def wants_scene(self) -> bool:
@@ -39,8 +42,7 @@ class CombinedGenerator:
                  support_plane=None) -> Grasps:
         parts = []
         for generator, k in ((self.first, key), (self.second, jax.random.fold_in(key, 1))):
-            scene = {} if not getattr(generator, "wants_scene", False) or scene_points is None else {
-                "scene_points": scene_points, **({} if support_plane is None else {"support_plane": support_plane})}
+            scene = scene_arguments(generator, scene_points, support_plane)
             parts.append(Grasps(*(None if a is None else np.asarray(a)
                                   for a in generator(k, points, valid, normals, support_normal, **scene))))
         first, second = parts

@@ -24,3 +24,12 @@ class GraspGenerator(Protocol):
 
     def __call__(self, key: jax.Array, points: jax.Array, valid: jax.Array,
                  normals: jax.Array | None = None, support_normal: jax.Array | None = None) -> Grasps: ...
+
+
+def scene_arguments(generator, scene_points, support_plane=None) -> dict:
+    """The keyword arguments ``generator`` takes beside the object's cloud: ``scene_points (M, 3)`` (camera
+    frame, m) and, when given, ``support_plane (4,)``, for a generator whose ``wants_scene`` is true (the
+    learned one refines against them or sees them); nothing for the others or without ``scene_points``."""
+    if scene_points is None or not getattr(generator, "wants_scene", False):
+        return {}
+    return {"scene_points": scene_points, **({} if support_plane is None else {"support_plane": support_plane})}

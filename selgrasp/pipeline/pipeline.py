@@ -59,7 +59,7 @@ from ..kernels.sdf_grid import grid_box, gripper_distance
 from ..kernels.voxel import MAX_CELLS, voxel_downsample
 from ..models import generator_name, make_generator
 from ..models.combined import CombinedGenerator
-from ..models.protocol import GraspGenerator
+from ..models.protocol import GraspGenerator, scene_arguments
 from ..robot import ur5
 from ..robot.arm_clearance import ArmClearance
 from ..robot.gripper import GripperModel
@@ -404,9 +404,8 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
         generator = make_generator(config, gripper)
 
     def plan(generator) -> PlanResult:  # stages 9-13
-        if getattr(generator, "wants_scene", False):  # the learned generator refines against the scene (and plane)
-            generator = functools.partial(generator, scene_points=scene_points,
-                                          **({} if plane is None else {"support_plane": plane}))
+        # the learned generator refines against the scene (and plane)
+        generator = functools.partial(generator, **scene_arguments(generator, scene_points, plane))
         grasps = stage("9 grasp generation", generator, key_grasps, points, inliers, normals, up)
         grasps = Grasps(*(None if a is None else np.asarray(a) for a in grasps))
         R_current = mount.T_camera_gripper[:3, :3]
@@ -472,7 +471,7 @@ def run(observation: Observation, config: PipelineConfig | None = None, robot_st
         if alone.chosen is not None:
             return alone
         stage.timings_ms = {**perceived, FIRST_ALONE: 1e3 * (time.perf_counter() - started)}
-        generator = generator.both()
+        generator = generator.both(alone.grasps)  # the first's grasps again, the second's added
     return plan(generator)
 
 

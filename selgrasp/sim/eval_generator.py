@@ -41,6 +41,7 @@ from ..config import AntipodalConfig, GraspNetConfig, PipelineConfig
 from ..kernels.collision import check_collisions
 from ..kernels.plane import plane_collisions
 from ..models.antipodal import AntipodalGenerator
+from ..models.protocol import scene_arguments
 from ..pipeline import object_cloud, scene_cloud
 from ..robot.grippers import load_gripper
 from ..types import Observation
@@ -186,8 +187,7 @@ def evaluate_scene(obj, scene_seed: int, known: np.ndarray, names, config: EvalC
     records = {}
     for name, generator in _generators(gripper, names, config.candidates, weights, config.seat_depth).items():
         # a model that sees the scene gets it for "graspnet" too (whose refine_steps = 0: no refinement)
-        wants = getattr(generator, "wants_scene", False)
-        kwargs = dict(scene_points=scene_points, support_plane=support) if wants else {}
+        kwargs = scene_arguments(generator, scene_points, support)
         grasps = generator(jax.random.key(scene_seed), points, inliers, normals, up, **kwargs)
         poses, widths = np.asarray(grasps.poses, np.float64), np.asarray(grasps.widths, np.float64)
         valid = np.asarray(grasps.valid) & bool(mask.sum() >= 50)

@@ -158,6 +158,11 @@ class GraspNetGenerator:
     def __init__(self, gripper: GripperModel, config: GraspNetConfig | None = None, model: GraspNet | None = None):
         self.gripper, self.config = gripper, config or GraspNetConfig()
         self.model = model if model is not None else load_weights(self.config.weights)
+        self._pads = None  # the pads' geometry, for seat_depth (see _seat)
+        if self.config.seat_depth is not None:
+            widths = np.linspace(0.0, gripper.max_width, FINGER_TABLE_SIZE)
+            pad = gripper.finger_parts[0].extents if gripper.finger_parts else np.full(3, 0.002)
+            self._pads = (jnp.asarray(gripper.pad_depth(widths), jnp.float32), float(pad[1] / 2), float(pad[2] / 2))
 
     @property
     def wants_scene(self) -> bool:
@@ -199,14 +204,9 @@ class GraspNetGenerator:
                 raise ValueError(f"support_plane: expected (a, b, c, d) with |(a, b, c)| = 1, got {support_plane}")
             hull = tuple(jnp.asarray(v, jnp.float32) for v in self.gripper.hull_vertices())
             support_plane = jnp.asarray(support_plane) if scene_points is not None else None
-        pads = None
-        if self.config.seat_depth is not None:
-            widths = np.linspace(0.0, self.gripper.max_width, FINGER_TABLE_SIZE)
-            pad = self.gripper.finger_parts[0].extents if self.gripper.finger_parts else np.full(3, 0.002)
-            pads = (jnp.asarray(self.gripper.pad_depth(widths), jnp.float32), float(pad[1] / 2), float(pad[2] / 2))
         return sample_grasps(self.model, key, points, valid, support_normal, float(self.gripper.max_width),
                              self.config, sdf, scene_points, scene_valid, support_plane, hull, around, around_valid,
-                             pads)
+                             self._pads)
 
 
 def _valid_scene(points, valid, scene_points, scene_valid):
