@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Create or reuse .venv at the repository root and install selgrasp with the extras named in $1
-# (default "warp,sim,dev,bench"). Installs the system libraries Open3D and headless MuJoCo rendering
+# (default "warp,sim,serve,dev,bench"). Installs the system libraries Open3D and headless MuJoCo rendering
 # (OSMesa) need when they are missing.
 # Debian, Python >= 3.11, run as root (or with sudo rights for apt-get). Sourced by run.sh and test.sh.
 set -euo pipefail
-extras=${1:-warp,sim,dev,bench}
+extras=${1:-warp,sim,serve,dev,bench}
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 

@@ -5,6 +5,7 @@
     selgrasp plan --rgb C --depth D --intrinsics K.json --depth-scale S --mask M --out DIR
                                                    (or --target-pixel u,v, or --target NAME with weights)
                                                    the 13-stage pipeline on one RGB-D capture
+    selgrasp serve [--port 8765] [--image-size 640x480]   a long-running planner: POST /plan, GET /health
     selgrasp example --out DIR                     write the bundled synthetic example scene
     selgrasp demo [--object bar_clamp] [--variant full] the experiment in the simulated printer cell
     selgrasp ablation --objects all --trials 20 --out DIR   the paper's ablation in the cell (resumable)
@@ -29,9 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, available_backends, check_collisions, load_gripper
+from . import __version__
 from .config import COMBINED_GENERATORS, GRASP_GENERATORS, NAMED_GENERATORS
-from .robot.grippers import GRIPPERS
+from .names import GRIPPER_NAMES, OBJECT_NAMES
+
+# The work's modules (JAX, Warp, trimesh, MuJoCo) are imported in the commands that use them, so that --help and
+# argument errors answer at once.
 
 
 def _load_npy(path: str, what: str) -> np.ndarray:
@@ -41,6 +45,9 @@ def _load_npy(path: str, what: str) -> np.ndarray:
 
 
 def _check(args) -> int:
+    from .kernels.collision import check_collisions
+    from .robot.grippers import load_gripper
+
     try:
         gripper = load_gripper(args.gripper)
     except (ValueError, FileNotFoundError) as err:
@@ -60,48 +67,6 @@ def _check(args) -> int:
     return 0
 
 
-def _read_json(path: str, what: str):
-    """What the JSON file ``path`` holds, or an exit naming ``what`` when it is missing or not JSON."""
-    file = Path(path)
-    if not file.is_file():
-        raise SystemExit(f"selgrasp: {what} file not found: {path}")
-    try:
-        return json.loads(file.read_text())
-    except json.JSONDecodeError as err:
-        raise SystemExit(f"selgrasp: {what} {path} is not valid JSON ({err})") from None
-
-
-def _json_array(path: str, what: str, key: str, shape: tuple) -> np.ndarray:
-    """``shape`` array from a JSON file holding it bare or under ``key``."""
-    data = _read_json(path, what)
-    value = np.asarray(data[key] if isinstance(data, dict) and key in data else data, dtype=np.float64)
-    if value.shape != shape:
-        raise SystemExit(f"selgrasp: {what} {path}: expected {shape} numbers (bare or under {key!r}), "
-                         f"got shape {value.shape}")
-    return value
-
-
-def _with_plane(config, text: str):
-    """``config`` with the support plane ``--plane`` names: auto, none or a JSON file."""
-    if text in ("auto", "none"):
-        collision = dataclasses.replace(config.collision, plane=None)
-        support = dataclasses.replace(config.support, estimate=text == "auto")
-        return dataclasses.replace(config, collision=collision, support=support)
-    if not Path(text).is_file():
-        raise ValueError(f"--plane: expected auto, none or a JSON file, got {text!r} (no such file)")
-    file, data = text, _read_json(text, "--plane")
-    values, frame = (data.get("plane"), data.get("frame", "camera")) if isinstance(data, dict) else (data, "camera")
-    plane = np.asarray(values, dtype=np.float64) if values is not None else np.zeros(0)
-    if plane.shape != (4,) or not np.all(np.isfinite(plane)):
-        raise ValueError(f"--plane: {file} must hold four numbers (a, b, c, d), bare or under 'plane'; "
-                         f"got {values!r}")
-    norm = float(np.linalg.norm(plane[:3]))
-    if not norm > 0:
-        raise ValueError(f"--plane: {file}: the normal (a, b, c) is zero")
-    collision = dataclasses.replace(config.collision, plane=tuple(float(v) for v in plane / norm), plane_frame=frame)
-    return dataclasses.replace(config, collision=collision)
-
-
 def _int_pair(text: str) -> tuple[int, int]:
     """argparse type: "LOW,HIGH" -> (LOW, HIGH), two integers."""
     try:
@@ -109,30 +74,6 @@ def _int_pair(text: str) -> tuple[int, int]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected LOW,HIGH (two integers), got {text!r}") from None
     return low, high
-
-
-def _mask_at_pixel(observation, text: str, max_width: float) -> np.ndarray:
-    """The object at (or nearest) the pixel ``text`` = "u,v" (``models.segmentation.select_at_pixel``)."""
-    from .models.segmentation import select_at_pixel
-
-    try:
-        u, v = (float(x) for x in text.split(","))
-    except ValueError:
-        raise ValueError(f"--target-pixel: expected u,v (two numbers, pixels), got {text!r}") from None
-    selection = select_at_pixel(observation, (u, v), max_width=max_width)
-    print(f"selgrasp plan: {len(selection.instances.masks)} objects off the support plane; the one at ({u:g}, {v:g}) "
-          f"has {int(selection.mask.sum())} pixels and spans {selection.extent:.3f} m", file=sys.stderr)
-    for warning in selection.warnings:
-        print(f"selgrasp plan: WARNING: {warning}", file=sys.stderr)
-    return selection.mask
-
-
-def _mask_of_class(observation, name: str, weights) -> np.ndarray:
-    """The trained segmenter's one instance of the class ``name`` (``weights``: default the bundled ones)."""
-    maskrcnn = _maskrcnn("--target")
-    if name not in maskrcnn.CLASSES:  # before loading any weights
-        raise ValueError(f"--target: expected one of {list(maskrcnn.CLASSES)}, got {name!r}")
-    return maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights(weights)).find(observation.rgb, name)
 
 
 def _maskrcnn(what: str):
@@ -145,32 +86,21 @@ def _maskrcnn(what: str):
 
 
 def _plan(args) -> int:
-    from .config import PipelineConfig
-    from .pipeline import RobotState, load_observation, run
+    if args.server:
+        from .client import plan_remote
+
+        return plan_remote(args)
+    from .pipeline import run
     from .pipeline.rejections import describe
+    from .plan_inputs import plan_inputs
     from .report import write_outputs
+    from .robot.grippers import load_gripper
 
     try:
-        config = PipelineConfig.from_yaml(args.config) if args.config else PipelineConfig()
-        collision = dataclasses.replace(config.collision, backend=args.backend or config.collision.backend)
-        config = dataclasses.replace(config, seed=config.seed if args.seed is None else args.seed,
-                                     gripper=args.gripper or config.gripper, collision=collision,
-                                     grasp_generator=args.generator or config.grasp_generator)
-        if args.plane is not None:
-            config = _with_plane(config, args.plane)
-        gripper = load_gripper(config.gripper)  # a gripper file's errors before any work
-        observation = load_observation(args.rgb, args.depth, args.intrinsics, args.depth_scale, args.mask)
-        if args.target_pixel is not None:
-            observation = observation._replace(mask=_mask_at_pixel(observation, args.target_pixel,
-                                                                   gripper.max_width))
-        if args.target is not None:
-            observation = observation._replace(mask=_mask_of_class(observation, args.target, args.segmenter_weights))
+        config, observation, state = plan_inputs(args)
+        gripper = load_gripper(config.gripper)
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"selgrasp: {err}") from None
-    state = RobotState(
-        joints=None if args.joints is None else _json_array(args.joints, "--joints", "q", (6,)),
-        T_base_camera=None if args.camera_pose is None else _json_array(args.camera_pose, "--camera-pose",
-                                                                          "T_base_camera", (4, 4)))
 
     def progress(stage: str) -> None:
         print(f"  stage {stage}", file=sys.stderr, flush=True)
@@ -200,6 +130,41 @@ def _plan(args) -> int:
     return 0
 
 
+def _image_size(text: str) -> tuple[int, int]:
+    """argparse type: "WxH" -> (W, H) pixels."""
+    try:
+        width, height = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH in pixels (e.g. 640x480), got {text!r}") from None
+    return width, height
+
+
+def _serve(args) -> int:
+    try:
+        import fastapi  # noqa: F401
+        import uvicorn  # noqa: F401
+    except ImportError as err:
+        raise SystemExit(f"selgrasp: serve needs the serve extra (pip install 'selgrasp[serve]'): {err}") from None
+    from .config import PipelineConfig
+    from .planner import Planner
+    from .serve import serve
+
+    try:
+        config = PipelineConfig.from_yaml(args.config) if args.config else PipelineConfig()
+        planner = Planner(config, args.gripper, args.image_size, warm=False)
+        if args.queue < 0 or not args.time_limit > 0:
+            raise ValueError(f"--queue: expected >= 0 and --time-limit > 0, got {args.queue} and {args.time_limit}")
+    except (ValueError, FileNotFoundError) as err:
+        raise SystemExit(f"selgrasp: {err}") from None
+    print(f"selgrasp serve: compiling for {args.image_size[0]}x{args.image_size[1]} frames, gripper "
+          f"{planner.config.gripper} ...", file=sys.stderr, flush=True)
+    planner.warmup()
+    print(f"selgrasp serve: warm in {planner.warmup_s:.1f} s; serving http://{args.host}:{args.port} (POST /plan, "
+          "GET /health, GET /config; Ctrl-C stops)", file=sys.stderr, flush=True)
+    serve(planner, args.host, args.port, args.queue, args.time_limit)
+    return 0
+
+
 def _example(args) -> int:
     from .sim.synthetic import write_example
 
@@ -210,6 +175,7 @@ def _example(args) -> int:
 
 def _demo(args) -> int:
     from .report import write_demo_outputs
+    from .robot.grippers import load_gripper
     from .sim.demo import run_demo
 
     def progress(stage: str) -> None:
@@ -359,6 +325,7 @@ def _train_generator(args) -> int:
 
     from .models.graspnet import ModelConfig, bundled_weights, load_weights, save_weights
     from .models.graspnet.train import TrainConfig, train
+    from .robot.grippers import load_gripper
 
     cfg = TrainConfig(steps=args.steps, clouds=args.clouds, learning_rate=args.learning_rate, seed=args.seed,
                       vae_max_approach=math.radians(args.vae_max_approach))
@@ -424,9 +391,11 @@ def _eval_generator(args) -> int:
 
 
 def _info(args) -> int:
+    from .backend import available_backends
+
     print(f"selgrasp {__version__}")
     print(f"backends: {', '.join(available_backends())}")
-    print(f"grippers: {', '.join(GRIPPERS)}")
+    print(f"grippers: {', '.join(GRIPPER_NAMES)}")
     return 0
 
 
@@ -438,7 +407,7 @@ def main(argv: list[str] | None = None) -> int:
     check.add_argument("--poses", required=True, help="(G, 4, 4) T_world_grasp .npy, metres")
     check.add_argument("--points", required=True, help="(N, 3) world-frame points .npy, metres")
     check.add_argument("--widths", help="(G,) openings .npy, metres (default: fully open)")
-    check.add_argument("--gripper", default="robotiq_2f140", help=f"one of {', '.join(sorted(GRIPPERS))} or a "
+    check.add_argument("--gripper", default="robotiq_2f140", help=f"one of {', '.join(sorted(GRIPPER_NAMES))} or a "
                        "gripper file (YAML/JSON: selgrasp.robot.gripper_file)")
     check.add_argument("--margin", type=float, default=0.0, help="clearance, metres")
     check.add_argument("--backend", default="auto", choices=["auto", "jax", "warp", "numpy"])
@@ -462,9 +431,9 @@ def main(argv: list[str] | None = None) -> int:
     pose = plan.add_mutually_exclusive_group()
     pose.add_argument("--camera-pose", help='JSON 4x4 T_base_camera (bare or under "T_base_camera")')
     pose.add_argument("--joints", help='JSON current UR5 joints, rad (bare or under "q")')
-    plan.add_argument("--gripper", help=f"one of {', '.join(sorted(GRIPPERS))} or a gripper file (YAML/JSON: meshes, "
-                      "max_width, tcp_depth, finger_z, units; selgrasp.robot.gripper_file); default: the config's "
-                      "(robotiq_2f140)")
+    plan.add_argument("--gripper", help=f"one of {', '.join(sorted(GRIPPER_NAMES))} or a gripper file (YAML/JSON: "
+                      "meshes, max_width, tcp_depth, finger_z, units; selgrasp.robot.gripper_file); default: the "
+                      "config's (robotiq_2f140)")
     plan.add_argument("--backend", choices=["auto", "jax", "warp", "numpy"], help="collision backend")
     plan.add_argument("--generator", choices=GRASP_GENERATORS, help="stage 9 (default: the config's, auto: "
                       "graspnet+antipodal when a plane file or robot pose gives the support's up-normal, "
@@ -474,17 +443,31 @@ def main(argv: list[str] | None = None) -> int:
                       "under the target; the config's default), none, or a JSON file holding (a, b, c, d) with free "
                       'space a x + b y + c z + d > 0, bare or as {"plane": [a, b, c, d], "frame": "camera" or "base"}')
     plan.add_argument("--config", help="YAML PipelineConfig (see selgrasp.config)")
+    plan.add_argument("--server", metavar="URL", help="plan on a running selgrasp serve (e.g. http://127.0.0.1:8765; "
+                      "compiled already) and write its summary.json, grasps.npz and trajectory.csv")
     plan.set_defaults(run=_plan)
+
+    server = sub.add_parser("serve", help="a long-running planner over HTTP: compiled at start, then POST /plan "
+                            "(needs the serve extra)")
+    server.add_argument("--host", default="127.0.0.1", help="address to listen on (0.0.0.0: every interface)")
+    server.add_argument("--port", type=int, default=8765)
+    server.add_argument("--config", help="YAML PipelineConfig (see selgrasp.config); requests may override fields")
+    server.add_argument("--gripper", help=f"one of {', '.join(sorted(GRIPPER_NAMES))} or a gripper file; default: "
+                        "the config's")
+    server.add_argument("--image-size", type=_image_size, default=(640, 480), metavar="WxH",
+                        help="the frames to come, pixels (others work and compile on first sight)")
+    server.add_argument("--queue", type=int, default=4, help="requests that may wait while one plans (then 429)")
+    server.add_argument("--time-limit", type=float, default=30.0, help="s from a request's arrival after which its "
+                        "plan is cut at the next stage (504)")
+    server.set_defaults(run=_serve)
 
     example = sub.add_parser("example", help="write the synthetic example scene selgrasp plan can read")
     example.add_argument("--out", required=True, help="output folder")
     example.add_argument("--seed", type=int, default=0, help="depth-noise seed")
     example.set_defaults(run=_example)
 
-    from .sim.objects import OBJECTS  # data only: no simulator import
-
     demo = sub.add_parser("demo", help="the paper's experiment in the simulated printer cell (needs the sim extra)")
-    demo.add_argument("--object", default="bar_clamp", choices=OBJECTS)
+    demo.add_argument("--object", default="bar_clamp", choices=OBJECT_NAMES)
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--variant", default="full", choices=["full", "stages1-10", "stages1-6"])
     demo.add_argument("--generator", default="graspnet", choices=NAMED_GENERATORS + COMBINED_GENERATORS,

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .backend import package_versions
+from .files import write_grasps, write_trajectory
 from .pipeline.pipeline import PlanResult
 from .robot.gripper import GripperModel
 from .transforms import project_points
@@ -67,19 +68,13 @@ def write_outputs(out_dir, result: PlanResult, observation: Observation, gripper
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     g = result.grasps
-    arrays = {"poses": g.poses, "widths": g.widths, "scores": g.scores, "valid": g.valid,
-              "collision_free": result.stage_masks["collision_free"]}
-    if "reachable" in result.stage_masks:
-        arrays["ik_ok"] = result.stage_masks["reachable"]
-    np.savez(out / "grasps.npz", **arrays)
+    write_grasps(out / "grasps.npz", g.poses, g.widths, g.scores, g.valid, result.stage_masks["collision_free"],
+                 result.stage_masks.get("reachable"))
     np.save(out / "object_points.npy", result.object_points)
     np.save(out / "scene_points.npy", result.scene_points)
     written = [out / "grasps.npz", out / "object_points.npy", out / "scene_points.npy"]
     if result.trajectory is not None:
-        tr = result.trajectory
-        np.savetxt(out / "trajectory.csv", np.column_stack([tr.t, tr.q]), delimiter=",", fmt="%.6f",
-                   header="t_s,q1_rad,q2_rad,q3_rad,q4_rad,q5_rad,q6_rad", comments="")
-        written.append(out / "trajectory.csv")
+        written.append(write_trajectory(out / "trajectory.csv", result.trajectory.t, result.trajectory.q))
     info = summary(result)
     (out / "summary.json").write_text(json.dumps(info, indent=1))
     pngs = {"overlay.png": _overlay_png(result, observation, gripper), "funnel.png": _funnel_png(result)}

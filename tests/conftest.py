@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-import selgrasp
-import selgrasp.sim  # noqa: F401  before any test imports MuJoCo (triton first: see selgrasp/sim/__init__.py)
+# SDF grids and JAX's compiled programs go to a cache of this run (unless $SELGRASP_CACHE_DIR names one), never
+# the user's; set before selgrasp is imported, which points JAX's persistent cache there (selgrasp.cache).
+if not os.environ.get("SELGRASP_CACHE_DIR"):
+    os.environ["SELGRASP_CACHE_DIR"] = tempfile.mkdtemp(prefix="selgrasp-tests-")
+    atexit.register(shutil.rmtree, os.environ["SELGRASP_CACHE_DIR"], True)
+
+import selgrasp  # noqa: E402
+import selgrasp.sim  # noqa: E402, F401  before any test imports MuJoCo (triton first: see selgrasp/sim/__init__.py)
 
 
 def _cuda_available() -> bool:
@@ -26,16 +35,6 @@ def pytest_collection_modifyitems(config, items):
         for item in items:
             if "gpu" in item.keywords:
                 item.add_marker(skip)
-
-
-@pytest.fixture(scope="session", autouse=True)
-def _private_cache(tmp_path_factory):
-    """SDF grids go to a per-session cache (unless $SELGRASP_CACHE_DIR names one), never the user's."""
-    mp = pytest.MonkeyPatch()
-    if not os.environ.get("SELGRASP_CACHE_DIR"):
-        mp.setenv("SELGRASP_CACHE_DIR", str(tmp_path_factory.mktemp("selgrasp-cache")))
-    yield
-    mp.undo()
 
 
 BACKENDS = selgrasp.available_backends()

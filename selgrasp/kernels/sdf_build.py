@@ -13,12 +13,15 @@ from __future__ import annotations
 import hashlib
 import logging
 import os
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import trimesh
 
+from ..cache import cache_dir
 from ..types import GripperSDF, SDFGrid
+
+if TYPE_CHECKING:
+    import trimesh
 
 log = logging.getLogger("selgrasp")
 
@@ -26,13 +29,6 @@ FORMAT_VERSION = 2
 _RAY_DIRECTIONS = np.array([[0.5377, 0.1834, 0.8229], [-0.3588, 0.8630, -0.3556], [0.7254, -0.5861, 0.3608],
                             [-0.6307, -0.7124, 0.3083], [0.1247, 0.2931, -0.9479]])
 _RAY_DIRECTIONS /= np.linalg.norm(_RAY_DIRECTIONS, axis=1, keepdims=True)
-
-
-def cache_dir() -> Path:
-    """``$SELGRASP_CACHE_DIR``, else ``$XDG_CACHE_HOME/selgrasp``, else ``~/.cache/selgrasp``."""
-    if os.environ.get("SELGRASP_CACHE_DIR"):
-        return Path(os.environ["SELGRASP_CACHE_DIR"])
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "selgrasp"
 
 
 def mesh_signed_distance(meshes: list[trimesh.Trimesh], points: np.ndarray) -> np.ndarray:
@@ -85,16 +81,15 @@ def covering_spheres(grid: SDFGrid, cube: float) -> np.ndarray:
     if len(idx) == 0:
         return np.zeros((0, 4), dtype=np.float32)
     pos = grid.origin.astype(np.float64) + idx * h
-    _, group = np.unique(np.floor(pos / cube).astype(np.int64), axis=0, return_inverse=True)
-    group = group.ravel()
-    n = group.max() + 1
-    lo = np.full((n, 3), np.inf)
-    hi = np.full((n, 3), -np.inf)
-    np.minimum.at(lo, group, pos)
-    np.maximum.at(hi, group, pos)
-    centre = (lo + hi) / 2
-    radius = np.zeros(n)
-    np.maximum.at(radius, group, np.linalg.norm(pos - centre[group], axis=1))
+    cell = np.floor(pos / cube).astype(np.int64)
+    cell -= cell.min(axis=0)
+    span = cell.max(axis=0) + 1  # one int64 per cube, in the rows' lexicographic order (a 1-D unique is fast)
+    _, group = np.unique((cell[:, 0] * span[1] + cell[:, 1]) * span[2] + cell[:, 2], return_inverse=True)
+    by_group = np.argsort(group, kind="stable")
+    pos, group = pos[by_group], group[by_group]
+    starts = np.flatnonzero(np.diff(group, prepend=-1))  # each group's first row
+    centre = (np.minimum.reduceat(pos, starts) + np.maximum.reduceat(pos, starts)) / 2
+    radius = np.maximum.reduceat(np.linalg.norm(pos - centre[group], axis=1), starts)
     radius += 2 * h * np.sqrt(3) + 1e-4  # geometry within h of a node, + one cell diagonal, + float16 slack
     order = np.argsort(-centre[:, 2], kind="stable")  # nearest the grasp centre (largest z) first: hits come early
     return np.concatenate([centre, radius[:, None]], axis=1)[order].astype(np.float32)

@@ -17,6 +17,7 @@ import functools
 import numpy as np
 import trimesh
 
+from ..names import GRIPPER_NAMES
 from .gripper import GripperModel
 
 
@@ -80,7 +81,7 @@ def franka_panda() -> GripperModel:
                                    voxel_size=0.0015)
 
 
-GRIPPERS = {"robotiq_2f140": robotiq_2f140, "robotiq_2f85": robotiq_2f85, "franka_panda": franka_panda}
+GRIPPERS = {name: globals()[name] for name in GRIPPER_NAMES}  # each built by the function of its name
 
 
 @functools.cache

@@ -260,6 +260,19 @@ def closest(q, valid, q_current):
     return _batched(_closest, batch, [(q, (8, 6)), (valid, (8,)), (q_current, (6,))])
 
 
+def warm_up(max_rows: int = 4096) -> None:
+    """Compile ``ik``, ``closest``, ``fk`` and ``joint_origins`` on NumPy input for every padded batch size up
+    to ``max_rows`` (``selgrasp.Planner``: a planner's later batches, whatever their size, compile nothing)."""
+    size = FEWEST_ROWS
+    while size <= padded_size(max_rows):
+        q = np.zeros((size, 6), np.float32)
+        q_all, ok = ik(np.tile(np.eye(4, dtype=np.float32), (size, 1, 1)), q_near=q)
+        closest(q_all, ok, q)
+        fk(q)
+        joint_origins(q)
+        size *= 2
+
+
 def branch(q) -> np.ndarray:
     """``(...)`` int, 0-7: which of ``ik``'s 8 solutions joints ``q (..., 6)`` (rad) are, for their own flange
     pose (the solution nearest ``q``). Joints that move continuously, clear of singularities, keep their

@@ -19,7 +19,9 @@ import numpy as np
 import trimesh
 from scipy.cluster.vq import kmeans2
 
-OBJECTS = ("bar_clamp", "gearbox", "nozzle", "part1", "part3", "vase")
+from ..names import OBJECT_NAMES
+
+OBJECTS = OBJECT_NAMES
 PLA_DENSITY = 1240.0  # kg/m^3
 FILL_FRACTION = 0.4  # printed parts weigh 30-50 % of solid PLA (FACTS.md section 5)
 COACD_THRESHOLD = 0.08
