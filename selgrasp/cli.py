@@ -111,7 +111,7 @@ def _plan(args) -> int:
         result = run(observation, config, state, progress=progress)
     except ValueError as err:
         raise SystemExit(f"selgrasp: {err}") from None
-    written = write_outputs(args.out, result, observation, gripper)
+    written = write_outputs(args.out, result, observation, gripper, report=not args.no_report)
     funnel = " -> ".join(f"{name} {int(mask.sum())}" for name, mask in result.stage_masks.items())
     print(f"{result.counts['candidates']} candidates from {result.config.grasp_generator}: {funnel}")
     s = result.support
@@ -128,6 +128,24 @@ def _plan(args) -> int:
     print(f"total {sum(result.timings_ms.values()):.0f} ms (first run includes compilation); wrote "
           f"{len(written)} files to {args.out}")
     return 0
+
+
+def _progress(total: int | None, unit: str):
+    """A ``progress`` callback for long work: on a terminal a tqdm bar (count, rate, ETA; the latest message
+    beside it), elsewhere (a log file) one line per call on stderr. ``total``: the calls to come, if known."""
+    if not sys.stderr.isatty():
+        return lambda message: print(f"  {message}", file=sys.stderr, flush=True)
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit=unit, file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+
+    def advance(message, steps: int = 1) -> None:
+        bar.set_postfix_str(str(message)[-70:], refresh=False)
+        bar.update(steps)
+        if total is not None and bar.n >= total:
+            bar.close()
+
+    return advance
 
 
 def _image_size(text: str) -> tuple[int, int]:
@@ -202,7 +220,7 @@ def _make_dataset(args) -> int:
     from .sim.dataset import write_dataset
 
     paths = write_dataset(args.out, per_object=args.per_object, seed=args.seed, val_fraction=args.val_fraction,
-                          workers=args.workers, progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
+                          workers=args.workers, progress=_progress(args.per_object * len(OBJECT_NAMES), "image"))
     print(f"wrote {paths['train']} and {paths['val']} (COCO) and the images under {args.out}/images")
     return 0
 
@@ -217,10 +235,12 @@ def _ablation(args) -> int:
     trials = [int(s) for s in args.seeds.split(",")] if args.seeds else args.trials
     total = len(objects) * (len(trials) if args.seeds else trials) * len(generators) * len(variants)
 
+    advance = _progress(None, "trial")  # records already there are resumed, not counted
+
     def show(record):
         show.count += 1
-        print(f"  [{show.count} new, {total} in all] {record['variant']} {record['generator']} {record['object']} "
-              f"seed {record['seed']}: {record['reason']}", file=sys.stderr, flush=True)
+        advance(f"[{show.count} new, {total} in all] {record['variant']} {record['generator']} {record['object']} "
+                f"seed {record['seed']}: {record['reason']}")
 
     show.count = 0
     try:
@@ -246,7 +266,7 @@ def _make_grasp_data(args) -> int:
     except ValueError as err:
         raise SystemExit(f"selgrasp make-grasp-data: {err}") from None
     summary = make_grasp_data(args.out, args.objects, seed=args.seed, config=config, workers=args.workers,
-                              progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
+                              progress=_progress(None, "object"))  # shards already there are skipped
     print(f"{args.out}: {summary['objects']} objects, {summary['grasps']} grasps labelled "
           f"({summary['trials']} by trials), {summary['successes']} held; {summary['unseen']} hidden from every view")
     return 0
@@ -330,12 +350,17 @@ def _train_generator(args) -> int:
     cfg = TrainConfig(steps=args.steps, clouds=args.clouds, learning_rate=args.learning_rate, seed=args.seed,
                       vae_max_approach=math.radians(args.vae_max_approach))
 
+    advance = _progress(args.steps, "step")
+
     def show(row, val):
         extra = f"; validation: evaluator {val['evaluator']:.3f} acc {val['accuracy']:.3f} cp " \
                 f"{val['control_points']:.3f}" if val else ""
-        print(f"  step {row['step']} ({row['seconds']:.0f} s): cp {row['control_points']:.3f} kl {row['kl']:.2f} "
-              f"width {row['width']:.3f} evaluator {row['evaluator']:.3f} acc {row['accuracy']:.3f}{extra}",
-              file=sys.stderr, flush=True)
+        advance(f"step {row['step']} ({row['seconds']:.0f} s): cp {row['control_points']:.3f} kl {row['kl']:.2f} "
+                f"width {row['width']:.3f} evaluator {row['evaluator']:.3f} acc {row['accuracy']:.3f}{extra}",
+                row["step"] - show.step)
+        show.step = row["step"]
+
+    show.step = 0
 
     init = load_weights(args.init) if args.init else None
     try:
@@ -375,7 +400,7 @@ def _eval_generator(args) -> int:
     config = EvalConfig(scenes=args.trials, seed=args.seed, tested=args.tested, known_grasps=args.known_grasps,
                         setting=args.setting, seat_depth=args.seat_depth)
     summary, scenes = evaluate_generators(objects, args.generators.split(","), config, args.weights, args.workers,
-                                          progress=lambda s: print(f"  {s}", file=sys.stderr, flush=True))
+                                          progress=_progress(1 + len(objects) * args.trials, "scene"))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "eval.json").write_text(json.dumps(summary, indent=1))
@@ -443,6 +468,8 @@ def main(argv: list[str] | None = None) -> int:
                       "under the target; the config's default), none, or a JSON file holding (a, b, c, d) with free "
                       'space a x + b y + c z + d > 0, bare or as {"plane": [a, b, c, d], "frame": "camera" or "base"}')
     plan.add_argument("--config", help="YAML PipelineConfig (see selgrasp.config)")
+    plan.add_argument("--no-report", action="store_true", help="write the machine-readable files only (no PNGs "
+                      "or report.html: about 2 s less)")
     plan.add_argument("--server", metavar="URL", help="plan on a running selgrasp serve (e.g. http://127.0.0.1:8765; "
                       "compiled already) and write its summary.json, grasps.npz and trajectory.csv")
     plan.set_defaults(run=_plan)

@@ -63,8 +63,10 @@ def summary(result: PlanResult) -> dict:
             "rejections": result.rejections}
 
 
-def write_outputs(out_dir, result: PlanResult, observation: Observation, gripper: GripperModel) -> list[Path]:
-    """Write every file ``selgrasp plan`` promises into ``out_dir``; returns their paths."""
+def write_outputs(out_dir, result: PlanResult, observation: Observation, gripper: GripperModel,
+                  report: bool = True) -> list[Path]:
+    """Write every file ``selgrasp plan`` promises into ``out_dir`` (``report``: also the PNGs and
+    report.html, about 2 s on a 2-core CPU); returns their paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     g = result.grasps
@@ -77,6 +79,8 @@ def write_outputs(out_dir, result: PlanResult, observation: Observation, gripper
         written.append(write_trajectory(out / "trajectory.csv", result.trajectory.t, result.trajectory.q))
     info = summary(result)
     (out / "summary.json").write_text(json.dumps(info, indent=1))
+    if not report:
+        return [*written, out / "summary.json"]
     pngs = {"overlay.png": _overlay_png(result, observation, gripper), "funnel.png": _funnel_png(result)}
     for name, data in pngs.items():
         (out / name).write_bytes(data)

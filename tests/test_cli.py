@@ -37,3 +37,35 @@ def test_bad_file_is_a_clear_error(tmp_path):
 def test_info_lists_backends(capsys):
     assert main(["info"]) == 0
     assert "numpy" in capsys.readouterr().out
+
+
+def test_help_and_argument_errors_load_no_heavy_module():
+    """``selgrasp --help`` and a bad argument answer without importing JAX, Warp, trimesh, torch or MuJoCo."""
+    probe = ("import sys\nfrom selgrasp.cli import main\nfor argv in (['--help'], ['plan', '--help'], ['serve', "
+             "'--image-size', 'big']):\n    try:\n        main(argv)\n    except SystemExit:\n        pass\n"
+             "heavy = [m for m in ('jax', 'warp', 'trimesh', 'torch', 'mujoco') if m in sys.modules]\n"
+             "print('HEAVY', heavy)")
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert "HEAVY []" in run.stdout, run.stdout + run.stderr
+    assert "expected WxH" in run.stderr
+
+
+def test_progress_is_a_bar_on_a_terminal_and_lines_elsewhere(monkeypatch, capsys):
+    import io
+
+    from selgrasp.cli import _progress
+
+    _progress(2, "item")("first")  # pytest's stderr is no terminal: a line per call
+    assert capsys.readouterr().err == "  first\n"
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    terminal = Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    advance = _progress(4, "item")
+    for k in range(4):
+        advance(f"item {k}")
+    text = terminal.getvalue()
+    assert "4/4" in text and "item/s" in text and "item 3" in text

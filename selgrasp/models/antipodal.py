@@ -83,10 +83,13 @@ def _sample(key, points, valid, normals, support_normal, config: AntipodalConfig
         along z), first touch the object: the object points under the pads outermost along -x and +x, and the
         mean normal of each contact's patch (the points under the pad within ``PATCH`` of it along x)."""
         q1, bx, by, bz, bdepth = block
-        d = points[None, :, :] - q1[:, None, :]  # (B, N, 3)
-        along = jnp.sum(d * bx[:, None, :], axis=-1)
-        under = (usable[None, :] & (jnp.abs(jnp.sum(d * by[:, None, :], axis=-1)) <= pad_half[0])
-                 & (jnp.abs(jnp.sum(d * bz[:, None, :], axis=-1) - bdepth[:, None]) <= pad_half[1]))
+
+        def offset(axis):  # (B, N): (points - q1) . axis, as a matrix product
+            return axis @ points.T - jnp.sum(q1 * axis, axis=-1, keepdims=True)
+
+        along = offset(bx)
+        under = (usable[None, :] & (jnp.abs(offset(by)) <= pad_half[0])
+                 & (jnp.abs(offset(bz) - bdepth[:, None]) <= pad_half[1]))
         t_near = jnp.min(jnp.where(under, along, jnp.inf), axis=-1)
         t_far = jnp.max(jnp.where(under, along, -jnp.inf), axis=-1)
         patch_near = (under & (along <= t_near[:, None] + PATCH)).astype(points.dtype)
@@ -144,7 +147,7 @@ def _side_on(key, points, usable, normals, rays, support_normal, config: Antipod
     k_first, k_angle = jax.random.split(key)
     side_on = jnp.abs(jnp.sum(rays * normals, axis=-1)) < 0.5  # normal within 30 deg of perpendicular
     logits = jnp.where(usable, jnp.where(side_on, 0.0, -np.log(1000.0)), -jnp.inf)
-    first = jax.random.categorical(k_first, logits, shape=(g,))
+    first = _draw(k_first, logits, g)
     p1 = points[first]
     x = _unit(-normals[first])
     if support_normal is not None:  # tilt the axis to at most max_axis_tilt from level
@@ -167,7 +170,7 @@ def _from_above(key, points, usable, up, config: AntipodalConfig, g: int, pad_ha
     ``max_above_tilt``, and the pads' centres at a height over the object's lowest point that keeps the
     fingertips ``fingertip_clearance`` above it, up to the object's top."""
     k_first, k_turn, k_tilt, k_height = jax.random.split(key, 4)
-    first = jax.random.categorical(k_first, jnp.where(usable, 0.0, -jnp.inf), shape=(g,))
+    first = _draw(k_first, jnp.where(usable, 0.0, -jnp.inf), g)
     p1 = points[first]
     e1 = _unit(jnp.cross(up, jnp.where(jnp.abs(up[0]) < 0.9, jnp.array([1.0, 0.0, 0.0]), jnp.array([0.0, 1.0, 0.0]))))
     e2 = jnp.cross(up, e1)
@@ -181,6 +184,17 @@ def _from_above(key, points, usable, up, config: AntipodalConfig, g: int, pad_ha
     centre = low + jax.random.uniform(k_height, (g,)) * jnp.maximum(top - low, 0.0)
     depth = (p1 @ up - centre) / jnp.cos(tilt[:, 0])  # along z from p1
     return p1, x, z, depth
+
+
+def _draw(key, logits, g: int):
+    """``(g,)`` indices drawn with probabilities softmax(``logits``) (-inf: never), by the inverse of their
+    cumulative sum: O(N + g log N), where ``jax.random.categorical``'s Gumbel noise is O(g N) (150 ms for
+    2 000 draws of 2 048 points on a 2-core CPU, against 0.4 ms)."""
+    p = jax.nn.softmax(logits)
+    cumulative = jnp.cumsum(p)
+    u = jax.random.uniform(key, (g,)) * cumulative[-1]
+    last = p.shape[0] - 1 - jnp.argmax(p[::-1] > 0)  # rounding can put u at the top: the last drawable one
+    return jnp.minimum(jnp.searchsorted(cumulative, u, side="right"), last)
 
 
 def _descend(z, x, up, sin_min):
