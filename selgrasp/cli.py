@@ -90,9 +90,9 @@ def _plan(args) -> int:
         from .client import plan_remote
 
         return plan_remote(args)
-    from .pipeline import run
     from .pipeline.rejections import describe
     from .plan_inputs import plan_inputs
+    from .planner import Planner
     from .report import write_outputs
     from .robot.grippers import load_gripper
 
@@ -108,7 +108,7 @@ def _plan(args) -> int:
     print(f"selgrasp plan: {args.rgb} ({observation.depth.shape[1]}x{observation.depth.shape[0]}), "
           f"gripper {config.gripper}", file=sys.stderr)
     try:
-        result = run(observation, config, state, progress=progress)
+        result = Planner(config, warm=False).plan(observation, state, progress=progress)  # one plan: no warm-up
     except ValueError as err:
         raise SystemExit(f"selgrasp: {err}") from None
     written = write_outputs(args.out, result, observation, gripper, report=not args.no_report)

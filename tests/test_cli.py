@@ -69,3 +69,18 @@ def test_progress_is_a_bar_on_a_terminal_and_lines_elsewhere(monkeypatch, capsys
         advance(f"item {k}")
     text = terminal.getvalue()
     assert "4/4" in text and "item/s" in text and "item 3" in text
+
+
+def test_headless_rendering_is_chosen_when_unset():
+    """Without MUJOCO_GL the simulator picks one (EGL with an NVIDIA device, else OSMesa) before MuJoCo loads;
+    a user's choice stays."""
+    import os
+
+    from selgrasp.sim import headless_gl
+
+    probe = "import os, selgrasp.sim; print('GL', os.environ['MUJOCO_GL'])"
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env)
+    assert f"GL {headless_gl()}" in run.stdout, run.stdout + run.stderr
+    run = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env | {"MUJOCO_GL": "egl"})
+    assert "GL egl" in run.stdout

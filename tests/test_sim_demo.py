@@ -105,15 +105,15 @@ def test_the_ablation_variants_try_their_best_grasp_even_one_the_arm_cannot_reac
     """Stages 1-6 and 1-10 have no stage 13 to pass over an unreachable grasp: theirs fails as "no IK solution"."""
     from selgrasp.sim import demo
 
-    real, tops = demo.run, []
+    real, tops = demo.Planner.plan, []
 
-    def top_unreachable(*args, **kwargs):  # the real plan, with no IK solution for its best-scoring grasp
-        plan = real(*args, **kwargs)
-        tops.append(int(np.argmax(np.where(plan.stage_masks["generated"], plan.grasps.scores, -np.inf))))
+    def top_unreachable(self, *args, **kwargs):  # the real plan, with no IK solution for the variant's best grasp
+        plan = real(self, *args, **kwargs)
+        tops.append(int(demo._ranking(plan, "stages1-6")[0]))
         plan.ik_cost[tops[-1]] = np.inf
         return plan
 
-    monkeypatch.setattr(demo, "run", top_unreachable)
+    monkeypatch.setattr(demo.Planner, "plan", top_unreachable)
     result = demo.run_demo("gearbox", seed=0, variant="stages1-6", generator="antipodal", execute=False)
     assert (result.reason, result.chosen, len(tops)) == ("no IK solution", None, 1)  # no fallback to the next
     assert np.isfinite(result.plan.ik_cost).any()  # though other grasps were reachable

@@ -34,7 +34,8 @@ import numpy as np
 
 from ..config import CollisionConfig, PipelineConfig, RobotConfig
 from ..kernels import quintic
-from ..pipeline.pipeline import MotionInputs, PlanResult, RobotState, plan_motion, run
+from ..pipeline.pipeline import MotionInputs, PlanResult, RobotState, plan_motion
+from ..planner import Planner
 from ..robot import ur5
 from ..robot.grippers import load_gripper
 from ..robot.mount import HandEyeMount
@@ -240,6 +241,7 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
         collision=CollisionConfig(plane=bed_in_base, plane_frame="base", margin=HAND_MARGIN),
         robot=RobotConfig(lift_height=LIFT_HEIGHT, entry_distance=ENTRY_DISTANCE, min_link_height=LINK_HEIGHT)))
     fixtures = transform_points(invert_rigid(T_world_base), frame_points(cell))  # the printer's CAD, base frame
+    planner = Planner(config, warm=False)  # a trial plans a view or two: warming up would cost more
     frames, rng, plan, observation = [], np.random.default_rng(seed), None, None
     planning, views = 0.0, 0  # s of segmentation and pipeline; views the pipeline ran on
     for offset in VIEW_OFFSETS:  # the next view when the pipeline finds nothing to pick from this one
@@ -263,7 +265,8 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
             continue
         observation = Observation(rgbd.rgb, rgbd.depth, rgbd.K.astype(np.float32), mask)
         for attempt in (config, resampled(config)):  # a second, larger sample when nothing could be picked
-            plan = run(observation, attempt, RobotState(joints=q_view), progress=progress, known_obstacles=fixtures)
+            plan = planner.plan(observation, RobotState(joints=q_view), config=attempt, progress=progress,
+                                known_obstacles=fixtures)
             ranking = _ranking(plan, variant)
             if picked := len(ranking) and (variant != "full" or plan.chosen is not None):
                 break
