@@ -6,6 +6,7 @@ answers it with a 400)."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import sys
 from pathlib import Path
@@ -114,4 +115,12 @@ def mask_of_class(observation: Observation, name: str, weights) -> np.ndarray:
         raise ValueError(f"--target needs the torch extra (pip install 'selgrasp[torch]'): {err}") from None
     if name not in maskrcnn.CLASSES:  # before loading any weights
         raise ValueError(f"--target: expected one of {list(maskrcnn.CLASSES)}, got {name!r}")
-    return maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights(weights)).find(observation.rgb, name)
+    return _segmenter(None if weights is None else str(weights)).find(observation.rgb, name)
+
+
+@functools.lru_cache(maxsize=2)
+def _segmenter(weights: str | None):
+    """The Mask R-CNN segmenter with ``weights``, loaded once per process (a server's requests share it)."""
+    from .models.segmentation import maskrcnn
+
+    return maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights(weights))
