@@ -280,6 +280,9 @@ def create_app(service: PlanService):
                 fields = decode_json_request(body)
         except BadRequest as err:
             return error(400, str(err))
+        except Exception as err:  # noqa: BLE001  a body the framework could not read: still a JSON answer
+            log.exception("reading a request failed")
+            return error(500, f"could not read the request: {type(err).__name__}: {err}")
         if not service.admit():
             return error(429, f"busy: one plan running and {service.queue} waiting; try again shortly")
         try:
