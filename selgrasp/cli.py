@@ -24,6 +24,7 @@ import dataclasses
 import json
 import logging
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -470,8 +471,9 @@ def main(argv: list[str] | None = None) -> int:
     plan.add_argument("--config", help="YAML PipelineConfig (see selgrasp.config)")
     plan.add_argument("--no-report", action="store_true", help="write the machine-readable files only (no PNGs "
                       "or report.html: about 2 s less)")
-    plan.add_argument("--server", metavar="URL", help="plan on a running selgrasp serve (e.g. http://127.0.0.1:8765; "
-                      "compiled already) and write its summary.json, grasps.npz and trajectory.csv")
+    plan.add_argument("--server", metavar="URL", default=os.environ.get("SELGRASP_SERVER") or None,
+                      help="plan on a running selgrasp serve (e.g. http://127.0.0.1:8765; compiled already) and write "
+                      "its summary.json, grasps.npz and trajectory.csv (default: $SELGRASP_SERVER, else plan here)")
     plan.set_defaults(run=_plan)
 
     server = sub.add_parser("serve", help="a long-running planner over HTTP: compiled at start, then POST /plan "

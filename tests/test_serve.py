@@ -177,6 +177,10 @@ def test_the_server_plans_refuses_bad_requests_queues_and_stops(server, tmp_path
         assert grasps["poses"].shape == (len(grasps["valid"]), 4, 4) and grasps["ik_ok"][chosen]
     assert json.loads((out / "summary.json").read_text())["chosen"]["index"] == chosen
     assert np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1).shape[1] == 7
+    command = [a for a in run.args if a not in ("--server", client.url)]  # the server named by the environment
+    by_env = subprocess.run(command, capture_output=True, text=True, timeout=300,
+                            env=dict(os.environ, SELGRASP_SERVER=client.url))
+    assert by_env.returncode == 0 and f"planned by {client.url}" in by_env.stderr, by_env.stderr
 
     assert client.health()["served"] >= 15  # it kept serving through every bad request
     process.send_signal(signal.SIGINT)
