@@ -52,14 +52,14 @@ class Client:
         """The plan of one capture (``selgrasp.serve``'s response). ``rgb``, ``depth``, ``mask``: file paths
         or arrays ((H, W, 3) uint8; (H, W) uint16 in units of ``depth_scale`` or float metres with
         ``depth_scale`` 1; (H, W) bool); ``intrinsics``: a JSON file, a mapping or a (3, 3) K; one of ``mask``,
-        ``target_pixel`` (u, v) or ``target`` (a class name); ``joints`` (6,) rad or ``camera_pose`` (4, 4);
+        ``target_pixel`` ((u, v) or "u,v") or ``target`` (a class name); ``joints`` (6,) rad or ``camera_pose`` (4, 4);
         ``plane``, ``seed``, ``generator``, ``config`` (PipelineConfig fields), ``grasps`` ("survivors" or
         "all"), ``time_limit_s`` (s, tighter than the server's) as the server documents them. Raises
         ``ServerError`` when it does not plan."""
         fields = {"rgb": _encoded(rgb, "rgb"), "depth": _encoded(depth, "depth"), "depth_scale": float(depth_scale),
                   "intrinsics": _intrinsics(intrinsics), "grasps": grasps}
         optional = {"mask": None if mask is None else _encoded(mask, "mask"), "target": target, "seed": seed,
-                    "target_pixel": None if target_pixel is None else [float(v) for v in target_pixel],
+                    "target_pixel": _pixel(target_pixel),
                     "joints": _listed(joints), "camera_pose": _listed(camera_pose), "plane": _listed(plane),
                     "generator": generator, "config": config, "time_limit_s": time_limit_s}
         fields.update({k: v for k, v in optional.items() if v is not None})
@@ -79,6 +79,11 @@ class Client:
             except (json.JSONDecodeError, AttributeError):
                 message = text
             raise ServerError(err.code, message) from None
+
+
+def _pixel(value):
+    """(u, v) as two floats, or "u,v" as it is (the server checks it as the CLI does)."""
+    return value if value is None or isinstance(value, str) else [float(v) for v in value]
 
 
 def _listed(value):
@@ -126,11 +131,10 @@ def plan_remote(args) -> int:
         joints = None if args.joints is None else _json_value(args.joints, "q")
         pose = None if args.camera_pose is None else _json_value(args.camera_pose, "T_base_camera")
         plane = None if args.plane in (None, "auto", "none") else json.loads(Path(args.plane).read_text())
-        pixel = None if args.target_pixel is None else args.target_pixel.split(",")
         plan = Client(args.server).plan(args.rgb, args.depth, args.intrinsics, args.depth_scale, mask=args.mask,
-                                        target_pixel=pixel, target=args.target, joints=joints, camera_pose=pose,
-                                        plane=args.plane if plane is None else plane, seed=args.seed,
-                                        generator=args.generator, grasps="all")
+                                        target_pixel=args.target_pixel, target=args.target, joints=joints,
+                                        camera_pose=pose, plane=args.plane if plane is None else plane,
+                                        seed=args.seed, generator=args.generator, grasps="all")
     except ServerError as err:
         raise SystemExit(f"selgrasp: {err.message}" if err.status == 400 else f"selgrasp: --server: {err}") from None
     except (OSError, ValueError) as err:  # no server there, a missing file, bad JSON
