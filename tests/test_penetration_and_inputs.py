@@ -217,3 +217,26 @@ def test_warp_arrays_in_and_out(case):
     np.testing.assert_allclose(wg.penetration(P, W, buckets, 0.01).numpy(),
                                selgrasp.penetration_cost(poses, points, gripper, widths, 0.01, backend="numpy"),
                                rtol=2e-3, atol=1e-7)
+
+
+def test_the_cost_embeds_in_any_order_of_jit_eager_vmap_and_new_shapes(case):
+    """The gripper's grids are made concrete even when the first call is traced: no tracer is cached, so jit,
+    eager calls, new shapes, vmap and grad follow each other in any order; shapes are checked under jit."""
+    from selgrasp.kernels import collision
+
+    gripper, poses, points, widths = case
+    collision._jax_sdf.cache_clear()  # the first use of the grids inside a trace, as in a fresh process
+    P, X, W = (jnp.asarray(a, jnp.float32) for a in (poses, points, widths))
+    jitted = jax.jit(lambda p, x, w: selgrasp.penetration_cost(p, x, gripper, w, margin=0.01))
+    first = jitted(P, X, W)
+    eager = selgrasp.penetration_cost(P, X, gripper, W, margin=0.01)
+    np.testing.assert_allclose(first, eager, rtol=1e-5, atol=1e-12)
+    fewer = selgrasp.penetration_cost(P[:3], X[:100], gripper, W[:3], margin=0.01)  # new shapes, eager
+    np.testing.assert_allclose(jitted(P[:3], X[:100], W[:3]), fewer, rtol=1e-5, atol=1e-12)
+    mapped = jax.jit(jax.vmap(lambda p: selgrasp.penetration_cost(p, X, gripper, W, margin=0.01)))(P[None])
+    np.testing.assert_allclose(mapped[0], first, rtol=1e-5, atol=1e-12)
+    grad = jax.jit(jax.grad(lambda p: selgrasp.penetration_cost(p, X, gripper, W, margin=0.01).sum()))(P)
+    assert grad.shape == P.shape and bool(jnp.all(jnp.isfinite(grad)))
+    assert np.isfinite(np.asarray(selgrasp.penetration_cost(P[:2], X, gripper, W[:2], margin=0.01))).all()
+    with pytest.raises(ValueError, match="widths"):
+        jitted(P, X, W[:2])

@@ -50,7 +50,10 @@ def _check_inputs(poses, points, gripper, widths, margin):
 
 @functools.lru_cache(maxsize=8)
 def _jax_sdf(gripper: GripperModel):
-    return jax.tree_util.tree_map(jnp.asarray, gripper.sdf())
+    """The gripper's grids as concrete JAX arrays, cached: made eagerly even when the first call comes from
+    inside a caller's ``jax.jit`` (a cached tracer would break every later call)."""
+    with jax.ensure_compile_time_eval():
+        return jax.tree_util.tree_map(jnp.asarray, gripper.sdf())
 
 
 @functools.lru_cache(maxsize=8)
@@ -133,8 +136,10 @@ def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: 
         widths = jnp.full(jnp.shape(poses)[:1], gripper.max_width, jnp.float32)
     if not any(isinstance(a, jax.core.Tracer) for a in (poses, points, widths, margin)):
         _check_inputs(np.asarray(poses), np.asarray(points), gripper, np.asarray(widths), margin)
-    elif jnp.ndim(poses) != 3 or jnp.shape(poses)[1:] != (4, 4) or jnp.shape(points)[-1:] != (3,):
-        raise ValueError(f"poses, points: expected (G, 4, 4) and (N, 3), got {jnp.shape(poses)}, {jnp.shape(points)}")
+    elif (jnp.ndim(poses) != 3 or jnp.shape(poses)[1:] != (4, 4) or jnp.ndim(points) != 2
+          or jnp.shape(points)[1] != 3 or jnp.shape(widths) != jnp.shape(poses)[:1]):
+        raise ValueError(f"poses, points, widths: expected (G, 4, 4), (N, 3) and (G,), got {jnp.shape(poses)}, "
+                         f"{jnp.shape(points)} and {jnp.shape(widths)}")
     return _collision_jax.penetration_cost(_jax_sdf(gripper), jnp.asarray(poses, jnp.float32),
                                            jnp.asarray(widths, jnp.float32), jnp.asarray(points, jnp.float32),
                                            margin)
