@@ -4,8 +4,8 @@ JAX compiles each jitted stage the first time it sees a shape (seconds per stage
 the same image size reuse it (the clouds and candidate sets are padded to fixed buckets). ``warmup`` plans the
 bundled example scene, resampled to ``image_size``, with every stage-9 generator the config can choose (a
 pair's first alone and both together, so its fallback is compiled too), with and without a robot pose, and the
-arm's kernels for every batch size stage 13 may use. With
-JAX's persistent cache (``selgrasp.cache``) a second process's warm-up reads the compiled programs back.
+arm's kernels for every batch size stage 13 may use. With JAX's persistent cache (``selgrasp.cache``) a second
+process's warm-up reads the compiled programs back.
 """
 
 from __future__ import annotations
