@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("selgrasp")
 
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3  # 3: _far_grid's box a micrometre cube
 _RAY_DIRECTIONS = np.array([[0.5377, 0.1834, 0.8229], [-0.3588, 0.8630, -0.3556], [0.7254, -0.5861, 0.3608],
                             [-0.6307, -0.7124, 0.3083], [0.1247, 0.2931, -0.9479]])
 _RAY_DIRECTIONS /= np.linalg.norm(_RAY_DIRECTIONS, axis=1, keepdims=True)
@@ -110,8 +110,10 @@ def _cache_key(gripper) -> str:
 
 
 def _far_grid() -> SDFGrid:
-    """A grid that is 1 m from everything: the finger of a gripper that has none."""
-    return SDFGrid(np.ones((2, 2, 2), np.float16), np.zeros(3, np.float32), np.float32(1.0))
+    """A grid that is 1 m from everything: the finger of a gripper that has none. Its box is a micrometre
+    cube at the grasp frame's origin, so that the JAX backend's box cull passes (almost) no point to it (a
+    1 m box kept 44 % of the pairs of a one-mesh gripper)."""
+    return SDFGrid(np.ones((2, 2, 2), np.float16), np.zeros(3, np.float32), np.float32(1e-6))
 
 
 def build_gripper_sdf(gripper) -> GripperSDF:
