@@ -136,6 +136,11 @@ def methods(gripper, quick: bool) -> dict:
         table["warp-cuda" if cuda else "warp-cpu"] = ("grid", check("warp"), None)
     if cuda:
         table["warp-cuda-resident"] = ("grid", warp_resident(gripper), None)
+    if "warp" in selgrasp.available_backends():  # the baseline the culled kernel must beat (issue 41)
+        import naive_warp
+
+        table["warp-naive-2d" + ("-cuda-resident" if cuda else "-cpu")] = (
+            "grid", naive_warp.prepare(gripper, "cuda:0" if cuda else "cpu"), None if cuda else 2e8)
     table["jax"] = ("grid", check("jax"), 4e10 if cuda else 1e8)
     table["jax-resident"] = ("grid", jax_resident(gripper), 4e10 if cuda else 1e8)
     table["dense-jax"] = ("grid", jax_resident(gripper, every_pair=True), 4e10 if cuda else 1e8)
