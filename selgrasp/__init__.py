@@ -16,6 +16,8 @@ _WHERE = {  # public name -> "module" (the same name there), "module:name", or "
     "available_backends": "backend",
     "PipelineConfig": "config",
     "check_collisions": "kernels.collision",
+    "collision_mask": "kernels.collision",
+    "gripper_grids": "kernels.collision",
     "jax_warp_kernels": "kernels.collision",
     "penetration_cost": "kernels.collision",
     "warp_gripper": "kernels.collision",

@@ -240,3 +240,24 @@ def test_the_cost_embeds_in_any_order_of_jit_eager_vmap_and_new_shapes(case):
     assert np.isfinite(np.asarray(selgrasp.penetration_cost(P[:2], X, gripper, W[:2], margin=0.01))).all()
     with pytest.raises(ValueError, match="widths"):
         jitted(P, X, W[:2])
+
+
+def test_collision_mask_is_pure_and_jits_in_a_callers_program():
+    """``selgrasp.collision_mask`` in a user's own jitted function: the valid points alone count."""
+    gripper = selgrasp.load_gripper()
+    grids = selgrasp.gripper_grids(gripper)
+    poses = poses_placing_point_at(np.array([[0.0, 0.0, 0.045], [0.0, 0.0, 0.16]]))  # origin: in the body; between
+    points = np.array([[0.0, 0.0, 0.0], [5.0, 5.0, 5.0]])  # the fingers (free); a point far from both
+    widths = np.full(2, gripper.max_width)
+
+    @jax.jit
+    def free_grasps(P, W, X, keep):
+        return ~selgrasp.collision_mask(grids, P, W, X, keep, margin=0.005)
+
+    P, W, X = (jnp.asarray(a, jnp.float32) for a in (poses, widths, points))
+    for keep in ([True, True], [False, True]):
+        expected = selgrasp.check_collisions(poses, points[np.array(keep)], gripper, widths, margin=0.005,
+                                             backend="numpy")
+        free = np.asarray(free_grasps(P, W, X, jnp.asarray(keep)))
+        np.testing.assert_array_equal(free, ~expected)
+    assert list(free) == [True, True] and list(np.asarray(free_grasps(P, W, X, jnp.ones(2, bool)))) == [False, True]

@@ -56,6 +56,22 @@ def _jax_sdf(gripper: GripperModel):
         return jax.tree_util.tree_map(jnp.asarray, gripper.sdf())
 
 
+def gripper_grids(gripper: GripperModel):
+    """The gripper's signed-distance grids (``GripperSDF``) as JAX arrays, for ``collision_mask`` in a
+    caller's own jitted code (pass them in as an argument or close over them; made once per gripper)."""
+    return _jax_sdf(gripper)
+
+
+def collision_mask(grids, poses, widths, points, valid=None, margin: float = 0.0):
+    """Pure and jit-able: ``(G,)`` bool, True where a valid point lies inside the gripper or closer than
+    ``margin`` (m, at most the grids' band).
+
+    grids: ``gripper_grids(gripper)``; poses: ``(G, 4, 4)`` T_world_grasp; widths: ``(G,)`` openings, m;
+    points: ``(N, 3)`` world frame, m; valid: ``(N,)`` bool or None (all). No checks and no padding (what
+    ``check_collisions`` adds): a new G or N compiles anew; call it with fixed, padded shapes."""
+    return _collision_jax.collision_mask(grids, poses, widths, points, margin, None, valid)
+
+
 @functools.lru_cache(maxsize=8)
 def _warp_gripper(gripper: GripperModel, device: str):
     from ._collision_warp import WarpGripper
