@@ -35,9 +35,11 @@
 #                weights (carry them) instead of scratch; SEG_RENDER="--per-object 400 --seed 1" renders
 #                data/seg there first when it was not carried (then carry .gpu/sim and .gl)
 #   stash        keep the carried .gpu/warp1 in .gpu/stash for a later call's .gpu/warp2
+#   latency      benchmarks/bench_latency.py on the GPU (carry .gpu/ml, .gpu/serve, .gpu/cache; Warp where assembled,
+#                else the JAX backend) to $OUT
 set -uo pipefail
 mkdir -p /tmp/site
-for wheels in .gpu/sim .gpu/simlite .gpu/ml .gpu/seg; do  # what this call carried, installed once per warm machine
+for wheels in .gpu/sim .gpu/simlite .gpu/ml .gpu/seg .gpu/serve; do  # what this call carried, installed once per warm machine
   if [ -d $wheels ] && [ ! -f /tmp/site/.${wheels#.gpu/} ]; then
     python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site $wheels/*.whl &&
       touch /tmp/site/.${wheels#.gpu/}
@@ -125,6 +127,7 @@ case "${1:-mjx}" in
   seg) seg "${2:-16}" "${3:-8}" ;;
   cell) cell "${2:-20}" "${3:-560}" ;;
   timing) timing ;;
+  latency) python3 benchmarks/bench_latency.py --keep-grids --out "$OUT" 2>&1 | grep -v Warning | tail -16 ;;
   stash) mkdir -p .gpu/stash && cp .gpu/warp1/* .gpu/stash/ && ls -la .gpu/stash ;;
   data) data "${2:-600}" "${3:-8}" ;;
   train) train "${2:-8}" 2>&1 | tee "$OUT/train.log" | awk 'NR % 10 == 1' ;;
