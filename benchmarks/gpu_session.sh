@@ -17,7 +17,7 @@ case "${1:-collision}" in
   collision)
     python3 -m pytest -q -p no:cacheprovider -n 8 tests/test_gpu.py tests/test_collision_backends.py 2>&1 | tail -4
     python3 benchmarks/bench_warp_variants.py --out "$OUT" 2>&1 | grep -v "^   \|^Warp 1"
-    python3 benchmarks/bench_collision.py --large --only warp-cuda,warp-cuda-resident,jax,jax-resident --out "$OUT" \
+    python3 benchmarks/bench_collision.py --large --only warp-cuda,warp-cuda-resident,warp-naive-2d-cuda-resident,jax,jax-resident --out "$OUT" \
       --warp-tuning "$(cat "$OUT/best-tuning.txt" 2>/dev/null || echo 0.05,0.025,0.5)" 2>&1 | grep -v "^   \|^Warp 1"
     ;;
   pipeline)
