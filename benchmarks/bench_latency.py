@@ -5,7 +5,7 @@ request to ``selgrasp serve`` (median and p95), a ``plan --server`` process and 
     python benchmarks/bench_latency.py [--requests 50] [--out benchmarks/results/latency]
 
 The frame is the first real tabletop frame of ``../shared/real/tabletop`` (its first object's mask) where
-present, else the bundled example; 1280x720 is it resampled (nearest pixel, intrinsics scaled). "Empty cache":
+present, else the bundled example; 1280x720 is it resampled (``selgrasp.planner.resampled``). "Empty cache":
 a fresh ``SELGRASP_CACHE_DIR`` (JAX's compiled programs, the gripper's grids) and ``WARP_CACHE_PATH`` for each
 size; "filled": the same directories again, after that first call (the server then starts on them too).
 Prints a table; writes latency-<device>.json and .md.
@@ -37,25 +37,24 @@ JAX_CACHE_VARIABLES = ("JAX_COMPILATION_CACHE_DIR", "JAX_PERSISTENT_CACHE_MIN_CO
 
 def frame_files(folder: Path, size: tuple[int, int]) -> dict[str, str]:
     """rgb, depth, intrinsics, mask files of the benchmark's frame at ``size = (W, H)``, written to ``folder``."""
+    from selgrasp.pipeline import load_observation
+    from selgrasp.planner import resampled
+
     if REAL.is_dir():
-        rgb, depth = Image.open(REAL / "000000-color.png"), Image.open(REAL / "000000-depth.png")
-        K = np.asarray(json.loads((REAL / "intrinsics.json").read_text())["K"], np.float64)
-        mask = np.asarray(Image.open(ROOT / "benchmarks" / "real_tabletop" / "masks" / "000000.png")) == 1
+        obs = load_observation(REAL / "000000-color.png", REAL / "000000-depth.png", REAL / "intrinsics.json", 1000.0)
+        obs = obs._replace(mask=np.asarray(Image.open(ROOT / "benchmarks" / "real_tabletop" / "masks" / "000000.png"))
+                           == 1)
     else:
-        rgb, depth = Image.open(EXAMPLE / "rgb.png"), Image.open(EXAMPLE / "depth.png")
-        K = np.asarray(json.loads((EXAMPLE / "intrinsics.json").read_text())["K"], np.float64)
-        mask = np.asarray(Image.open(EXAMPLE / "mask.png")) > 0
-    width, height = rgb.size
-    sx, sy = size[0] / width, size[1] / height
-    K[0, 0], K[0, 2] = K[0, 0] * sx, (K[0, 2] + 0.5) * sx - 0.5
-    K[1, 1], K[1, 2] = K[1, 1] * sy, (K[1, 2] + 0.5) * sy - 0.5
+        obs = load_observation(EXAMPLE / "rgb.png", EXAMPLE / "depth.png", EXAMPLE / "intrinsics.json", 1000.0,
+                               EXAMPLE / "mask.png")
+    obs = resampled(obs, size)
     folder.mkdir(parents=True, exist_ok=True)
     files = {name: str(folder / f"{name}.png") for name in ("rgb", "depth", "mask")}
-    rgb.resize(size, Image.NEAREST).save(files["rgb"])
-    depth.resize(size, Image.NEAREST).save(files["depth"])
-    Image.fromarray(mask.astype(np.uint8) * 255).resize(size, Image.NEAREST).save(files["mask"])
+    Image.fromarray(obs.rgb).save(files["rgb"])
+    Image.fromarray(np.round(obs.depth * 1000.0).astype(np.uint16)).save(files["depth"])
+    Image.fromarray(obs.mask.astype(np.uint8) * 255).save(files["mask"])
     files["intrinsics"] = str(folder / "intrinsics.json")
-    Path(files["intrinsics"]).write_text(json.dumps({"K": K.tolist()}))
+    Path(files["intrinsics"]).write_text(json.dumps({"K": np.asarray(obs.K, np.float64).tolist()}))
     return files
 
 

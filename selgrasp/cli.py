@@ -95,11 +95,10 @@ def _plan(args) -> int:
     from .plan_inputs import plan_inputs
     from .planner import Planner
     from .report import write_outputs
-    from .robot.grippers import load_gripper
 
     try:
         config, observation, state = plan_inputs(args)
-        gripper = load_gripper(config.gripper)
+        planner = Planner(config, warm=False)  # one plan: no warm-up
     except (ValueError, FileNotFoundError) as err:
         raise SystemExit(f"selgrasp: {err}") from None
 
@@ -109,10 +108,10 @@ def _plan(args) -> int:
     print(f"selgrasp plan: {args.rgb} ({observation.depth.shape[1]}x{observation.depth.shape[0]}), "
           f"gripper {config.gripper}", file=sys.stderr)
     try:
-        result = Planner(config, warm=False).plan(observation, state, progress=progress)  # one plan: no warm-up
+        result = planner.plan(observation, state, progress=progress)
     except ValueError as err:
         raise SystemExit(f"selgrasp: {err}") from None
-    written = write_outputs(args.out, result, observation, gripper, report=not args.no_report)
+    written = write_outputs(args.out, result, observation, planner.gripper, report=not args.no_report)
     funnel = " -> ".join(f"{name} {int(mask.sum())}" for name, mask in result.stage_masks.items())
     print(f"{result.counts['candidates']} candidates from {result.config.grasp_generator}: {funnel}")
     s = result.support

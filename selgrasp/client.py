@@ -130,11 +130,11 @@ def plan_remote(args) -> int:
     try:
         joints = None if args.joints is None else _json_value(args.joints, "q")
         pose = None if args.camera_pose is None else _json_value(args.camera_pose, "T_base_camera")
-        plane = None if args.plane in (None, "auto", "none") else json.loads(Path(args.plane).read_text())
+        plane = args.plane if args.plane in (None, "auto", "none") else json.loads(Path(args.plane).read_text())
         plan = Client(args.server).plan(args.rgb, args.depth, args.intrinsics, args.depth_scale, mask=args.mask,
                                         target_pixel=args.target_pixel, target=args.target, joints=joints,
-                                        camera_pose=pose, plane=args.plane if plane is None else plane,
-                                        seed=args.seed, generator=args.generator, grasps="all")
+                                        camera_pose=pose, plane=plane, seed=args.seed, generator=args.generator,
+                                        grasps="all")
     except ServerError as err:
         raise SystemExit(f"selgrasp: {err.message}" if err.status == 400 else f"selgrasp: --server: {err}") from None
     except (OSError, ValueError) as err:  # no server there, a missing file, bad JSON

@@ -21,7 +21,6 @@ import numpy as np
 
 from .config import PipelineConfig
 from .models import make_generator
-from .models.combined import CombinedGenerator
 from .pipeline import PlanResult, RobotState, load_observation, run
 from .robot import ur5
 from .robot.grippers import load_gripper
@@ -63,32 +62,36 @@ class Planner:
         """Compile every stage for ``image_size`` (see the module docstring). Returns the seconds it took."""
         start = time.perf_counter()
         observation, joints = example_observation(self.image_size)
-        for name in self._generator_names():
-            generator = make_generator(dataclasses.replace(self.config, grasp_generator=name), self.gripper)
-            if isinstance(generator, CombinedGenerator):  # its fallback: both generators' candidates at once
-                run(observation, self.config, RobotState(joints=joints), generator=generator.both())
+        name = self.config.grasp_generator
+        pair = AUTO_CHOICES[0] if name == "auto" else name if "+" in name else None  # either order: same shapes
+        for single in pair.split("+") if pair else (name,):
+            generator = make_generator(dataclasses.replace(self.config, grasp_generator=single), self.gripper)
             run(observation, self.config, RobotState(joints=joints), generator=generator)
+        if pair:  # its fallback: both generators' candidates at once
+            generator = make_generator(dataclasses.replace(self.config, grasp_generator=pair), self.gripper)
+            run(observation, self.config, RobotState(joints=joints), generator=generator.both())
         run(observation, self.config)  # no robot pose: the support estimated (or none), no IK
         ur5.warm_up(self.config.generator.num_candidates + self.config.graspnet.num_candidates)  # a pair's G
         self.warmup_s = time.perf_counter() - start
         return self.warmup_s
 
-    def _generator_names(self) -> tuple[str, ...]:
-        name = self.config.grasp_generator
-        return AUTO_CHOICES if name == "auto" else (name,)
-
 
 def example_observation(image_size: tuple[int, int] = (640, 480)) -> tuple[Observation, np.ndarray]:
     """The bundled example scene (a cylinder and a box on a table, 640x480, the cylinder masked) resampled to
-    ``image_size = (W, H)`` (nearest pixel; the intrinsics scaled with it), and the UR5 joints (6,) rad it was
-    seen from."""
+    ``image_size = (W, H)`` (``resampled``), and the UR5 joints (6,) rad it was seen from."""
     path = Path(str(resources.files("selgrasp") / "assets" / "example"))
     obs = load_observation(path / "rgb.png", path / "depth.png", path / "intrinsics.json", 1000.0, path / "mask.png")
     joints = np.asarray(json.loads((path / "joints.json").read_text())["q"], np.float64)
+    return resampled(obs, image_size), joints
+
+
+def resampled(obs: Observation, image_size: tuple[int, int]) -> Observation:
+    """``obs`` at ``image_size = (W, H)``: every image by its nearest pixel, the intrinsics scaled with it (a
+    pixel's ray stays the ray through the same point of the scene)."""
     height, width = obs.depth.shape
     new_width, new_height = image_size
     if (new_width, new_height) == (width, height):
-        return obs, joints
+        return obs
     sx, sy = new_width / width, new_height / height
     rows = np.minimum(((np.arange(new_height) + 0.5) / sy).astype(int), height - 1)
     cols = np.minimum(((np.arange(new_width) + 0.5) / sx).astype(int), width - 1)
@@ -96,4 +99,5 @@ def example_observation(image_size: tuple[int, int] = (640, 480)) -> tuple[Obser
     K[0, 0], K[0, 2] = K[0, 0] * sx, (K[0, 2] + 0.5) * sx - 0.5
     K[1, 1], K[1, 2] = K[1, 1] * sy, (K[1, 2] + 0.5) * sy - 0.5
     pick = np.ix_(rows, cols)
-    return Observation(obs.rgb[pick], obs.depth[pick], K.astype(obs.K.dtype), obs.mask[pick]), joints
+    mask = None if obs.mask is None else obs.mask[pick]
+    return Observation(obs.rgb[pick], obs.depth[pick], K.astype(obs.K.dtype), mask)
