@@ -3,10 +3,14 @@
 - ``trimesh_loop``: the paper's method, grasp by grasp: exact signed distance of every point to the gripper
   mesh (``trimesh.proximity.signed_distance``, positive inside), collide if any point is inside.
 - ``open3d_loop``: grasp by grasp, ``RaycastingScene.compute_occupancy`` of every point.
-- ``dense_boxes``: graspnet-baseline's ModelFreeCollisionDetector style: every point in every grasp frame in
-  one NumPy array (chunked here, so large rows finish instead of running out of memory), tested against the
-  gripper's boxes. Exact for the built-in grippers, whose parts are boxes; ``tolerance`` grows (> 0) or
-  shrinks (< 0) every box, which the benchmark uses to bound the grid kernels' verdicts.
+- ``dense_boxes``: every point in every grasp frame (chunked, so large rows finish instead of running out of
+  memory), tested against the gripper's boxes. Exact for the built-in grippers, whose parts are boxes: the
+  benchmark's oracle; ``tolerance`` grows (> 0) or shrinks (< 0) every box, which bounds the grid kernels'
+  verdicts.
+- ``graspnet_detector``: the algorithm of graspnet-baseline's ``ModelFreeCollisionDetector`` (reimplemented
+  from its description, for our gripper's boxes): the cloud voxel-downsampled (5 mm), every point in every
+  grasp frame in one dense array, a mask per gripper box, and a grasp colliding when the points inside its
+  boxes exceed ``collision_thresh`` of the boxes' volume counted in voxels (its default 0.05; 0: any point).
 All three take the gripper at each grasp's width (parts built once per distinct width).
 """
 
@@ -94,4 +98,31 @@ def dense_boxes(gripper, poses, widths, points, tolerance: float = 0.0, chunk_pa
             for lo, hi in boxes:
                 hit |= np.all((q > lo - tolerance) & (q < hi + tolerance), axis=-1)
             out[sel] = hit.any(axis=1)
+    return out
+
+
+def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
+    """The mean of the points in each occupied voxel (as Open3D's ``voxel_down_sample``), ``(M, 3)``."""
+    keys = np.floor(points / voxel_size).astype(np.int64)
+    _, inverse, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    sums = np.zeros((len(counts), 3))
+    np.add.at(sums, inverse.ravel(), points)
+    return sums / counts[:, None]
+
+
+def graspnet_detector(gripper, poses, widths, points, voxel_size: float = 0.005, collision_thresh: float = 0.05):
+    """``(G,)`` bool, graspnet-baseline's model-free detector (see the module's note): one dense
+    ``(G, M, 3)`` float32 array of the downsampled cloud in every grasp frame, as the original holds."""
+    cloud = voxel_downsample(np.asarray(points, np.float64), voxel_size).astype(np.float32)
+    out = np.zeros(len(poses), dtype=bool)
+    for w in np.unique(widths):
+        idx = np.flatnonzero(widths == w)
+        boxes = _boxes(gripper, float(w)).astype(np.float32)
+        R, t = poses[idx, :3, :3].astype(np.float32), poses[idx, :3, 3].astype(np.float32)
+        targets = np.einsum("gnj,gji->gni", cloud[None] - t[:, None], R)  # (G, M, 3): the detector's memory
+        inside = np.zeros(targets.shape[:2], dtype=bool)
+        for lo, hi in boxes:
+            inside |= np.all((targets > lo) & (targets < hi), axis=-1)
+        volume = np.sum(np.prod(boxes[:, 1] - boxes[:, 0], axis=1)) / voxel_size**3  # the boxes, in voxels
+        out[idx] = inside.sum(axis=1) / volume > collision_thresh
     return out

@@ -1,4 +1,4 @@
-"""Collision benchmark: every backend and the three baselines on a printer-like scene.
+"""Collision benchmark: every backend and the baselines on a printer-like scene.
 
     python benchmarks/bench_collision.py [--quick] [--large] [--out benchmarks/results]
 
@@ -6,7 +6,9 @@ Rows: G grasps aimed at the object x N scene points. Each method's first call (c
 timed apart from the median of the repeats that follow. Slow methods run on a subset of the grasps (or
 grasp by grasp until a time budget is spent) and are extrapolated linearly in G, marked as such. Verdicts
 are checked on up to 2 000 grasps per row (fewer at large N) against the exact box geometry: the grid kernels must agree
-wherever the nearest point is more than 1.5 mm from the surface, the exact baselines everywhere.
+wherever the nearest point is more than 1.5 mm from the surface, the exact baselines everywhere; "missed /
+false": colliding grasps called free and free ones called colliding (against the exact boxes, no band), which
+for graspnet-baseline's detector (voxelized cloud, a point-count threshold) is its approximation.
 Memory: "peak MB" is the host's resident-set peak above its start during one call (Linux VmHWM); on CUDA,
 "GPU MB" is what Warp's pool holds while the resident call's arrays are alive (grids, buckets, inputs),
 to compare with ``dense_points_gb``, what one G x N x 3 float32 array of transformed points would take.
@@ -147,6 +149,10 @@ def methods(gripper, quick: bool) -> dict:
     table["numpy-oracle"] = ("grid", check("numpy"), 5e6 if quick else 2e7)
     table["dense-numpy-boxes"] = ("exact", plain(lambda P, W, X: baselines.dense_boxes(gripper, P, W, X)),
                                   1e7 if quick else 5e7)
+    for thresh in (0.05, 0.0):  # graspnet-baseline's detector: its default threshold, and any point
+        table[f"graspnet-detector-t{thresh:g}"] = (
+            "peer", plain(lambda P, W, X, t=thresh: baselines.graspnet_detector(gripper, P, W, X, 0.005, t)),
+            None)
     table["open3d-loop"] = ("loop", plain(lambda P, W, X: baselines.open3d_loop(gripper, P, W, X, budget)), None)
     table["trimesh-loop"] = ("loop", plain(lambda P, W, X: baselines.trimesh_loop(gripper, P, W, X, budget / 2)),
                              None)
@@ -187,7 +193,7 @@ def jax_resident(gripper, every_pair: bool = False):
     import jax.numpy as jnp
 
     from selgrasp.kernels import _collision_jax
-    from selgrasp.kernels.collision import _jax_sdf
+    from selgrasp.kernels.collision import _kernel_grids
 
     @jax.jit
     def dense(sdf, P, W, X):
@@ -197,7 +203,8 @@ def jax_resident(gripper, every_pair: bool = False):
     kernel = dense if every_pair else _collision_jax.collision_mask
 
     def prepare(P, W, X):
-        sdf = _jax_sdf(gripper)
+        grids = _kernel_grids(gripper)
+        sdf = grids.sdf if every_pair else grids
         args = [jnp.asarray(a, jnp.float32) for a in (P, W, X)]
         return lambda: np.asarray(kernel(sdf, *args))
 
@@ -234,9 +241,11 @@ def run_row(gripper, table, G: int, N: int, repeats: int, quick: bool) -> list[d
             mismatches = int(np.sum(v & ~grown[:m]) + np.sum(~v & shrunk[:m]))
         else:
             mismatches = int(np.sum(v != exact[:m]))
+        missed, false = int(np.sum(~v & exact[:m])), int(np.sum(v & ~exact[:m]))  # against the exact boxes
         rows.append(dict(method=name, kind=kind, G=G, N=N, compile_s=compile_s, run_s=run_s,
                          extrapolated=bool(done < G), grasps_run=int(done), colliding_fraction=float(np.mean(v)),
-                         verdicts_checked=m, verdict_mismatches=mismatches, peak_extra_mb=memory,
+                         verdicts_checked=m, verdict_mismatches=mismatches, missed=missed, false_hits=false,
+                         peak_extra_mb=memory,
                          gpu_high_water_mb=gpu_high_water_mb() if warp_cuda() else {}, warp_live_mb=live,
                          dense_points_gb=G * N * 3 * 4 / 1e9))
         print(f"  {name:18s} G={G:6d} N={N:6d} run {run_s * 1e3:12.2f} ms{' (extrap.)' if done < G else ''}"
@@ -246,13 +255,14 @@ def run_row(gripper, table, G: int, N: int, repeats: int, quick: bool) -> list[d
 
 def markdown(records: list[dict], device: str, stamp: str, vers: dict) -> str:
     lines = [f"Device: {device}; {stamp}; " + ", ".join(f"{k} {v}" for k, v in vers.items()), "",
-             "| method | G | N | compile s | run ms (median) | per grasp us | colliding | verdicts ok | peak MB |"
-             " GPU MB |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "| method | G | N | compile s | run ms (median) | per grasp us | colliding | verdicts ok |"
+             " missed / false | peak MB | GPU MB |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in records:
         ext = " (extrap.)" if r["extrapolated"] else ""
         ok = f"{r['verdicts_checked'] - r['verdict_mismatches']}/{r['verdicts_checked']}"
         lines.append(f"| {r['method']} | {r['G']} | {r['N']} | {r['compile_s']:.2f} | {r['run_s'] * 1e3:.2f}{ext} | "
                      f"{r['run_s'] / r['G'] * 1e6:.2f} | {r['colliding_fraction']:.2f} | {ok} | "
+                     f"{r.get('missed', '')} / {r.get('false_hits', '')} | "
                      f"{r['peak_extra_mb']:.0f} | {'' if r['warp_live_mb'] is None else round(r['warp_live_mb'])} |")
     return "\n".join(lines)
 

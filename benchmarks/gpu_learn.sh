@@ -56,6 +56,11 @@ export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCAT
 export JAX_COMPILATION_CACHE_DIR=$PWD/.gpu/jaxcache  # stays on a warm machine: a second call skips compiling
 export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0  # every compile, also the sub-second ones (the default keeps >= 1 s)
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader
+if ! python3 -c "import open3d" 2>/dev/null; then  # then the gripper's grids must have come in .gpu/cache
+  python3 -c "import selgrasp.kernels.sdf_build as b, selgrasp as s; g = s.load_gripper()
+p = b.cache_dir() / f'{g.name}-{b._cache_key(g)}.npz'; assert p.exists(), f'{p} missing: run gpu_pack.sh here'" ||
+    exit 1
+fi
 mjx() { python3 benchmarks/bench_trials.py --mjx --mjx-objects gearbox --mjx-shared 200 --mjx-solver "${MJX_SOLVER:-cell}" --out "$OUT"; }
 gl() { if [ -d .gl ] && [ ! -f /tmp/.gl ]; then for f in .gl/*.deb; do dpkg -x "$f" /; done; ldconfig; touch /tmp/.gl; fi; }
 data() {

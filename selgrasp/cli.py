@@ -134,7 +134,7 @@ def _progress(total: int | None, unit: str):
     """A ``progress`` callback for long work: on a terminal a tqdm bar (count, rate, ETA; the latest message
     beside it), elsewhere (a log file) one line per call on stderr. ``total``: the calls to come, if known."""
     if not sys.stderr.isatty():
-        return lambda message: print(f"  {message}", file=sys.stderr, flush=True)
+        return lambda message, steps=1: print(f"  {message}", file=sys.stderr, flush=True)
     from tqdm import tqdm
 
     bar = tqdm(total=total, unit=unit, file=sys.stderr, dynamic_ncols=True, smoothing=0.1)

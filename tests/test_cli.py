@@ -55,8 +55,10 @@ def test_progress_is_a_bar_on_a_terminal_and_lines_elsewhere(monkeypatch, capsys
 
     from selgrasp.cli import _progress
 
-    _progress(2, "item")("first")  # pytest's stderr is no terminal: a line per call
-    assert capsys.readouterr().err == "  first\n"
+    advance = _progress(20, "step")  # pytest's stderr is no terminal: a line per call
+    advance("first")
+    advance("then 10 steps", 10)  # as train-generator reports every 10th step
+    assert capsys.readouterr().err == "  first\n  then 10 steps\n"
 
     class Terminal(io.StringIO):
         def isatty(self):
@@ -65,8 +67,8 @@ def test_progress_is_a_bar_on_a_terminal_and_lines_elsewhere(monkeypatch, capsys
     terminal = Terminal()
     monkeypatch.setattr(sys, "stderr", terminal)
     advance = _progress(4, "item")
-    for k in range(4):
-        advance(f"item {k}")
+    advance("item 0")
+    advance("item 3", 3)
     text = terminal.getvalue()
     assert "4/4" in text and "item/s" in text and "item 3" in text
 

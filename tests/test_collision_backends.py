@@ -131,18 +131,85 @@ def test_jax_mask_of_the_boxes_pairs_equals_every_pairs_verdict(margin):
     import jax.numpy as jnp
 
     from selgrasp.kernels import _collision_jax
-    from selgrasp.kernels.collision import _jax_sdf
+    from selgrasp.kernels.collision import _kernel_grids
 
     gripper, poses, points, widths = _case(300, 5000, seed=17)
     block = _collision_jax._block_size(300, 5000)
     grasp_valid, point_valid = np.arange(300) % 7 != 3, np.arange(5000) % 11 != 5
     P, W, X = (jnp.asarray(a, jnp.float32) for a in (poses, widths, points))
-    sdf = _jax_sdf(gripper)
+    grids = _kernel_grids(gripper)
+    sdf = grids.sdf
     near = np.asarray(_collision_jax._near_boxes(sdf, P[:block], W[:block], X)) & point_valid
     assert block < 300 and near[grasp_valid[:block]].sum() > 2 * block * 5000 // _collision_jax._CHUNK_FRACTION
     every = np.asarray(_collision_jax._distances(sdf, P, W, X)) < margin
     want = (every & point_valid).any(axis=1) & grasp_valid
-    got = np.asarray(_collision_jax.collision_mask(sdf, P, W, X, margin, grasp_valid, point_valid))
+    got = np.asarray(_collision_jax.collision_mask(grids, P, W, X, margin, grasp_valid, point_valid))
     assert got.dtype == bool and got.shape == (300,) and 0.1 < got.mean() < 0.9
     np.testing.assert_array_equal(got, want)
-    assert not np.asarray(_collision_jax.collision_mask(sdf, P, W, X + 10.0, margin)).any()  # no candidate
+    assert not np.asarray(_collision_jax.collision_mask(grids, P, W, X + 10.0, margin)).any()  # no candidate
+
+
+@pytest.mark.parametrize("name", ["robotiq_2f140", "franka_panda"])
+def test_coarse_bounds_enclose_every_lookup(name):
+    """The bound grids hold the least and greatest value the trilinear lookup takes in each block of cells:
+    checked at random points of each grid's box, on its upper faces, and 1 m outside it."""
+    import jax.numpy as jnp
+
+    from selgrasp.kernels import _collision_jax
+    from selgrasp.kernels.sdf_grid import grid_box, grid_lookup
+
+    sdf = selgrasp.load_gripper(name).sdf()
+    rng = np.random.default_rng(3)
+    for grid in (sdf.fixed, sdf.finger):
+        lo, hi = grid_box(np, grid, np.float64)
+        q = rng.uniform(lo, hi, (20_000, 3))
+        q[:500, rng.integers(0, 3, 500)] = hi[rng.integers(0, 3, 500)]  # some on the upper faces
+        q = np.clip(q, lo, hi)
+        value = grid_lookup(np, grid, q, np.float64)
+        bounds = np.asarray(_collision_jax._grid_bounds(grid, jnp.asarray(_collision_jax.coarse_bounds(grid)),
+                                                        jnp.asarray(q, jnp.float32)))
+        assert np.all(bounds[:, 0] <= value + 1e-6) and np.all(bounds[:, 1] >= value - 1e-6)
+        assert np.mean(bounds[:, 1] - bounds[:, 0]) < 0.01  # tight: a block is 4 cells (6 mm) wide
+        outside = np.asarray(_collision_jax._grid_bounds(grid, jnp.asarray(_collision_jax.coarse_bounds(grid)),
+                                                         jnp.asarray([hi + 0.01], jnp.float32)))
+        np.testing.assert_array_equal(outside, [[1.0, 1.0]])
+
+
+def test_jax_culled_cost_and_its_gradients_equal_every_pairs():
+    """The culled cost and its own reverse-mode rule against plain autodiff of every pair's cost: values
+    and the gradients in poses, widths and points, over several grasp blocks, with invalid grasps and
+    points; the pose gradient is the same whether or not the points are differentiated too."""
+    import jax
+    import jax.numpy as jnp
+
+    from selgrasp.kernels import _collision_jax
+    from selgrasp.kernels.collision import _kernel_grids
+
+    gripper, poses, points, widths = _case(300, 4000, seed=23)
+    margin = 0.01
+    grasp_valid, point_valid = np.arange(300) % 7 != 3, np.arange(4000) % 11 != 5
+    P, W, X = (jnp.asarray(a, jnp.float32) for a in (poses, widths, points))
+    grids = _kernel_grids(gripper)
+    weights = jnp.asarray(np.random.default_rng(0).uniform(0.5, 2.0, 300), jnp.float32)
+
+    def culled(P, W, X):
+        return jnp.sum(weights * _collision_jax.penetration_cost(grids, P, W, X, margin, grasp_valid, point_valid))
+
+    def every_pair(P, W, X):
+        depth = jnp.maximum(margin - _collision_jax._distances(grids.sdf, P, W, X), 0.0)
+        cost = jnp.sum(jnp.where(point_valid, depth * depth, 0.0), axis=1)
+        return jnp.sum(weights * jnp.where(grasp_valid, cost, 0.0))
+
+    assert _collision_jax._block_size(300, 4000) < 300 and float(every_pair(P, W, X)) > 0
+    got, grads = jax.jit(jax.value_and_grad(culled, argnums=(0, 1, 2)))(P, W, X)
+    want, expected = jax.value_and_grad(every_pair, argnums=(0, 1, 2))(P, W, X)
+    np.testing.assert_allclose(float(got), float(want), rtol=1e-4)
+    for g, e in zip(grads, expected, strict=True):
+        np.testing.assert_allclose(np.asarray(g), np.asarray(e), rtol=1e-3, atol=1e-3 * float(jnp.abs(e).max()))
+    poses_only = jax.jit(jax.grad(culled))(P, W, X)  # one walk instead of two
+    np.testing.assert_allclose(np.asarray(poses_only), np.asarray(grads[0]), rtol=1e-5, atol=1e-7)
+    scenes = jnp.stack([X, X + 5.0])  # the second scene far away: no cost, no gradient
+    mapped = jax.vmap(jax.grad(culled, argnums=2), in_axes=(None, None, 0))(P, W, scenes)
+    np.testing.assert_allclose(np.asarray(mapped[0]), np.asarray(grads[2]), rtol=1e-4,
+                               atol=1e-5 * float(jnp.abs(grads[2]).max()))
+    assert not np.asarray(mapped[1]).any()

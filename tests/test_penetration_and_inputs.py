@@ -72,7 +72,7 @@ def test_no_nan_on_surface_far_away_and_at_width_zero():
 
 def test_inside_jit_with_valid_masks(case):
     gripper, poses, points, widths = case
-    sdf = jax.tree_util.tree_map(jnp.asarray, gripper.sdf())
+    sdf = _collision_jax.prepare(gripper.sdf())
     want = selgrasp.check_collisions(poses, points[:300], gripper, widths, backend="numpy")
 
     @jax.jit
@@ -225,7 +225,7 @@ def test_the_cost_embeds_in_any_order_of_jit_eager_vmap_and_new_shapes(case):
     from selgrasp.kernels import collision
 
     gripper, poses, points, widths = case
-    collision._jax_sdf.cache_clear()  # the first use of the grids inside a trace, as in a fresh process
+    collision._kernel_grids.cache_clear()  # the first use of the grids inside a trace, as in a fresh process
     P, X, W = (jnp.asarray(a, jnp.float32) for a in (poses, points, widths))
     jitted = jax.jit(lambda p, x, w: selgrasp.penetration_cost(p, x, gripper, w, margin=0.01))
     first = jitted(P, X, W)

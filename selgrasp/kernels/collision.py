@@ -2,9 +2,10 @@
 
     backend  | check_collisions                       | penetration_cost
     ---------+----------------------------------------+------------------------------------------
-    "jax"    | _collision_jax.collision_mask (only    | _collision_jax.penetration_cost (default;
-             | the pairs in the grids' boxes, blocked | differentiable: poses, widths, points)
-             | over grasps; jit-able)                 |
+    "jax"    | _collision_jax.collision_mask (the     | _collision_jax.penetration_cost (default;
+             | pairs in the grids' boxes, bounded by  | the same culling; its own reverse-mode
+             | coarse grids, exact look-ups for the   | rule: grad in poses, widths, points)
+             | undecided; early exit; jit-able)       |
     "warp"   | _collision_warp collide (bucket-culled | _collision_warp penetration (values only)
              | covering spheres, early exit; CUDA/CPU)|
     "numpy"  | _collision_numpy (float64 oracle)      | _collision_numpy (values only)
@@ -49,17 +50,22 @@ def _check_inputs(poses, points, gripper, widths, margin):
 
 
 @functools.lru_cache(maxsize=8)
-def _jax_sdf(gripper: GripperModel):
-    """The gripper's grids as concrete JAX arrays, cached: made eagerly even when the first call comes from
-    inside a caller's ``jax.jit`` (a cached tracer would break every later call)."""
+def _kernel_grids(gripper: GripperModel) -> _collision_jax.KernelGrids:
+    """The gripper's grids and their coarse bounds as concrete JAX arrays, cached: made eagerly even when the
+    first call comes from inside a caller's ``jax.jit`` (a cached tracer would break every later call)."""
     with jax.ensure_compile_time_eval():
-        return jax.tree_util.tree_map(jnp.asarray, gripper.sdf())
+        return _collision_jax.prepare(gripper.sdf())
 
 
-def gripper_grids(gripper: GripperModel):
-    """The gripper's signed-distance grids (``GripperSDF``) as JAX arrays, for ``collision_mask`` in a
-    caller's own jitted code (pass them in as an argument or close over them; made once per gripper)."""
-    return _jax_sdf(gripper)
+def _jax_sdf(gripper: GripperModel):
+    """The gripper's signed-distance grids (``GripperSDF``) as concrete JAX arrays (cached)."""
+    return _kernel_grids(gripper).sdf
+
+
+def gripper_grids(gripper: GripperModel) -> _collision_jax.KernelGrids:
+    """The gripper's grids as the JAX kernels take them, for ``collision_mask`` in a caller's own jitted
+    code (pass them in as an argument or close over them; made once per gripper)."""
+    return _kernel_grids(gripper)
 
 
 def collision_mask(grids, poses, widths, points, valid=None, margin: float = 0.0):
@@ -120,11 +126,11 @@ def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: 
     per_call = _padded_grasps(min(G, GRASPS_PER_CALL), N_pad)
     poses, widths = poses.astype(np.float32), widths.astype(np.float32)
     points, point_valid = jnp.asarray(pad_rows(points.astype(np.float32), N_pad, 0.0)), np.arange(N_pad) < N
-    sdf, hits = _jax_sdf(gripper), []
+    grids, hits = _kernel_grids(gripper), []
     for start in range(0, G, per_call):  # dispatched one after the other, read back together
         rows = slice(start, start + per_call)
         hits.append(_collision_jax.collision_mask(
-            sdf, pad_rows(poses[rows], per_call, np.eye(4)), pad_rows(widths[rows], per_call, 0.0),
+            grids, pad_rows(poses[rows], per_call, np.eye(4)), pad_rows(widths[rows], per_call, 0.0),
             points, margin, np.arange(per_call) < min(per_call, G - start), point_valid))
     return np.concatenate([np.asarray(hit) for hit in hits])[:G]
 
@@ -135,7 +141,8 @@ def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: 
     in m^2, zero when every point is at least ``margin`` outside the gripper, growing with depth.
 
     Arguments as ``check_collisions``; widths default to fully open. With ``backend="jax"`` (the default)
-    it takes and returns JAX arrays and is differentiable with ``jax.grad`` in poses, widths and points;
+    it takes and returns JAX arrays and is differentiable with ``jax.grad`` (reverse mode, first order:
+    not ``jax.jvp``/``jacfwd``) in poses, widths and points, only the pairs near a gripper contributing;
     shapes are always checked, values (finiteness, rigidity, width range) only when the arguments are
     concrete, not when traced inside ``jax.jit``. ``"warp"`` and ``"numpy"`` return NumPy values (no
     gradient), for checking and for speed.
@@ -156,7 +163,7 @@ def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: 
           or jnp.shape(points)[1] != 3 or jnp.shape(widths) != jnp.shape(poses)[:1]):
         raise ValueError(f"poses, points, widths: expected (G, 4, 4), (N, 3) and (G,), got {jnp.shape(poses)}, "
                          f"{jnp.shape(points)} and {jnp.shape(widths)}")
-    return _collision_jax.penetration_cost(_jax_sdf(gripper), jnp.asarray(poses, jnp.float32),
+    return _collision_jax.penetration_cost(_kernel_grids(gripper), jnp.asarray(poses, jnp.float32),
                                            jnp.asarray(widths, jnp.float32), jnp.asarray(points, jnp.float32),
                                            margin)
 

@@ -96,15 +96,18 @@ def covering_spheres(grid: SDFGrid, cube: float) -> np.ndarray:
 
 
 def _cache_key(gripper) -> str:
+    def rounded(a) -> bytes:  # to 0.1 um, -0.0 made 0.0: the last bits of computed coordinates differ between
+        return (np.round(np.asarray(a, dtype=np.float64), 7) + 0.0).tobytes()  # NumPy/BLAS builds
+
     h = hashlib.sha256()
-    settings = (FORMAT_VERSION, gripper.voxel_size, gripper.band)
+    settings = (FORMAT_VERSION, float(gripper.voxel_size), float(gripper.band))  # no NumPy scalar repr
     h.update(repr(settings).encode())
     for group in (gripper.fixed_parts, gripper.finger_parts):
         h.update(b"|group|")
         for m in group:
-            h.update(np.asarray(m.vertices, dtype=np.float64).tobytes())
+            h.update(rounded(m.vertices))  # another machine must not rebuild (or miss a carried cache)
             h.update(np.asarray(m.faces, dtype=np.int64).tobytes())
-    h.update(gripper.finger_table().tobytes())
+    h.update(rounded(gripper.finger_table()))
     h.update(repr(float(gripper.max_width)).encode())
     return h.hexdigest()[:20]
 
