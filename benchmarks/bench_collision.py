@@ -138,6 +138,9 @@ def methods(gripper, quick: bool) -> dict:
         table["warp-cuda" if cuda else "warp-cpu"] = ("grid", check("warp"), None)
     if cuda:
         table["warp-cuda-resident"] = ("grid", warp_resident(gripper), None)
+    if "warp" in selgrasp.available_backends():  # one thread per grasp and tile of points (the GPU layout)
+        table["warp-tiles" + ("-cuda-resident" if cuda else "-cpu")] = (
+            "grid", warp_resident(gripper, "cuda:0" if cuda else "cpu", tiled=True), None if cuda else 1e9)
     if "warp" in selgrasp.available_backends():  # the baseline the culled kernel must beat (issue 41)
         import naive_warp
 
@@ -159,26 +162,27 @@ def methods(gripper, quick: bool) -> dict:
     return table
 
 
-def warp_resident(gripper):
-    """Warp on CUDA with poses, widths and points already on the device: bucket build + launch + the
-    (G,) verdicts back to the host."""
+def warp_resident(gripper, device: str = "cuda:0", tiled: bool = False):
+    """Warp with poses, widths and points already on the device: bucket build + launch (``tiled``: the
+    Morton tiles and ``collide_tiles`` instead) + the (G,) verdicts back to the host."""
     import warp as wp
 
     from selgrasp.kernels._collision_warp import collide
     from selgrasp.kernels.collision import _warp_gripper
 
     def prepare(P, W, X):
-        wg = _warp_gripper(gripper, "cuda:0")
-        poses = wp.array(P.astype(np.float32), dtype=wp.mat44, device="cuda:0")
-        widths = wp.array(W.astype(np.float32), dtype=float, device="cuda:0")
-        points = wp.array(X.astype(np.float32), dtype=wp.vec3, device="cuda:0")
+        wg = _warp_gripper(gripper, device)
+        poses = wp.array(P.astype(np.float32), dtype=wp.mat44, device=device)
+        widths = wp.array(W.astype(np.float32), dtype=float, device=device)
+        points = wp.array(X.astype(np.float32), dtype=wp.vec3, device=device)
         bounds = (X.min(axis=0), X.max(axis=0))  # known on the host, as a sensor's workspace would be
-        out = wp.zeros(len(P), dtype=wp.int32, device="cuda:0")
+        out = wp.zeros(len(P), dtype=wp.int32, device=device)
 
         def run():
             out.zero_()
-            buckets = wg.buckets(points, bounds)
-            return wg.launch(collide, poses, widths, buckets, 0.0, out).numpy().astype(bool)
+            if tiled:
+                return wg.collide_tiles(poses, widths, wg.tiles(points, bounds), 0.0, out).numpy().astype(bool)
+            return wg.launch(collide, poses, widths, wg.buckets(points, bounds), 0.0, out).numpy().astype(bool)
 
         return run
 
@@ -234,7 +238,8 @@ def run_row(gripper, table, G: int, N: int, repeats: int, quick: bool) -> list[d
             verdicts, done = out, sub
             run_s *= G / sub
         memory = peak_extra_mb(call) if kind != "loop" else float("nan")
-        live = warp_live_mb() if name == "warp-cuda-resident" else None  # its arrays are still held by call
+        resident = name.startswith("warp") and name.endswith("cuda-resident")
+        live = warp_live_mb() if resident else None  # its arrays are still held by call
         m = min(len(verdicts), k)
         v = np.asarray(verdicts[:m], dtype=bool)
         if kind == "grid":

@@ -213,3 +213,32 @@ def test_jax_culled_cost_and_its_gradients_equal_every_pairs():
     np.testing.assert_allclose(np.asarray(mapped[0]), np.asarray(grads[2]), rtol=1e-4,
                                atol=1e-5 * float(jnp.abs(grads[2]).max()))
     assert not np.asarray(mapped[1]).any()
+
+
+@pytest.mark.skipif("warp" not in BACKENDS, reason="needs warp-lang")
+@pytest.mark.parametrize("n", [1, 5, 1003])  # fewer points than a tile, and a last tile part-filled
+@pytest.mark.parametrize("margin", [0.0, 0.01])
+def test_warp_tiled_kernel_matches_the_oracle(n, margin):
+    """The tiled kernel (the CUDA check) run on the CPU: the same verdicts as the float64 oracle wherever no
+    point is within 0.1 mm of the surface, for the 2F-140 and a gripper of one mesh."""
+    import warp as wp
+
+    from selgrasp.kernels.collision import _warp_gripper
+
+    for name in ("robotiq_2f140", "franka_panda"):
+        rng = np.random.default_rng(n)
+        gripper = selgrasp.load_gripper(name)
+        poses = random_poses(rng, 64)
+        points = rng.uniform(-0.8, 0.8, (n, 3))  # sparse enough that some grasps are free
+        widths = rng.uniform(0.0, gripper.max_width, 64)
+        wg = _warp_gripper(gripper, "cpu")
+        tiles = wg.tiles(wp.array(points.astype(np.float32), dtype=wp.vec3, device="cpu"),
+                         (points.min(axis=0), points.max(axis=0)))
+        out = wp.zeros(64, dtype=wp.int32, device="cpu")
+        got = wg.collide_tiles(wp.array(poses.astype(np.float32), dtype=wp.mat44, device="cpu"),
+                               wp.array(widths.astype(np.float32), dtype=float, device="cpu"), tiles, margin,
+                               out).numpy().astype(bool)
+        d = point_distances(gripper.sdf(), poses, widths, points)
+        sure = ~(np.abs(d - margin) < 1e-4).any(axis=1)
+        np.testing.assert_array_equal(got[sure], (d < margin).any(axis=1)[sure])
+        assert n < 100 or 0.05 < got.mean() < 0.95

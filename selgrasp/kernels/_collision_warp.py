@@ -1,4 +1,5 @@
 """NVIDIA Warp collision kernels (CUDA and CPU): culled, early-exit versions of the JAX kernels.
+(The check on CUDA uses the tiled kernel of ``_collision_warp_tiles``; this module's ``collide`` on the CPU.)
 
 Thread layout: one thread per (grasp g, covering sphere s), ``tid = g * S + s`` with
 ``S = S_fixed + 2 * S_finger`` (the fixed spheres, nearest the grasp centre first, then the +x
@@ -20,7 +21,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import warp as wp
 
-from ..types import GripperSDF
+from ..types import GripperSDF, SDFGrid
 from .sdf_build import covering_spheres
 
 _MIN_CPU_CHUNK = 256  # grasps per CPU thread, at least
@@ -408,6 +409,14 @@ SPHERE_CUBES = {"cpu": (0.05, 0.025), "cuda": (0.05, 0.025)}
 BUCKET_FRACTION = {"cpu": 1.0, "cuda": 0.5}  # best of bench_warp_variants (H100, 2026-12-13)
 
 
+def lipschitz(grid: SDFGrid) -> float:
+    """A Lipschitz constant of the grid's trilinear look-up (m/m): along each axis it is at most the largest
+    node difference over a voxel, so overall at most the norm of those three."""
+    values = np.asarray(grid.values, np.float64)
+    steepest = [np.abs(np.diff(values, axis=a)).max(initial=0.0) for a in range(3)]
+    return float(np.linalg.norm(steepest) / float(grid.voxel_size)) * 1.001  # float32 rounding
+
+
 class WarpGripper:
     """A gripper's grids and covering spheres resident on one Warp device."""
 
@@ -430,11 +439,26 @@ class WarpGripper:
         grip.max_width = float(sdf.max_width)
         grip.spheres, grip.n_fixed, grip.n_finger = self.spheres, self.n_fixed, self.n_finger
         self.grip = grip
+        self.lips = wp.vec2(lipschitz(sdf.fixed), lipschitz(sdf.finger))  # for collide_tiles
         wp.load_module(device=device)  # compile/load before any threaded launch
 
     def buckets(self, points: wp.array, bounds: tuple[np.ndarray, np.ndarray]) -> SceneBuckets:
         """Sort the scene ``points (N,) vec3`` (within ``bounds``, the (lo, hi) corners, metres) into buckets."""
         return SceneBuckets(points, self.bucket_cell, bounds, self.device)
+
+    def tiles(self, points: wp.array, bounds: tuple[np.ndarray, np.ndarray]):
+        """The scene ``points (N,) vec3`` (within ``bounds``) in Morton-ordered tiles, for ``collide_tiles``."""
+        from ._collision_warp_tiles import SceneTiles
+
+        return SceneTiles(points, bounds, self.device)
+
+    def collide_tiles(self, poses: wp.array, widths: wp.array, tiles, margin: float, out: wp.array) -> wp.array:
+        """``collide``'s verdicts (into ``out (G,) int32``, pre-zeroed) from one thread per grasp and tile."""
+        from ._collision_warp_tiles import collide_tiles
+
+        wp.launch(collide_tiles, dim=len(poses) * len(tiles.spheres), device=self.device,
+                  inputs=[poses, widths, tiles.struct(), self.grip, self.lips, float(margin)], outputs=[out])
+        return out
 
     def launch(self, kernel, poses: wp.array, widths: wp.array, buckets: SceneBuckets, margin: float,
                out: wp.array) -> wp.array:
@@ -476,7 +500,16 @@ class WarpGripper:
         return np.concatenate(list(_cpu_pool().map(run, [slice(i, i + step) for i in range(0, len(poses), step)])))
 
     def collision_mask(self, poses, widths, points, margin) -> np.ndarray:
-        """NumPy ``(G,)`` bool; arguments as ``check_collisions`` (validated there)."""
+        """NumPy ``(G,)`` bool; arguments as ``check_collisions`` (validated there). On CUDA the tiled kernel
+        (1.7-3x faster there, benchmarks/RESULTS.md), on the CPU the bucket walks."""
+        if self.device.startswith("cuda"):
+            points = np.ascontiguousarray(points, dtype=np.float32)
+            arr = functools.partial(wp.array, device=self.device)
+            tiles = self.tiles(arr(points, dtype=wp.vec3), (points.min(axis=0), points.max(axis=0)))
+            out = wp.zeros(len(poses), dtype=wp.int32, device=self.device)
+            return self.collide_tiles(arr(np.asarray(poses, np.float32), dtype=wp.mat44),
+                                      arr(np.asarray(widths, np.float32), dtype=float), tiles, margin,
+                                      out).numpy().astype(bool)
         return self._run(collide, poses, widths, points, margin, wp.int32).astype(bool)
 
     def penetration_cost(self, poses, widths, points, margin) -> np.ndarray:
