@@ -3,6 +3,7 @@
 # carry, all git-ignored (.git/info/exclude):
 #   .gpu/sim, .gpu/warp1, .gpu/warp2  ../shared/gpu/pack-wheels.sh: mujoco, MJX and trimesh (32 MB); Warp's halves
 #   .gpu/simlite  mujoco, its core, PyOpenGL, glfw and trimesh (14 MB: the cell and its rendering, no MJX)
+#   .gpu/tm       trimesh alone (the collision benchmarks' scene, beside Warp's second half: gpu_session.sh)
 #   .gpu/ml       equinox, optax and their small pure-Python dependencies (the learned generator)
 #   .gpu/seg      pycocotools and trimesh (the segmenter's training and evaluation)
 #   .gpu/serve    fastapi, uvicorn, python-multipart and their dependencies (selgrasp serve; 4 MB)
@@ -12,8 +13,9 @@ set -euo pipefail
 cd "$(git rev-parse --show-toplevel)"
 for d in /.gpu/ /.gl/; do grep -qx "$d" .git/info/exclude || echo "$d" >> .git/info/exclude; done
 bash ../shared/gpu/pack-wheels.sh
-mkdir -p .gpu/simlite .gpu/ml .gpu/seg .gpu/serve .gl /tmp/amd64/partial
+mkdir -p .gpu/simlite .gpu/tm .gpu/ml .gpu/seg .gpu/serve .gl /tmp/amd64/partial
 cp .gpu/sim/{mujoco-[0-9]*,mujoco_core-*,pyopengl-*,glfw-*,trimesh-*}.whl .gpu/simlite/
+cp .gpu/sim/trimesh-*.whl .gpu/tm/
 plat=(--only-binary=:all: --python-version 3.12 --implementation cp --platform manylinux_2_28_x86_64
       --platform manylinux_2_27_x86_64 --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64)
 python3 -m pip download -q --no-deps "${plat[@]}" -d .gpu/ml equinox optax jaxtyping wadler_lindig absl-py \

@@ -177,6 +177,7 @@ def _walk(flags, chunk: int, visit, state):
 
     return jax.lax.while_loop(lambda s: s[0] < total, step, (jnp.int32(0), state))[1]
 
+
 def _walk_near(grids: KernelGrids, P, W, points, near, margin, exact, state, hits_settle: bool = False):
     """Walk the pairs of ``near (B, N)`` (grasps ``P (B,4,4)``, ``W (B,)`` x ``points (N, 3)``), bound each
     one's distance, and hand those whose lower bound is below ``margin`` to
