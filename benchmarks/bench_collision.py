@@ -215,13 +215,18 @@ def jax_resident(gripper, every_pair: bool = False):
     return prepare
 
 
-def run_row(gripper, table, G: int, N: int, repeats: int, quick: bool) -> list[dict]:
+def run_row(gripper, table, G: int, N: int, repeats: int, quick: bool, oracle=None) -> list[dict]:
+    """One row; ``oracle``: the gripper of boxes whose exact geometry judges the verdicts (default ``gripper``;
+    for a one-mesh gripper its parts, every grasp then fully open)."""
+    oracle = oracle or gripper
     poses, widths = aimed_grasps(G, gripper.tcp_depth, seed=G)
+    if oracle is not gripper:
+        widths = np.full(G, gripper.max_width)
     points = scene_points(N, seed=N)
     k = int(min(G, CHECK_GRASPS, max(100, CHECK_PAIRS // N)))
-    exact = baselines.dense_boxes(gripper, poses[:k], widths[:k], points)
-    grown = baselines.dense_boxes(gripper, poses[:k], widths[:k], points, TOLERANCE)
-    shrunk = baselines.dense_boxes(gripper, poses[:k], widths[:k], points, -TOLERANCE)
+    exact = baselines.dense_boxes(oracle, poses[:k], widths[:k], points)
+    grown = baselines.dense_boxes(oracle, poses[:k], widths[:k], points, TOLERANCE)
+    shrunk = baselines.dense_boxes(oracle, poses[:k], widths[:k], points, -TOLERANCE)
     rows = []
     for name, (kind, prepare, cap) in table.items():
         if kind == "loop" and name == "trimesh-loop" and N > 10_000:
@@ -320,6 +325,9 @@ def main() -> None:
     parser.add_argument("--large", action="store_true", help="add G = N = 100 000 (GPU)")
     parser.add_argument("--only", default="", help="comma-separated methods to run (default: all)")
     parser.add_argument("--sizes", default="", help="comma-separated GxN rows instead of the default grid")
+    parser.add_argument("--one-mesh", action="store_true",
+                        help="the 2F-140 as one mesh (its parts fully open, merged: GripperModel.from_mesh), every "
+                             "grasp fully open, judged by the parts' exact boxes (run with --only our backends)")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
     parser.add_argument("--warp-tuning", default="",
                         help="'fixed_cube,finger_cube,bucket_fraction' for the Warp kernel (bench_warp_variants)")
@@ -331,7 +339,13 @@ def main() -> None:
         _collision_warp.SPHERE_CUBES = dict.fromkeys(_collision_warp.SPHERE_CUBES, (fixed, finger))
         _collision_warp.BUCKET_FRACTION = dict.fromkeys(_collision_warp.BUCKET_FRACTION, fraction)
         print(f"Warp tuning: sphere cubes {(fixed, finger)} m, bucket side {fraction} x the largest radius")
-    gripper = selgrasp.load_gripper()
+    gripper = oracle = selgrasp.load_gripper()
+    if args.one_mesh:
+        import trimesh
+
+        gripper = selgrasp.GripperModel.from_mesh(
+            trimesh.util.concatenate(oracle.collision_parts()), oracle.max_width, oracle.tcp_depth,
+            name="robotiq_2f140_one_mesh", voxel_size=oracle.voxel_size, band=oracle.band)
     gripper.sdf()  # build / load the grids outside the timings
     table = methods(gripper, args.quick)
     if args.only:
@@ -348,12 +362,12 @@ def main() -> None:
     print(f"collision benchmark on {device}")
     records = []
     for G, N in sizes:
-        for r in run_row(gripper, table, G, N, repeats=5 if args.quick else 7, quick=args.quick):
+        for r in run_row(gripper, table, G, N, repeats=5 if args.quick else 7, quick=args.quick, oracle=oracle):
             records.append(dict(benchmark="collision", device=device, backend=r["method"], date=stamp,
                                 versions=vers, **r))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    stem = out / f"collision-{label}{'-quick' if args.quick else ''}"
+    stem = out / f"collision-{label}{'-one-mesh' if args.one_mesh else ''}{'-quick' if args.quick else ''}"
     Path(f"{stem}.json").write_text(json.dumps(records, indent=1))
     table_md = markdown(records, device, stamp, vers)
     Path(f"{stem}.md").write_text(table_md + "\n\n" + ratios(records) + "\n")
