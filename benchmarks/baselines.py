@@ -11,7 +11,7 @@
   from its description, for our gripper's boxes): the cloud voxel-downsampled (5 mm), every point in every
   grasp frame in one dense array, a mask per gripper box, and a grasp colliding when the points inside its
   boxes exceed ``collision_thresh`` of the boxes' volume counted in voxels (its default 0.05; 0: any point).
-All three take the gripper at each grasp's width (parts built once per distinct width).
+All take the gripper at each grasp's width (parts built once per distinct width).
 """
 
 from __future__ import annotations

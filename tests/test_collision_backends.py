@@ -152,7 +152,7 @@ def test_jax_mask_of_the_boxes_pairs_equals_every_pairs_verdict(margin):
 @pytest.mark.parametrize("name", ["robotiq_2f140", "franka_panda"])
 def test_coarse_bounds_enclose_every_lookup(name):
     """The bound grids hold the least and greatest value the trilinear lookup takes in each block of cells:
-    checked at random points of each grid's box, on its upper faces, and 1 m outside it."""
+    checked at random points of each grid's box and on its upper faces; outside the box both are 1 m."""
     import jax.numpy as jnp
 
     from selgrasp.kernels import _collision_jax
@@ -163,8 +163,8 @@ def test_coarse_bounds_enclose_every_lookup(name):
     for grid in (sdf.fixed, sdf.finger):
         lo, hi = grid_box(np, grid, np.float64)
         q = rng.uniform(lo, hi, (20_000, 3))
-        q[:500, rng.integers(0, 3, 500)] = hi[rng.integers(0, 3, 500)]  # some on the upper faces
-        q = np.clip(q, lo, hi)
+        axes = rng.integers(0, 3, 500)
+        q[np.arange(500), axes] = hi[axes]  # some on the upper faces
         value = grid_lookup(np, grid, q, np.float64)
         bounds = np.asarray(_collision_jax._grid_bounds(grid, jnp.asarray(_collision_jax.coarse_bounds(grid)),
                                                         jnp.asarray(q, jnp.float32)))
