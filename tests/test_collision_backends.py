@@ -139,7 +139,7 @@ def test_jax_mask_of_the_boxes_pairs_equals_every_pairs_verdict(margin):
     P, W, X = (jnp.asarray(a, jnp.float32) for a in (poses, widths, points))
     grids = _kernel_grids(gripper)
     sdf = grids.sdf
-    near = np.asarray(_collision_jax._near_boxes(sdf, P[:block], W[:block], X)) & point_valid
+    near = np.asarray(_collision_jax._near_boxes(grids, P[:block], W[:block], X)) & point_valid
     assert block < 300 and near[grasp_valid[:block]].sum() > 2 * block * 5000 // _collision_jax._CHUNK_FRACTION
     every = np.asarray(_collision_jax._distances(sdf, P, W, X)) < margin
     want = (every & point_valid).any(axis=1) & grasp_valid
@@ -242,3 +242,38 @@ def test_warp_tiled_kernel_matches_the_oracle(n, margin):
         sure = ~(np.abs(d - margin) < 1e-4).any(axis=1)
         np.testing.assert_array_equal(got[sure], (d < margin).any(axis=1)[sure])
         assert n < 100 or 0.05 < got.mean() < 0.95
+
+
+def test_near_boxes_hold_every_node_below_the_band_and_split_a_one_mesh_hand():
+    """Every grid node below the band lies inside one of its grid's near boxes (so outside them a lookup is at
+    least the band); the 2F-140 merged into one mesh gets one box per finger side, not one over the gap;
+    the JAX verdicts for that hand equal the oracle's."""
+    import trimesh
+
+    from selgrasp.kernels import _collision_jax
+    from selgrasp.kernels.collision import _kernel_grids
+
+    parts = selgrasp.load_gripper()
+    one = selgrasp.GripperModel.from_mesh(trimesh.util.concatenate(parts.collision_parts()), parts.max_width,
+                                          parts.tcp_depth, name="robotiq_2f140_merged", voxel_size=0.0015)
+    for gripper in (parts, one):
+        sdf = gripper.sdf()
+        for grid in (sdf.fixed, sdf.finger):
+            boxes = _collision_jax.near_boxes(grid, float(sdf.band))
+            nodes = np.argwhere(np.asarray(grid.values, np.float64) < sdf.band) * grid.voxel_size + grid.origin
+            inside = np.zeros(len(nodes), bool)
+            for lo, hi in boxes:
+                inside |= np.all((nodes >= lo) & (nodes <= hi), axis=1)
+            assert inside.all()
+    assert len(_collision_jax.near_boxes(one.sdf().fixed, float(one.sdf().band))) == 3
+    assert len(_collision_jax.near_boxes(one.sdf().finger, float(one.sdf().band))) == 0  # no finger: far
+    assert len(_collision_jax.near_boxes(parts.sdf().fixed, float(parts.sdf().band))) == 1
+
+    rng = np.random.default_rng(29)
+    poses, points = random_poses(rng, 200), rng.uniform(-0.8, 0.8, (3000, 3))  # some grasps free
+    widths = np.full(200, one.max_width)
+    got = selgrasp.check_collisions(poses, points, one, widths, backend="jax")
+    d = point_distances(one.sdf(), poses, widths, points)
+    sure = ~(np.abs(d) < 1e-4).any(axis=1)
+    np.testing.assert_array_equal(got[sure], (d < 0).any(axis=1)[sure])
+    assert 0.05 < got.mean() < 0.95 and _kernel_grids(one).fixed_boxes.shape == (3, 2, 3)

@@ -2,8 +2,8 @@
 
 Both kernels cull in three steps, so that the cost follows the pairs near a gripper, not G x N:
 1. per grasp block (``lax.map``/``lax.scan`` over blocks, broadcasting inside; about ``block x N`` memory),
-   keep the (grasp, point) pairs whose point lies in one of the gripper's grid boxes (``_near_boxes``: a
-   fused elementwise pass, no gathers); outside every box a point is at least the band away;
+   keep the (grasp, point) pairs whose point lies in one of the grids' near boxes (``near_boxes``,
+   ``_near_boxes``: a fused elementwise pass, no gathers); outside every box a point is at least the band away;
 2. walk those pairs, a fixed number per loop step (``_walk``: their running count locates them), and bound
    each pair's distance from the grids' coarse bounds (``KernelGrids``: the least and greatest node value
    of each block of ``COARSE^3`` cells, one gather per grid): a pair whose upper bound is below the margin
@@ -38,13 +38,16 @@ _EARLY_MIN_POINTS = 512  # fewer points: one pass
 
 
 class KernelGrids(NamedTuple):
-    """A gripper's grids as the JAX kernels take them (``prepare``): the signed-distance grids and, per grid,
+    """A gripper's grids as the JAX kernels take them (``prepare``): the signed-distance grids; per grid,
     ``(cx, cy, cz, 2)`` the least and greatest node value over each block of ``COARSE^3`` cells, exact bounds
-    of the trilinear lookup anywhere in the block (float16 values, as the grids')."""
+    of the trilinear lookup anywhere in the block (float16 values, as the grids'); and per grid ``(K, 2, 3)``
+    boxes (grid frame, lowest and highest corner, metres) outside which its lookup is at least the band."""
 
     sdf: GripperSDF
     fixed_bounds: jax.Array
     finger_bounds: jax.Array
+    fixed_boxes: jax.Array
+    finger_boxes: jax.Array
 
 
 def coarse_bounds(grid: SDFGrid) -> np.ndarray:
@@ -61,10 +64,34 @@ def coarse_bounds(grid: SDFGrid) -> np.ndarray:
     return np.stack([lo, hi], axis=-1)
 
 
+def near_boxes(grid: SDFGrid, band: float, slabs: int = 3) -> np.ndarray:
+    """``(K, 2, 3)`` boxes (grid frame, metres) holding every point whose lookup can be below ``band``: the
+    nodes below it, grown by a voxel (a lookup interpolates the nodes of its cell). One box, or one per slab
+    across the closing axis x when those leave out at least 5 % of it (a one-mesh hand: its fingers and palm,
+    not the gap above the palm where the object lies; each box costs the dense pass a test); none for a grid
+    that is far everywhere."""
+    values = np.asarray(grid.values, np.float64)
+    h, origin = float(grid.voxel_size), np.asarray(grid.origin, np.float64)
+
+    def box(lo_x: int, hi_x: int) -> np.ndarray | None:
+        near = np.argwhere(values[lo_x:hi_x + 1] < band) + [lo_x, 0, 0]
+        if len(near) == 0:
+            return None
+        return origin + np.stack([near.min(axis=0) - 1, near.max(axis=0) + 1]) * h + [[-1e-6], [1e-6]]
+
+    edges = np.linspace(0, values.shape[0] - 1, slabs + 1).round().astype(int)  # slabs share their edge nodes
+    whole = [b for b in [box(0, values.shape[0] - 1)] if b is not None]
+    parts = [b for b in (box(lo, hi) for lo, hi in zip(edges[:-1], edges[1:], strict=True)) if b is not None]
+    volume = lambda boxes: sum(np.prod(b[1] - b[0]) for b in boxes)  # noqa: E731
+    chosen = parts if volume(parts) < 0.95 * volume(whole) else whole
+    return np.asarray(chosen, np.float32).reshape(-1, 2, 3)
+
+
 def prepare(sdf: GripperSDF) -> KernelGrids:
     """The kernels' grids from a gripper's concrete (NumPy) grids, as JAX arrays."""
-    return KernelGrids(jax.tree_util.tree_map(jnp.asarray, sdf),
-                       *(jnp.asarray(coarse_bounds(g)) for g in (sdf.fixed, sdf.finger)))
+    grids = (sdf.fixed, sdf.finger)
+    return KernelGrids(jax.tree_util.tree_map(jnp.asarray, sdf), *(jnp.asarray(coarse_bounds(g)) for g in grids),
+                       *(jnp.asarray(near_boxes(g, float(sdf.band))) for g in grids))
 
 
 def grasps_per_block(n_points: int) -> int:
@@ -123,23 +150,26 @@ def _defaults(poses, points, grasp_valid, point_valid):
     return grasp_valid, point_valid
 
 
-def _in_box(grid: SDFGrid, x, y, z):
-    """Bool, the shape of ``x``: grid-frame points ``(x, y, z)`` inside the grid's box."""
-    lo, hi = grid_box(jnp, grid, jnp.float32)
-    return (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
+def _in_boxes(boxes, x, y, z):
+    """Bool, the shape of ``x``: grid-frame points ``(x, y, z)`` inside any of ``boxes (K, 2, 3)``."""
+    inside = jnp.zeros(x.shape, bool)
+    for k in range(boxes.shape[0]):
+        lo, hi = boxes[k]
+        inside |= (x >= lo[0]) & (x <= hi[0]) & (y >= lo[1]) & (y <= hi[1]) & (z >= lo[2]) & (z <= hi[2])
+    return inside
 
 
-def _near_boxes(sdf: GripperSDF, poses, widths, points):
-    """``(B, N)`` bool: world ``points (N, 3)`` inside the fixed grid's box or a finger grid's box of the
-    grippers at ``poses (B, 4, 4)``, ``widths (B,)``. Outside every box a point is at least the grids'
-    band (>= any allowed margin) from the gripper, so only these pairs can hit. Written per coordinate,
-    so that it compiles to one fused elementwise pass."""
+def _near_boxes(grids: KernelGrids, poses, widths, points):
+    """``(B, N)`` bool: world ``points (N, 3)`` inside one of the fixed grid's or a finger grid's near boxes
+    (``near_boxes``) of the grippers at ``poses (B, 4, 4)``, ``widths (B,)``. Outside every box a point is
+    at least the grids' band (>= any allowed margin) from the gripper, so only these pairs can hit. Written
+    per coordinate, so that it compiles to one fused elementwise pass."""
     d = [points[None, :, j] - poses[:, None, j, 3] for j in range(3)]
     x, y, z = (sum(d[j] * poses[:, None, j, i] for j in range(3)) for i in range(3))  # grasp frame
-    offset = finger_offset(jnp, sdf, widths, jnp.float32)
+    offset = finger_offset(jnp, grids.sdf, widths, jnp.float32)
     ox, oy, oz = (offset[:, None, i] for i in range(3))
-    return (_in_box(sdf.fixed, x, y, z) | _in_box(sdf.finger, x - ox, y - oy, z - oz)
-            | _in_box(sdf.finger, -x - ox, y - oy, z - oz))
+    return (_in_boxes(grids.fixed_boxes, x, y, z) | _in_boxes(grids.finger_boxes, x - ox, y - oy, z - oz)
+            | _in_boxes(grids.finger_boxes, -x - ox, y - oy, z - oz))
 
 
 def _grid_bounds(grid: SDFGrid, bounds, q):
@@ -203,7 +233,7 @@ def _walk_near(grids: KernelGrids, P, W, points, near, margin, exact, state, hit
 
 
 def _near(grids: KernelGrids, P, W, valid, points, point_valid):
-    return _near_boxes(grids.sdf, P, W, points) & valid[:, None] & point_valid
+    return _near_boxes(grids, P, W, points) & valid[:, None] & point_valid
 
 
 def _mask_block(grids: KernelGrids, P, W, valid, points, point_valid, margin):
