@@ -332,18 +332,14 @@ def _points_cotangent_block(grids: KernelGrids, P, W, valid, points, point_valid
 
 
 def _cost_and_gradients(grids, poses, widths, points, margin, grasp_valid, point_valid):
-    G = poses.shape[0]
-    out = jax.lax.map(lambda b: _cost_and_gradients_block(grids, *b, points, point_valid, margin),
-                      _blocks(poses, widths, points.shape[0], grasp_valid))
-    return jax.tree_util.tree_map(lambda x: x.reshape(-1, *x.shape[2:])[:G], out)
+    return _per_grasp_blocks(lambda P, W, v: _cost_and_gradients_block(grids, P, W, v, points, point_valid, margin),
+                             poses, widths, points.shape[0], grasp_valid)
 
 
 @jax.custom_vjp
 def _cost(grids, poses, widths, points, margin, grasp_valid, point_valid):
-    G = poses.shape[0]
-    out = jax.lax.map(lambda b: _cost_block(grids, *b, points, point_valid, margin),
-                      _blocks(poses, widths, points.shape[0], grasp_valid))
-    return out.reshape(-1)[:G]
+    return _per_grasp_blocks(lambda P, W, v: _cost_block(grids, P, W, v, points, point_valid, margin),
+                             poses, widths, points.shape[0], grasp_valid)
 
 
 def _cost_fwd(*primals):
