@@ -148,7 +148,9 @@ def methods(gripper, quick: bool) -> dict:
             "grid", naive_warp.prepare(gripper, "cuda:0" if cuda else "cpu"), None if cuda else 2e8)
     table["jax"] = ("grid", check("jax"), 4e10 if cuda else 1e8)
     table["jax-resident"] = ("grid", jax_resident(gripper), 4e10 if cuda else 1e8)
-    table["dense-jax"] = ("grid", jax_resident(gripper, every_pair=True), 4e10 if cuda else 1e8)
+    if cuda and "warp" in selgrasp.available_backends():  # what collision_mask and row "jax" run on a GPU
+        table["jax-warp-tiles-resident"] = ("grid", jax_resident(gripper, "tiles"), None)
+    table["dense-jax"] = ("grid", jax_resident(gripper, "dense"), 4e10 if cuda else 1e8)
     table["numpy-oracle"] = ("grid", check("numpy"), 5e6 if quick else 2e7)
     table["dense-numpy-boxes"] = ("exact", plain(lambda P, W, X: baselines.dense_boxes(gripper, P, W, X)),
                                   1e7 if quick else 5e7)
@@ -189,28 +191,28 @@ def warp_resident(gripper, device: str = "cuda:0", tiled: bool = False):
     return prepare
 
 
-def jax_resident(gripper, every_pair: bool = False):
-    """The jitted JAX kernel (what runs inside a caller's ``jax.jit``: the pairs in the grids' boxes) on
-    device-resident arrays, (G,) verdicts back to the host; ``every_pair``: the distance of every grasp x
-    point pair instead (the kernel before the box cull). Row "jax" is ``check_collisions`` (padding, checks)."""
+def jax_resident(gripper, kernel: str = "culled"):
+    """A jitted JAX kernel (what runs inside a caller's ``jax.jit``) on device-resident arrays, (G,) verdicts
+    back to the host: ``"culled"`` the pure-JAX kernel (the pairs in the grids' boxes), ``"tiles"`` the Warp
+    tiles through Warp's JAX interop (``collision_mask`` on a GPU), ``"dense"`` the distance of every
+    grasp x point pair (the kernel before the box cull). Row "jax" is ``check_collisions`` (padding, checks)."""
     import jax
     import jax.numpy as jnp
 
     from selgrasp.kernels import _collision_jax
-    from selgrasp.kernels.collision import _kernel_grids
+    from selgrasp.kernels.collision import _kernel_grids, _tiled_mask
 
     @jax.jit
-    def dense(sdf, P, W, X):
+    def dense(grids, P, W, X):
         return _collision_jax._per_grasp_blocks(
-            lambda p, w: jnp.any(_collision_jax._distances(sdf, p, w, X) < 0.0, axis=-1), P, W, X.shape[0])
+            lambda p, w: jnp.any(_collision_jax._distances(grids.sdf, p, w, X) < 0.0, axis=-1), P, W, X.shape[0])
 
-    kernel = dense if every_pair else _collision_jax.collision_mask
+    kernels = {"culled": _collision_jax.collision_mask, "dense": dense,
+               "tiles": lambda grids, P, W, X: _tiled_mask(grids, P, W, X, jnp.ones(len(X), bool), jnp.float32(0))}
 
     def prepare(P, W, X):
-        grids = _kernel_grids(gripper)
-        sdf = grids.sdf if every_pair else grids
         args = [jnp.asarray(a, jnp.float32) for a in (P, W, X)]
-        return lambda: np.asarray(kernel(sdf, *args))
+        return lambda: np.asarray(kernels[kernel](_kernel_grids(gripper), *args))
 
     return prepare
 

@@ -5,7 +5,7 @@
 # tree here for both (a half and the tree exceed 64 MiB): carry .gpu/warp1 and run
 # `mkdir -p .gpu/stash && cp .gpu/warp1/* .gpu/stash/`, then at once carry .gpu/warp2, .gpu/cache and .gpu/tm
 # and run this script:
-#   collision  the GPU tests, the Warp variants, the tiled kernel's build and launch, and the collision benchmark
+#   collision  the GPU tests, the tiled kernel's variants (bench_warp_tiles) and the collision benchmark
 #   pipeline   the pipeline benchmark on the carried pre-rendered scenes (.gpu/extra/scenes)
 # ../shared/gpu/README.md says how the halves travel.
 set -uo pipefail
@@ -19,11 +19,10 @@ nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv,noheader
 case "${1:-collision}" in
   collision)
     python3 -m pytest -q -p no:cacheprovider -n 8 tests/test_gpu.py tests/test_collision_backends.py 2>&1 | tail -4
-    python3 benchmarks/bench_warp_variants.py --out "$OUT" 2>&1 | grep -v "^   \|^Warp 1"
-    python3 benchmarks/bench_warp_tiles.py 2>&1 | grep -v "^   \|^Warp 1"
-    python3 benchmarks/bench_collision.py --sizes 1000x10000,10000x10000,100000x100000 \
-      --only warp-cuda,warp-cuda-resident,warp-tiles-cuda-resident,warp-naive-2d-cuda-resident,jax,jax-resident --out "$OUT" \
-      --warp-tuning "$(cat "$OUT/best-tuning.txt" 2>/dev/null || echo 0.05,0.025,0.5)" 2>&1 | grep -v "^   \|^Warp 1"
+    python3 benchmarks/bench_warp_tiles.py --out "$OUT" 2>&1 | grep -v "^   \|^Warp 1"
+    python3 benchmarks/bench_collision.py --sizes 1000x10000,10000x10000,100000x100000 --out "$OUT" \
+      --only warp-cuda,warp-cuda-resident,warp-tiles-cuda-resident,warp-naive-2d-cuda-resident,jax,jax-resident,jax-warp-tiles-resident \
+      2>&1 | grep -v "^   \|^Warp 1"
     ;;
   pipeline)
     XLA_PYTHON_CLIENT_PREALLOCATE=false python3 -m pytest -q -p no:cacheprovider -n 4 tests/test_gpu.py \

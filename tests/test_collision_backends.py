@@ -216,14 +216,18 @@ def test_jax_culled_cost_and_its_gradients_equal_every_pairs():
 
 
 @pytest.mark.skipif("warp" not in BACKENDS, reason="needs warp-lang")
-@pytest.mark.parametrize("n", [1, 5, 1003])  # fewer points than a tile, and a last tile part-filled
+@pytest.mark.parametrize("n", [1, 5, 1003, 2500])  # fewer points than a tile, a last group part-filled
 @pytest.mark.parametrize("margin", [0.0, 0.01])
 def test_warp_tiled_kernel_matches_the_oracle(n, margin):
-    """The tiled kernel (the CUDA check) run on the CPU: the same verdicts as the float64 oracle wherever no
-    point is within 0.1 mm of the surface, for the 2F-140 and a gripper of one mesh."""
+    """The tiles' two passes (the CUDA check) run on the CPU, from Warp with a full pair list, a short one
+    (the rest walked in the first pass) and none, and inside ``jax.jit`` with padding points: the float64
+    oracle's verdicts wherever no point is within 0.1 mm of the surface, for the 2F-140 and a one-mesh hand."""
+    import jax
+    import jax.numpy as jnp
     import warp as wp
 
-    from selgrasp.kernels.collision import _warp_gripper
+    from selgrasp.kernels import _collision_warp_tiles as tiled
+    from selgrasp.kernels.collision import _kernel_grids, _warp_gripper
 
     for name in ("robotiq_2f140", "franka_panda"):
         rng = np.random.default_rng(n)
@@ -231,17 +235,26 @@ def test_warp_tiled_kernel_matches_the_oracle(n, margin):
         poses = random_poses(rng, 64)
         points = rng.uniform(-0.8, 0.8, (n, 3))  # sparse enough that some grasps are free
         widths = rng.uniform(0.0, gripper.max_width, 64)
+        d = point_distances(gripper.sdf(), poses, widths, points)
+        sure = ~(np.abs(d - margin) < 1e-4).any(axis=1)
+        want = (d < margin).any(axis=1)
         wg = _warp_gripper(gripper, "cpu")
         tiles = wg.tiles(wp.array(points.astype(np.float32), dtype=wp.vec3, device="cpu"),
                          (points.min(axis=0), points.max(axis=0)))
-        out = wp.zeros(64, dtype=wp.int32, device="cpu")
-        got = wg.collide_tiles(wp.array(poses.astype(np.float32), dtype=wp.mat44, device="cpu"),
-                               wp.array(widths.astype(np.float32), dtype=float, device="cpu"), tiles, margin,
-                               out).numpy().astype(bool)
-        d = point_distances(gripper.sdf(), poses, widths, points)
-        sure = ~(np.abs(d - margin) < 1e-4).any(axis=1)
-        np.testing.assert_array_equal(got[sure], (d < margin).any(axis=1)[sure])
-        assert n < 100 or 0.05 < got.mean() < 0.95
+        for slots in (1 << 22, 3, 0):
+            out = wp.zeros(64, dtype=wp.int32, device="cpu")
+            got = wg.collide_tiles(wp.array(poses.astype(np.float32), dtype=wp.mat44, device="cpu"),
+                                   wp.array(widths.astype(np.float32), dtype=float, device="cpu"), tiles, margin,
+                                   out, pair_slots=slots).numpy().astype(bool)
+            np.testing.assert_array_equal(got[sure], want[sure])
+        grids = _kernel_grids(gripper)
+        padded = np.concatenate([points, rng.uniform(-0.05, 0.05, (9, 3))])  # invalid points inside the hands
+        got = jax.jit(tiled.jax_collision_mask)(
+            tiled.grip_arrays(jnp, grids.sdf, grids.lipschitz), *(jnp.asarray(a, jnp.float32) for a in
+                                                                   (poses, widths, padded)),
+            jnp.arange(len(padded)) < n, jnp.float32(margin))
+        np.testing.assert_array_equal(np.asarray(got)[sure], want[sure])
+        assert n < 1000 or 0.05 < want.mean() < 0.95
 
 
 def test_near_boxes_hold_every_node_below_the_band_and_split_a_one_mesh_hand():

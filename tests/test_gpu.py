@@ -32,9 +32,15 @@ def test_warp_and_jax_on_cuda_match_the_oracle():
         got = selgrasp.check_collisions(poses, points, gripper, widths, backend=backend)
         np.testing.assert_array_equal(got[sure], want[sure])
     f = jax.jit(selgrasp.jax_warp_kernels(gripper)[0])
-    got = f(*(jnp.asarray(a, jnp.float32) for a in (poses, widths, points)), jnp.ones(len(points), bool))
+    args = [jnp.asarray(a, jnp.float32) for a in (poses, widths, points)]
+    got = f(*args, jnp.ones(len(points), bool))
     np.testing.assert_array_equal(np.asarray(got)[sure], want[sure])
     assert jax.devices()[0].platform == "gpu"
+    from selgrasp.kernels.collision import _warp_in_jax
+
+    assert _warp_in_jax()  # so collision_mask ran the Warp tiles inside jax.jit
+    got = jax.jit(selgrasp.collision_mask)(selgrasp.gripper_grids(gripper), *args)
+    np.testing.assert_array_equal(np.asarray(got)[sure], want[sure])
 
 
 def test_small_numpy_kinematics_run_on_the_cpu_beside_a_gpu(monkeypatch):

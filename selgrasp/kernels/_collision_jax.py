@@ -25,7 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..types import GripperSDF, SDFGrid
-from .sdf_grid import finger_offset, grid_box, gripper_distance
+from .sdf_grid import finger_offset, grid_box, gripper_distance, lipschitz
 
 # grasp x point pairs per block: about 100 MB of temporaries on a CPU, 6 GB on a GPU (which needs them to fill)
 _BLOCK_ELEMENTS = {"cpu": 1 << 20}
@@ -41,13 +41,15 @@ class KernelGrids(NamedTuple):
     """A gripper's grids as the JAX kernels take them (``prepare``): the signed-distance grids; per grid,
     ``(cx, cy, cz, 2)`` the least and greatest node value over each block of ``COARSE^3`` cells, exact bounds
     of the trilinear lookup anywhere in the block (float16 values, as the grids'); and per grid ``(K, 2, 3)``
-    boxes (grid frame, lowest and highest corner, metres) outside which its lookup is at least the band."""
+    boxes (grid frame, lowest and highest corner, metres) outside which its lookup is at least the band;
+    ``(2,)`` the fixed and the finger grid's look-up Lipschitz constants (the Warp tiles' sphere test)."""
 
     sdf: GripperSDF
     fixed_bounds: jax.Array
     finger_bounds: jax.Array
     fixed_boxes: jax.Array
     finger_boxes: jax.Array
+    lipschitz: jax.Array
 
 
 def coarse_bounds(grid: SDFGrid) -> np.ndarray:
@@ -91,7 +93,8 @@ def prepare(sdf: GripperSDF) -> KernelGrids:
     """The kernels' grids from a gripper's concrete (NumPy) grids, as JAX arrays."""
     grids = (sdf.fixed, sdf.finger)
     return KernelGrids(jax.tree_util.tree_map(jnp.asarray, sdf), *(jnp.asarray(coarse_bounds(g)) for g in grids),
-                       *(jnp.asarray(near_boxes(g, float(sdf.band))) for g in grids))
+                       *(jnp.asarray(near_boxes(g, float(sdf.band))) for g in grids),
+                       jnp.asarray([lipschitz(g) for g in grids], jnp.float32))
 
 
 def grasps_per_block(n_points: int) -> int:

@@ -21,8 +21,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 import warp as wp
 
-from ..types import GripperSDF, SDFGrid
+from ..types import GripperSDF
 from .sdf_build import covering_spheres
+from .sdf_grid import lipschitz
 
 _MIN_CPU_CHUNK = 256  # grasps per CPU thread, at least
 
@@ -300,15 +301,15 @@ def penetration(
         wp.atomic_add(cost, g, total)
 
 
-POINT_BLOCKS = 64  # collide_dense: points are split into this many blocks, one thread each per grasp
+POINT_BLOCKS = 64  # penetration_dense: points are split into this many blocks, one thread each per grasp
 
 
 @wp.kernel
-def collide_dense(
+def penetration_dense(
     # inputs
-    poses: wp.array(dtype=wp.mat44),            # (G,) T_world_grasp
-    widths: wp.array(dtype=float),              # (G,) metres
-    points: wp.array(dtype=wp.vec3),            # (N,) world, metres
+    poses: wp.array(dtype=wp.mat44),
+    widths: wp.array(dtype=float),
+    points: wp.array(dtype=wp.vec3),
     point_valid: wp.array(dtype=wp.int32),      # (N,) 1 = use the point
     fixed: wp.array3d(dtype=wp.float16),
     finger: wp.array3d(dtype=wp.float16),
@@ -318,43 +319,11 @@ def collide_dense(
     max_width: float,
     margin: float,
     # in-out (zeros on entry)
-    hit: wp.array(dtype=wp.int32),              # (G,) 1 = collides
-):
-    """Thread layout (g, b): grasp g scans point block b (every POINT_BLOCKS-th point from b) and stops at
-    its first hit or once another block of the same grasp has found one. No buckets, so it runs inside
-    ``jax.jit`` through ``wp.jax_kernel``, where every argument must be an array or a static scalar."""
-    g, b = wp.tid()
-    T = poses[g]
-    offset = finger_origin(table, max_width, widths[g])
-    for n in range(b, points.shape[0], POINT_BLOCKS):
-        if hit[g] != 0:
-            return
-        if point_valid[n] != 0:
-            d = gripper_distance(fixed, grid_origins[0], grid_voxels[0], finger, grid_origins[1], grid_voxels[1],
-                                 offset, to_grasp(T, points[n]))
-            if d < margin:
-                hit[g] = 1
-                return
-
-
-@wp.kernel
-def penetration_dense(
-    # inputs: as collide_dense
-    poses: wp.array(dtype=wp.mat44),
-    widths: wp.array(dtype=float),
-    points: wp.array(dtype=wp.vec3),
-    point_valid: wp.array(dtype=wp.int32),
-    fixed: wp.array3d(dtype=wp.float16),
-    finger: wp.array3d(dtype=wp.float16),
-    grid_origins: wp.array(dtype=wp.vec3),
-    grid_voxels: wp.array(dtype=float),
-    table: wp.array(dtype=wp.vec3),
-    max_width: float,
-    margin: float,
-    # in-out (zeros on entry)
     cost: wp.array(dtype=float),                # (G,) sum of max(margin - d, 0)^2, m^2
 ):
-    """Thread layout (g, b) as ``collide_dense``; each thread adds its block's sum once."""
+    """Thread layout (g, b): grasp g sums point block b (every POINT_BLOCKS-th point from b) and adds it
+    once. No buckets, so it runs inside ``jax.jit`` through ``wp.jax_kernel``, where every argument must be
+    an array or a static scalar."""
     g, b = wp.tid()
     T = poses[g]
     offset = finger_origin(table, max_width, widths[g])
@@ -409,14 +378,6 @@ SPHERE_CUBES = {"cpu": (0.05, 0.025), "cuda": (0.05, 0.025)}
 BUCKET_FRACTION = {"cpu": 1.0, "cuda": 0.5}  # best of bench_warp_variants (H100, 2026-12-13)
 
 
-def lipschitz(grid: SDFGrid) -> float:
-    """A Lipschitz constant of the grid's trilinear look-up (m/m): along each axis it is at most the largest
-    node difference over a voxel, so overall at most the norm of those three."""
-    values = np.asarray(grid.values, np.float64)
-    steepest = [np.abs(np.diff(values, axis=a)).max(initial=0.0) for a in range(3)]
-    return float(np.linalg.norm(steepest) / float(grid.voxel_size)) * 1.001  # float32 rounding
-
-
 class WarpGripper:
     """A gripper's grids and covering spheres resident on one Warp device."""
 
@@ -439,26 +400,30 @@ class WarpGripper:
         grip.max_width = float(sdf.max_width)
         grip.spheres, grip.n_fixed, grip.n_finger = self.spheres, self.n_fixed, self.n_finger
         self.grip = grip
-        self.lips = wp.vec2(lipschitz(sdf.fixed), lipschitz(sdf.finger))  # for collide_tiles
+        from ._collision_warp_tiles import GRIP_DTYPES, grip_arrays
+
+        lips = [lipschitz(sdf.fixed), lipschitz(sdf.finger)]
+        self.tile_grip = [arr(a, dtype=d) for a, d in zip(grip_arrays(np, sdf, lips), GRIP_DTYPES, strict=True)]
         wp.load_module(device=device)  # compile/load before any threaded launch
 
     def buckets(self, points: wp.array, bounds: tuple[np.ndarray, np.ndarray]) -> SceneBuckets:
         """Sort the scene ``points (N,) vec3`` (within ``bounds``, the (lo, hi) corners, metres) into buckets."""
         return SceneBuckets(points, self.bucket_cell, bounds, self.device)
 
-    def tiles(self, points: wp.array, bounds: tuple[np.ndarray, np.ndarray]):
-        """The scene ``points (N,) vec3`` (within ``bounds``) in Morton-ordered tiles, for ``collide_tiles``."""
+    def tiles(self, points: wp.array, bounds: tuple[np.ndarray, np.ndarray], **sizes):
+        """The scene ``points (N,) vec3`` (within ``bounds``) in Morton-ordered tiles, for ``collide_tiles``
+        (``sizes``: ``tile``, ``group``, see ``SceneTiles``)."""
         from ._collision_warp_tiles import SceneTiles
 
-        return SceneTiles(points, bounds, self.device)
+        return SceneTiles(points, bounds, self.device, **sizes)
 
-    def collide_tiles(self, poses: wp.array, widths: wp.array, tiles, margin: float, out: wp.array) -> wp.array:
-        """``collide``'s verdicts (into ``out (G,) int32``, pre-zeroed) from one thread per grasp and tile."""
-        from ._collision_warp_tiles import collide_tiles
+    def collide_tiles(self, poses: wp.array, widths: wp.array, tiles, margin: float, out: wp.array,
+                      **options) -> wp.array:
+        """``collide``'s verdicts (into ``out (G,) int32``, pre-zeroed) from the tiles' two passes
+        (``_collision_warp_tiles.collide``; ``options``: ``pair_slots``)."""
+        from ._collision_warp_tiles import collide as collide_tiles
 
-        wp.launch(collide_tiles, dim=len(poses) * len(tiles.spheres), device=self.device,
-                  inputs=[poses, widths, tiles.struct(), self.grip, self.lips, float(margin)], outputs=[out])
-        return out
+        return collide_tiles(poses, widths, tiles, self.tile_grip, margin, out, self.device, **options)
 
     def launch(self, kernel, poses: wp.array, widths: wp.array, buckets: SceneBuckets, margin: float,
                out: wp.array) -> wp.array:
@@ -518,31 +483,33 @@ class WarpGripper:
 
 
 @functools.cache
-def _jax_kernel(kernel, output: str):
-    return wp.jax_kernel(kernel, num_outputs=1, in_out_argnames=[output])
+def jax_kernel(kernel, *outputs: str):
+    """``kernel`` as a JAX function (Warp's FFI) whose arguments named ``outputs`` are updated in place and
+    returned."""
+    return wp.jax_kernel(kernel, num_outputs=len(outputs), in_out_argnames=list(outputs))
 
 
 def jax_kernels(sdf: GripperSDF, margin: float = 0.0):
     """``(mask, cost)``: functions of JAX float32 arrays ``(poses (G,4,4), widths (G,), points (N,3),
     point_valid (N,) bool)`` returning ``(G,)`` bool (collides) and ``(G,)`` float32 (penetration cost, m^2,
-    values only) that run ``collide_dense`` / ``penetration_dense`` through Warp's JAX interop, so they can
-    sit inside ``jax.jit``. ``sdf`` and ``margin`` are baked in (Warp takes scalars as static values)."""
+    values only) that run Warp kernels through Warp's JAX interop, so they can sit inside ``jax.jit``: the
+    mask the tiles' two passes (``_collision_warp_tiles.jax_collision_mask``), the cost ``penetration_dense``.
+    ``sdf`` and ``margin`` are baked in."""
     import jax.numpy as jnp
 
-    grids = [jnp.asarray(g.values, jnp.float16) for g in (sdf.fixed, sdf.finger)]
-    origins = jnp.asarray(np.stack([sdf.fixed.origin, sdf.finger.origin]), jnp.float32)
-    voxels = jnp.asarray([sdf.fixed.voxel_size, sdf.finger.voxel_size], jnp.float32)
-    table = jnp.asarray(sdf.finger_offsets, jnp.float32)
+    from ._collision_warp_tiles import grip_arrays, jax_collision_mask
 
-    def call(kernel, output, dtype):
-        def f(poses, widths, points, point_valid):
-            G = poses.shape[0]
-            (out,) = _jax_kernel(kernel, output)(
-                poses, widths, points, point_valid.astype(jnp.int32), *grids, origins, voxels, table,
-                float(sdf.max_width), float(margin), jnp.zeros(G, dtype), launch_dims=(G, POINT_BLOCKS))
-            return out
+    grip = grip_arrays(jnp, sdf, [lipschitz(sdf.fixed), lipschitz(sdf.finger)])
+    fixed, finger, origins, voxels, _, table, _ = grip
 
-        return f
+    def mask(poses, widths, points, point_valid):
+        return jax_collision_mask(grip, poses, widths, points, point_valid, margin)
 
-    collide_fn = call(collide_dense, "hit", jnp.int32)
-    return (lambda *args: collide_fn(*args) != 0), call(penetration_dense, "cost", jnp.float32)
+    def cost(poses, widths, points, point_valid):
+        (out,) = jax_kernel(penetration_dense, "cost")(
+            poses, widths, points, point_valid.astype(jnp.int32), fixed, finger, origins, voxels, table,
+            float(sdf.max_width), float(margin), jnp.zeros(poses.shape[0], jnp.float32),
+            launch_dims=(poses.shape[0], POINT_BLOCKS))
+        return out
+
+    return mask, cost

@@ -5,13 +5,16 @@
     "jax"    | _collision_jax.collision_mask (the     | _collision_jax.penetration_cost (default;
              | pairs in the grids' boxes, bounded by  | the same culling; its own reverse-mode
              | coarse grids, exact look-ups for the   | rule: grad in poses, widths, points)
-             | undecided; early exit; jit-able)       |
-    "warp"   | _collision_warp collide (bucket-culled | _collision_warp penetration (values only)
-             | covering spheres, early exit; CUDA/CPU)|
+             | undecided; early exit; jit-able); on a |
+             | GPU with Warp: the Warp tiles in JAX   |
+    "warp"   | CUDA: _collision_warp_tiles (two       | _collision_warp penetration (values only)
+             | passes over Morton tiles); CPU:        |
+             | _collision_warp collide (bucket-culled |
+             | covering spheres); both early exit     |
     "numpy"  | _collision_numpy (float64 oracle)      | _collision_numpy (values only)
 
 ``jax_warp_kernels`` gives the Warp kernels as functions of JAX arrays for use inside ``jax.jit``
-(a dense scan with early exit: the scene buckets cannot be built inside a JAX program);
+(the mask the tiles' two passes, their tiles built in JAX; the cost a dense scan);
 ``warp_gripper`` gives it to callers whose data is already in Warp arrays.
 """
 
@@ -23,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..backend import resolve_backend, warp_device
+from ..backend import resolve_backend, warp_device, warp_installed
 from ..robot.gripper import WIDTH_ROUNDING, GripperModel
 from ..shapes import pad_rows, padded_size
 from ..transforms import as_float_array, check_rigid_poses
@@ -74,8 +77,29 @@ def collision_mask(grids, poses, widths, points, valid=None, margin: float = 0.0
 
     grids: ``gripper_grids(gripper)``; poses: ``(G, 4, 4)`` T_world_grasp; widths: ``(G,)`` openings, m;
     points: ``(N, 3)`` world frame, m; valid: ``(N,)`` bool or None (all). No checks and no padding (what
-    ``check_collisions`` adds): a new G or N compiles anew; call it with fixed, padded shapes."""
+    ``check_collisions`` adds): a new G or N compiles anew; call it with fixed, padded shapes. On a GPU with
+    warp-lang installed it runs the Warp tiles' kernels through Warp's JAX interop (``_warp_in_jax``), else
+    the pure-JAX kernel."""
+    if _warp_in_jax():
+        return _tiled_mask(grids, poses, widths, points, jnp.ones(points.shape[0], bool) if valid is None else valid,
+                           margin)
     return _collision_jax.collision_mask(grids, poses, widths, points, margin, None, valid)
+
+
+@functools.cache
+def _warp_in_jax() -> bool:
+    """Whether the JAX backend's check runs on Warp's tiles (``_collision_warp_tiles.jax_collision_mask``):
+    when JAX's default device is a GPU that Warp sees too (there 8x faster than the pure-JAX kernel,
+    benchmarks/RESULTS.md). The pure-JAX kernels stay for the CPU and for every gradient."""
+    return jax.default_backend() == "gpu" and warp_installed() and warp_device().startswith("cuda")
+
+
+@jax.jit
+def _tiled_mask(grids, poses, widths, points, valid, margin):
+    from . import _collision_warp_tiles as tiles
+
+    return tiles.jax_collision_mask(tiles.grip_arrays(jnp, grids.sdf, grids.lipschitz), poses, widths, points,
+                                    valid, margin)
 
 
 @functools.lru_cache(maxsize=8)
@@ -123,10 +147,14 @@ def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: 
     # varying grasps and clouds compile one kernel per point bucket (and a few for the fewest grasps)
     G, N = len(poses), len(points)
     N_pad = padded_size(N, per_octave=2)
-    per_call = _padded_grasps(min(G, GRASPS_PER_CALL), N_pad)
     poses, widths = poses.astype(np.float32), widths.astype(np.float32)
     points, point_valid = jnp.asarray(pad_rows(points.astype(np.float32), N_pad, 0.0)), np.arange(N_pad) < N
     grids, hits = _kernel_grids(gripper), []
+    if _warp_in_jax():  # every grasp in one call: the tiles are built once
+        G_pad = padded_size(G, per_octave=2)
+        return np.asarray(_tiled_mask(grids, pad_rows(poses, G_pad, np.eye(4)), pad_rows(widths, G_pad, 0.0),
+                                      points, point_valid, np.float32(margin)))[:G]
+    per_call = _padded_grasps(min(G, GRASPS_PER_CALL), N_pad)
     for start in range(0, G, per_call):  # dispatched one after the other, read back together
         rows = slice(start, start + per_call)
         hits.append(_collision_jax.collision_mask(
@@ -189,9 +217,9 @@ def jax_warp_kernels(gripper: GripperModel, margin: float = 0.0):
     Returns ``(mask, cost)``, each ``f(poses (G,4,4), widths (G,), points (N,3), point_valid (N,) bool)`` on
     float32 JAX arrays, frames and units as ``check_collisions``: ``mask -> (G,) bool`` (True = collides),
     ``cost -> (G,) float32`` (``penetration_cost`` values, m^2; not differentiable: use
-    ``penetration_cost`` for gradients). The gripper and ``margin`` are fixed when they are made. They scan
-    every valid point per grasp (the mask with early exit) rather than culling, so for large clouds outside
-    JAX prefer ``check_collisions(..., backend="warp")``.
+    ``penetration_cost`` for gradients). The gripper and ``margin`` are fixed when they are made. The mask
+    is the Warp tiles' two passes (``collision_mask``'s on a GPU); the cost scans every valid point per
+    grasp, so for large clouds prefer ``penetration_cost``.
     """
     _check_inputs(np.zeros((0, 4, 4)), np.zeros((0, 3)), gripper, None, margin)
     warp_device()  # initialise Warp quietly

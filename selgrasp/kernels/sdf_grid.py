@@ -7,6 +7,8 @@ of the box plus the distance to it, with a norm that is safe to differentiate at
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..types import GripperSDF, SDFGrid
 
 
@@ -66,3 +68,11 @@ def gripper_distance(xp, sdf: GripperSDF, p_grasp, widths, dtype):
     d_plus = grid_lookup(xp, sdf.finger, p_grasp - offset, dtype)
     d_minus = grid_lookup(xp, sdf.finger, p_grasp * mirror - offset, dtype)
     return xp.minimum(d_fixed, xp.minimum(d_plus, d_minus))
+
+
+def lipschitz(grid: SDFGrid) -> float:
+    """A Lipschitz constant of the grid's trilinear look-up (m/m): along each axis it is at most the largest
+    node difference over a voxel, so overall at most the norm of those three."""
+    values = np.asarray(grid.values, np.float64)
+    steepest = [np.abs(np.diff(values, axis=a)).max(initial=0.0) for a in range(3)]
+    return float(np.linalg.norm(steepest) / float(grid.voxel_size)) * 1.001  # float32 rounding
