@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import logging
 import math
@@ -33,7 +34,10 @@ import numpy as np
 
 from . import __version__
 from .config import COMBINED_GENERATORS, GRASP_GENERATORS, NAMED_GENERATORS
+from .errors import CommandError, UsageError
+from .files import DEMO_FILES, PLAN_FILES
 from .names import GRIPPER_NAMES, OBJECT_NAMES
+from .outputs import OutputFile, OutputFolder
 
 # The work's modules (JAX, Warp, trimesh, MuJoCo) are imported in the commands that use them, so that --help and
 # argument errors answer at once.
@@ -41,31 +45,50 @@ from .names import GRIPPER_NAMES, OBJECT_NAMES
 
 def _load_npy(path: str, what: str) -> np.ndarray:
     if not Path(path).is_file():
-        raise SystemExit(f"selgrasp: {what} file not found: {path}")
-    return np.load(path)
+        raise UsageError(f"{what}: file not found: {path}")
+    try:
+        return np.load(path)
+    except (ValueError, OSError, EOFError) as err:  # truncated, not .npy, or pickled objects
+        raise UsageError(f"{what}: cannot read {path} as a NumPy .npy array: {err}") from None
 
 
 def _check(args) -> int:
+    from .transforms import check_poses_and_points
+
+    out = _output(OutputFile, args.out)
+    poses = _load_npy(args.poses, "--poses")
+    points = _load_npy(args.points, "--points")
+    widths = None if args.widths is None else _load_npy(args.widths, "--widths")
+    try:
+        check_poses_and_points(poses, points)  # before the kernels' imports (JAX: seconds)
+    except (ValueError, TypeError) as err:
+        raise UsageError(str(err)) from None
     from .kernels.collision import check_collisions
     from .robot.grippers import load_gripper
 
     try:
         gripper = load_gripper(args.gripper)
     except (ValueError, FileNotFoundError) as err:
-        raise SystemExit(f"selgrasp: --gripper: {err}") from None
-    poses = _load_npy(args.poses, "--poses")
-    points = _load_npy(args.points, "--points")
-    widths = None if args.widths is None else _load_npy(args.widths, "--widths")
+        raise UsageError(f"--gripper: {err}") from None
     start = time.perf_counter()
     try:
         collides = check_collisions(poses, points, gripper, widths, margin=args.margin, backend=args.backend)
     except (ValueError, TypeError) as err:
-        raise SystemExit(f"selgrasp: {err}") from None
+        raise UsageError(str(err)) from None
     ms = 1e3 * (time.perf_counter() - start)
-    np.save(args.out, collides)
+    with out.writing() as path, open(path, "wb") as file:
+        np.save(file, collides)
     print(f"{len(collides)} grasps, {int(collides.sum())} collide, {int((~collides).sum())} free "
           f"({len(points)} points, gripper {gripper.name}, {ms:.1f} ms incl. set-up) -> {args.out}")
     return 0
+
+
+def _output(kind, path: str, what: str = "--out", **options):
+    """``OutputFile`` / ``OutputFolder`` for ``path``, checked before any work (a usage error if unusable)."""
+    try:
+        return kind(path, what, **options)
+    except ValueError as err:
+        raise UsageError(str(err)) from None
 
 
 def _int_pair(text: str) -> tuple[int, int]:
@@ -82,36 +105,36 @@ def _maskrcnn(what: str):
     try:
         from .models.segmentation import maskrcnn
     except ImportError as err:
-        raise SystemExit(f"selgrasp: {what} needs the torch extra (pip install 'selgrasp[torch]'): {err}") from None
+        raise UsageError(f"{what} needs the torch extra (pip install 'selgrasp[torch]'): {err}") from None
     return maskrcnn
 
 
 def _plan(args) -> int:
+    out = _output(OutputFolder, args.out, outputs=PLAN_FILES)
     if args.server:
         from .client import plan_remote
 
-        return plan_remote(args)
-    from .pipeline.rejections import describe
+        return plan_remote(args, out)
     from .plan_inputs import plan_inputs
-    from .planner import Planner
-    from .report import write_outputs
 
     try:
-        config, observation, state = plan_inputs(args)
+        config, observation, state = plan_inputs(args)  # the files and settings checked before JAX loads
+        from .planner import Planner
+
         planner = Planner(config, warm=False)  # one plan: no warm-up
     except (ValueError, FileNotFoundError) as err:
-        raise SystemExit(f"selgrasp: {err}") from None
+        raise UsageError(str(err)) from None
+    from .pipeline.rejections import describe
+    from .report import write_outputs
 
     def progress(stage: str) -> None:
         print(f"  stage {stage}", file=sys.stderr, flush=True)
 
     print(f"selgrasp plan: {args.rgb} ({observation.depth.shape[1]}x{observation.depth.shape[0]}), "
           f"gripper {config.gripper}", file=sys.stderr)
-    try:
-        result = planner.plan(observation, state, progress=progress)
-    except ValueError as err:
-        raise SystemExit(f"selgrasp: {err}") from None
-    written = write_outputs(args.out, result, observation, planner.gripper, report=not args.no_report)
+    result = planner.plan(observation, state, progress=progress)
+    with out.writing() as folder:
+        written = write_outputs(folder, result, observation, planner.gripper, report=not args.no_report)
     funnel = " -> ".join(f"{name} {int(mask.sum())}" for name, mask in result.stage_masks.items())
     print(f"{result.counts['candidates']} candidates from {result.config.grasp_generator}: {funnel}")
     s = result.support
@@ -162,7 +185,7 @@ def _serve(args) -> int:
         import fastapi  # noqa: F401
         import uvicorn  # noqa: F401
     except ImportError as err:
-        raise SystemExit(f"selgrasp: serve needs the serve extra (pip install 'selgrasp[serve]'): {err}") from None
+        raise UsageError(f"serve needs the serve extra (pip install 'selgrasp[serve]'): {err}") from None
     from .config import PipelineConfig
     from .planner import Planner
     from .serve import serve
@@ -173,7 +196,7 @@ def _serve(args) -> int:
         if args.queue < 0 or not args.time_limit > 0:
             raise ValueError(f"--queue: expected >= 0 and --time-limit > 0, got {args.queue} and {args.time_limit}")
     except (ValueError, FileNotFoundError) as err:
-        raise SystemExit(f"selgrasp: {err}") from None
+        raise UsageError(str(err)) from None
     print(f"selgrasp serve: compiling for {args.image_size[0]}x{args.image_size[1]} frames, gripper "
           f"{planner.config.gripper} ...", file=sys.stderr, flush=True)
     planner.warmup()
@@ -199,6 +222,7 @@ def _demo(args) -> int:
     def progress(stage: str) -> None:
         print(f"  stage {stage}", file=sys.stderr, flush=True)
 
+    out = _output(OutputFolder, args.out, outputs=DEMO_FILES)
     print(f"selgrasp demo: {args.object}, seed {args.seed}, variant {args.variant}", file=sys.stderr)
     if args.segmentation == "model":
         _maskrcnn("demo --segmentation model")
@@ -206,8 +230,9 @@ def _demo(args) -> int:
         demo = run_demo(args.object, seed=args.seed, variant=args.variant, progress=progress,
                         generator=args.generator, segmentation=args.segmentation)
     except FileNotFoundError as err:  # the segmenter's weights
-        raise SystemExit(f"selgrasp: {err}") from None
-    written = write_demo_outputs(args.out, demo, load_gripper())
+        raise UsageError(str(err)) from None
+    with out.writing() as folder:
+        written = write_demo_outputs(folder, demo, load_gripper())
     print(f"segmentation: {demo.segmentation} ({demo.segmentation_ms:.0f} ms)")
     if demo.plan is not None:
         funnel = " -> ".join(f"{name} {int(mask.sum())}" for name, mask in demo.plan.stage_masks.items())
@@ -247,7 +272,7 @@ def _ablation(args) -> int:
         overrides = yaml_mapping(args.config) if args.config else None
         by_generator = run_ablation(objects, trials, args.out, generators, variants, args.workers, show, overrides)
     except (ValueError, FileNotFoundError) as err:
-        raise SystemExit(f"selgrasp: {err}") from None
+        raise UsageError(str(err)) from None
     for generator, summary in by_generator.items():
         rates = (f"{v} {s['overall']:.2f} ({s['trials']} trials)" for v, s in summary.items())
         print(f"{generator}: " + ", ".join(rates))
@@ -264,7 +289,7 @@ def _make_grasp_data(args) -> int:
         config = GraspDataConfig(views=args.views, grasps=args.grasps, printer=args.printer,
                                  depth_noise=args.depth_noise, clutter=args.clutter, kinds=kinds)
     except ValueError as err:
-        raise SystemExit(f"selgrasp make-grasp-data: {err}") from None
+        raise UsageError(f"make-grasp-data: {err}") from None
     summary = make_grasp_data(args.out, args.objects, seed=args.seed, config=config, workers=args.workers,
                               progress=_progress(None, "object"))  # shards already there are skipped
     print(f"{args.out}: {summary['objects']} objects, {summary['grasps']} grasps labelled "
@@ -293,7 +318,7 @@ def _train_segmenter(args) -> int:
             model, init = maskrcnn.load_weights(args.init), json.loads(Path(args.init).with_suffix(".json").read_text())
         log = maskrcnn.train_segmenter(model, args.data, config, args.checkpoints, args.max_minutes, device, show)
     except (ValueError, FileNotFoundError) as err:
-        raise SystemExit(f"selgrasp: {err}") from None
+        raise UsageError(str(err)) from None
     start = "from scratch" if init is None else f"from {Path(args.init).name}"
     card = dict(model=f"selgrasp Mask R-CNN (MobileNetV3-Large FPN 128, box head 512, 56 px masks), {start}",
                 init=init, classes=list(maskrcnn.CLASSES),
@@ -326,7 +351,7 @@ def _eval_segmenter(args) -> int:
         segmenter = maskrcnn.MaskRCNNSegmenter(maskrcnn.load_weights(args.weights), args.min_score, device)
         ap = coco_ap(args.data, args.split, segment_split(timed, args.data, args.split))
     except (ValueError, FileNotFoundError) as err:
-        raise SystemExit(f"selgrasp: {err}") from None
+        raise UsageError(str(err)) from None
     ap.update(images=len(seconds), seconds_per_image=float(np.median(seconds[1:] or seconds)),
               device=torch.cuda.get_device_name() if device == "cuda" else "cpu")
     out = Path(args.out)
@@ -368,7 +393,7 @@ def _train_generator(args) -> int:
                            ModelConfig(scene_points=args.scene_points), progress=show, init=init,
                            max_seconds=None if args.max_minutes is None else 60 * args.max_minutes)
     except ValueError as err:
-        raise SystemExit(f"selgrasp train-generator: {err}") from None
+        raise UsageError(f"train-generator: {err}") from None
     out = Path(args.out) if args.out else bundled_weights()
     steps = log["train"][-1]["step"] if log["train"] else 0
     card = dict(model="selgrasp GraspNet (PointNet++ encoder, conditional VAE, evaluator)", data=str(args.data),
@@ -388,13 +413,13 @@ def _eval_generator(args) -> int:
     from .sim.objects import OBJECTS, load_object, object_file
 
     if args.procedural and args.objects:
-        raise SystemExit("selgrasp eval-generator: give --objects or --procedural, not both")
+        raise UsageError("eval-generator: give --objects or --procedural, not both")
     if args.procedural:
         objects = held_out_objects(args.procedural, args.seed)
     else:
         paths = [Path(p) for p in args.objects] if args.objects else [object_file(name) for name in OBJECTS]
         if len({p.stem for p in paths}) != len(paths):
-            raise SystemExit(f"selgrasp eval-generator: --objects: file stems name the objects and must differ, "
+            raise UsageError(f"eval-generator: --objects: file stems name the objects and must differ, "
                              f"got {[p.stem for p in paths]}")
         objects = {p.stem: load_object(p) for p in paths}  # a mesh that is not bundled is decomposed (slow)
     config = EvalConfig(scenes=args.trials, seed=args.seed, tested=args.tested, known_grasps=args.known_grasps,
@@ -425,10 +450,16 @@ def _info(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="selgrasp", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="selgrasp", description=__doc__.split("\n\n")[0],
+                                     epilog="Exit codes: 0 done (no grasp found is an answer, not an error), 1 the "
+                                            "work failed, 2 a bad argument, file or setting (refused before work).")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    debug = argparse.ArgumentParser(add_help=False)  # --debug after the command too (kept if given before it)
+    debug.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("info", help="versions, backends and grippers").set_defaults(run=_info)
-    check = sub.add_parser("check", help="which grasps collide with a point cloud")
+    add_command = functools.partial(sub.add_parser, parents=[debug])
+    add_command("info", help="versions, backends and grippers").set_defaults(run=_info)
+    check = add_command("check", help="which grasps collide with a point cloud")
     check.add_argument("--poses", required=True, help="(G, 4, 4) T_world_grasp .npy, metres")
     check.add_argument("--points", required=True, help="(N, 3) world-frame points .npy, metres")
     check.add_argument("--widths", help="(G,) openings .npy, metres (default: fully open)")
@@ -439,11 +470,13 @@ def main(argv: list[str] | None = None) -> int:
     check.add_argument("--out", default="collides.npy", help="output (G,) bool .npy")
     check.set_defaults(run=_check)
 
-    plan = sub.add_parser("plan", help="plan a grasp of the masked object in one RGB-D capture")
+    plan = add_command("plan", help="plan a grasp of the masked object in one RGB-D capture")
     plan.add_argument("--rgb", required=True, help="colour image (PNG/JPG)")
     plan.add_argument("--depth", required=True, help="depth: uint16 PNG (with --depth-scale) or float .npy (m)")
     plan.add_argument("--intrinsics", required=True, help='JSON: {"K": 3x3}, {"fx","fy","cx","cy"} or Open3D')
     plan.add_argument("--depth-scale", type=float, required=True, help="depth units per metre (RealSense: 1000)")
+    plan.add_argument("--force", action="store_true", help="plan even where the depth's median is implausible "
+                      "for --depth-scale (outside 0.1-5 m: otherwise an error)")
     target = plan.add_mutually_exclusive_group(required=True)
     target.add_argument("--mask", help="target mask PNG (nonzero = target)")
     target.add_argument("--target-pixel", help="u,v: the object at (or nearest) this pixel, found by the weight-free "
@@ -475,7 +508,7 @@ def main(argv: list[str] | None = None) -> int:
                       "its summary.json, grasps.npz and trajectory.csv (default: $SELGRASP_SERVER, else plan here)")
     plan.set_defaults(run=_plan)
 
-    server = sub.add_parser("serve", help="a long-running planner over HTTP: compiled at start, then POST /plan "
+    server = add_command("serve", help="a long-running planner over HTTP: compiled at start, then POST /plan "
                             "(needs the serve extra)")
     server.add_argument("--host", default="127.0.0.1", help="address to listen on (0.0.0.0: every interface)")
     server.add_argument("--port", type=int, default=8765)
@@ -489,12 +522,12 @@ def main(argv: list[str] | None = None) -> int:
                         "plan is cut at the next stage (504)")
     server.set_defaults(run=_serve)
 
-    example = sub.add_parser("example", help="write the synthetic example scene selgrasp plan can read")
+    example = add_command("example", help="write the synthetic example scene selgrasp plan can read")
     example.add_argument("--out", required=True, help="output folder")
     example.add_argument("--seed", type=int, default=0, help="depth-noise seed")
     example.set_defaults(run=_example)
 
-    demo = sub.add_parser("demo", help="the paper's experiment in the simulated printer cell (needs the sim extra)")
+    demo = add_command("demo", help="the paper's experiment in the simulated printer cell (needs the sim extra)")
     demo.add_argument("--object", default="bar_clamp", choices=OBJECT_NAMES)
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--variant", default="full", choices=["full", "stages1-10", "stages1-6"])
@@ -506,7 +539,7 @@ def main(argv: list[str] | None = None) -> int:
     demo.add_argument("--out", default="results/demo", help="output folder")
     demo.set_defaults(run=_demo)
 
-    ablation = sub.add_parser("ablation", help="the paper's ablation (Table I) in the simulated cell (resumable)")
+    ablation = add_command("ablation", help="the paper's ablation (Table I) in the simulated cell (resumable)")
     ablation.add_argument("--objects", default="all", help="all, or comma-separated names")
     ablation.add_argument("--trials", type=int, default=20, help="seeded placements per object (seeds 0..N-1)")
     ablation.add_argument("--seeds", help="comma-separated seeds instead of --trials")
@@ -519,7 +552,7 @@ def main(argv: list[str] | None = None) -> int:
     ablation.add_argument("--out", required=True, help="output folder (records.jsonl there is resumed)")
     ablation.set_defaults(run=_ablation)
 
-    dataset = sub.add_parser("make-dataset", help="synthetic segmentation images with COCO annotations")
+    dataset = add_command("make-dataset", help="synthetic segmentation images with COCO annotations")
     dataset.add_argument("--per-object", type=int, default=150)
     dataset.add_argument("--out", required=True, help="output folder")
     dataset.add_argument("--seed", type=int, default=0)
@@ -528,7 +561,7 @@ def main(argv: list[str] | None = None) -> int:
     dataset.add_argument("--workers", type=int, default=1, help="rendering processes")
     dataset.set_defaults(run=_make_dataset)
 
-    grasp_data = sub.add_parser("make-grasp-data", help="grasps on procedural objects labelled by simulated trials")
+    grasp_data = add_command("make-grasp-data", help="grasps on procedural objects labelled by simulated trials")
     grasp_data.add_argument("--objects", type=int, default=400, help="objects (one shard each)")
     grasp_data.add_argument("--views", type=int, default=4, help="observations per object")
     grasp_data.add_argument("--grasps", type=int, default=160, help="labelled candidates per object")
@@ -547,7 +580,7 @@ def main(argv: list[str] | None = None) -> int:
     grasp_data.add_argument("--workers", type=int, default=1, help="processes")
     grasp_data.set_defaults(run=_make_grasp_data)
 
-    seg = sub.add_parser("train-segmenter", help="train the Mask R-CNN segmenter on a make-dataset folder (torch)")
+    seg = add_command("train-segmenter", help="train the Mask R-CNN segmenter on a make-dataset folder (torch)")
     seg.add_argument("--data", required=True, help="make-dataset folder (train.json, images/)")
     seg.add_argument("--out", required=True, help="weights file (.pt; its model card goes beside it as .json)")
     seg.add_argument("--steps", type=int, default=20000)
@@ -559,7 +592,7 @@ def main(argv: list[str] | None = None) -> int:
     seg.add_argument("--device", help="torch device (default: cuda when present)")
     seg.set_defaults(run=_train_segmenter)
 
-    seg_eval = sub.add_parser("eval-segmenter", help="COCO mask and box AP of a trained segmenter (torch)")
+    seg_eval = add_command("eval-segmenter", help="COCO mask and box AP of a trained segmenter (torch)")
     seg_eval.add_argument("--data", required=True, help="make-dataset folder")
     seg_eval.add_argument("--weights", required=True, help="train-segmenter's weights file")
     seg_eval.add_argument("--split", default="val", help="train or val (default val: never trained on)")
@@ -568,7 +601,7 @@ def main(argv: list[str] | None = None) -> int:
     seg_eval.add_argument("--out", required=True, help="output folder (ap.json)")
     seg_eval.set_defaults(run=_eval_segmenter)
 
-    trainer = sub.add_parser("train-generator", help="train the learned grasp generator on make-grasp-data shards")
+    trainer = add_command("train-generator", help="train the learned grasp generator on make-grasp-data shards")
     trainer.add_argument("--data", required=True, help="folder of object_*.npz shards")
     trainer.add_argument("--steps", type=int, default=20000)
     trainer.add_argument("--clouds", type=int, default=32, help="observations per step")
@@ -585,7 +618,7 @@ def main(argv: list[str] | None = None) -> int:
     trainer.add_argument("--out", help="weights file (default: the bundled selgrasp/assets/models/graspnet.eqx)")
     trainer.set_defaults(run=_train_generator)
 
-    evaluation = sub.add_parser("eval-generator", help="grasp generators compared in simulated trials (sim extra)")
+    evaluation = add_command("eval-generator", help="grasp generators compared in simulated trials (sim extra)")
     evaluation.add_argument("--objects", nargs="+", help="mesh files (OBJ/STL, metres); default: the six paper objects")
     evaluation.add_argument("--procedural", type=int, metavar="N", help="instead, N held-out procedural objects "
                             "(every kind in turn, drawn from seeds --seed..)")
@@ -604,7 +637,24 @@ def main(argv: list[str] | None = None) -> int:
     evaluation.set_defaults(run=_eval_generator)
     args = parser.parse_args(argv)
     logging.basicConfig(format="selgrasp: %(message)s", level=logging.WARNING)
-    return args.run(args)
+    try:
+        return args.run(args)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except Exception as err:
+        if args.debug:
+            raise
+        message, code = _error_message(err), 2 if isinstance(err, UsageError) else 1
+        print(f"selgrasp: error: {message}", file=sys.stderr)
+        raise CommandError(message, code) from None
+
+
+def _error_message(err: Exception) -> str:
+    """What the user reads: the message of a refused input or a failed step; for anything else (a bug, or a
+    failure no check anticipated) its type too and where to look."""
+    if isinstance(err, (UsageError, ValueError, OSError, RuntimeError, ImportError)):
+        return str(err)
+    return f"{type(err).__name__}: {err} (unexpected; run again with --debug for the traceback)"
 
 
 if __name__ == "__main__":

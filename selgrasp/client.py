@@ -22,7 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import UsageError
 from .files import write_grasps, write_trajectory
+from .outputs import OutputFolder
 
 
 class ServerError(RuntimeError):
@@ -121,11 +123,11 @@ def _encoded(value, what: str) -> str:
     return base64.b64encode(data).decode()
 
 
-def plan_remote(args) -> int:
-    """``selgrasp plan --server URL``: the CLI's arguments sent to the server, its answer written to
-    ``args.out`` (summary.json, grasps.npz, trajectory.csv) and printed as the local plan prints it."""
+def plan_remote(args, out: OutputFolder) -> int:
+    """``selgrasp plan --server URL``: the CLI's arguments sent to the server, its answer written to ``out``
+    (``args.out``: summary.json, grasps.npz, trajectory.csv) and printed as the local plan prints it."""
     if args.gripper or args.backend or args.config:
-        raise SystemExit("selgrasp: --server: the server's own --gripper, --backend and --config apply; "
+        raise UsageError("--server: the server's own --gripper, --backend and --config apply; "
                          "give per-request settings through selgrasp.client.Client.plan(config=...)")
     try:
         joints = None if args.joints is None else _json_value(args.joints, "q")
@@ -136,10 +138,13 @@ def plan_remote(args) -> int:
                                         camera_pose=pose, plane=plane, seed=args.seed, generator=args.generator,
                                         grasps="all")
     except ServerError as err:
-        raise SystemExit(f"selgrasp: {err.message}" if err.status == 400 else f"selgrasp: --server: {err}") from None
+        if err.status == 400:  # the server refused the inputs
+            raise UsageError(err.message) from None
+        raise RuntimeError(f"--server: {err}") from None
     except (OSError, ValueError) as err:  # no server there, a missing file, bad JSON
-        raise SystemExit(f"selgrasp: --server {args.server}: {err}") from None
-    written = write_remote_outputs(args.out, plan)
+        raise RuntimeError(f"--server {args.server}: {err}") from None
+    with out.writing() as folder:
+        written = write_remote_outputs(folder, plan)
     print(f"{plan['funnel']['candidates']} candidates from {plan['config']['grasp_generator']}: "
           + " -> ".join(f"{k} {v}" for k, v in plan["funnel"].items() if k != "candidates"))
     chosen = plan["chosen"]

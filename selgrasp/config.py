@@ -194,9 +194,13 @@ class PipelineConfig:
     robot: RobotConfig = RobotConfig()
 
     def __post_init__(self):
+        from .config_rules import problems
+
         if self.grasp_generator not in GRASP_GENERATORS:
             raise ValueError(f"config.grasp_generator: expected one of {list(GRASP_GENERATORS)}, "
                              f"got {self.grasp_generator!r}")
+        if found := problems(self):
+            raise ValueError("; ".join(found))
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -218,6 +222,16 @@ class PipelineConfig:
         return cls.from_dict(yaml_mapping(path), base)
 
 
+def check_margins(config: PipelineConfig, band: float) -> None:
+    """The clearances the collision checks take, at most the gripper's grids' ``band`` (m): refused now, not
+    at stage 11."""
+    c = config.collision
+    for key, value in (("collision.margin", c.margin), ("collision.path_margin", c.path_margin),
+                       ("graspnet.collision_margin", config.graspnet.collision_margin)):
+        if value > band:
+            raise ValueError(f"config.{key}: expected at most the gripper's band = {band:g} m, got {value}")
+
+
 def yaml_mapping(path: str | Path) -> dict:
     """The mapping a config YAML file holds (empty file: {})."""
     import yaml
@@ -225,7 +239,12 @@ def yaml_mapping(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"config: file not found: {path}")
-    data = yaml.safe_load(path.read_text()) or {}
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ValueError(f"config: {path} is not valid YAML ({getattr(err, 'problem', None) or err}{where})") from None
     if not isinstance(data, dict):
         raise ValueError(f"config: {path} must hold a mapping, got {type(data).__name__}")
     return data

@@ -10,13 +10,16 @@ import functools
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .config import PipelineConfig
-from .pipeline import RobotState, load_observation
-from .robot.grippers import load_gripper
+from .config import PipelineConfig, check_margins
+from .pipeline.inputs import load_observation
 from .types import Observation
+
+if TYPE_CHECKING:
+    from .pipeline import RobotState
 
 
 def plan_inputs(args, config: PipelineConfig | None = None) -> tuple[PipelineConfig, Observation, RobotState]:
@@ -24,7 +27,8 @@ def plan_inputs(args, config: PipelineConfig | None = None) -> tuple[PipelineCon
     names (``rgb``, ``depth``, ``depth_scale``, ``intrinsics``: paths and a number; one of ``mask`` (a path),
     ``target_pixel`` ("u,v") or ``target`` (a class name, with ``segmenter_weights``); ``joints`` or
     ``camera_pose`` (JSON paths) or neither; ``plane``, ``seed``, ``gripper``, ``backend``, ``generator`` and
-    ``config`` (a YAML path), each None to keep the config's). ``config``: the base, instead of ``args.config``
+    ``config`` (a YAML path), each None to keep the config's; ``force``, if present: an implausible depth scale
+    only warns). ``config``: the base, instead of ``args.config``
     or the default."""
     if config is None:
         config = PipelineConfig.from_yaml(args.config) if args.config else PipelineConfig()
@@ -34,17 +38,21 @@ def plan_inputs(args, config: PipelineConfig | None = None) -> tuple[PipelineCon
                                  grasp_generator=args.generator or config.grasp_generator)
     if args.plane is not None:
         config = with_plane(config, args.plane)
+    observation = load_observation(args.rgb, args.depth, args.intrinsics, args.depth_scale, args.mask,
+                                   force=getattr(args, "force", False))
+    joints = None if args.joints is None else json_array(args.joints, "--joints", "q", (6,))
+    pose = None if args.camera_pose is None else json_array(args.camera_pose, "--camera-pose", "T_base_camera", (4, 4))
+    from .robot.grippers import load_gripper
+
     gripper = load_gripper(config.gripper)  # a gripper file's errors before any work
-    observation = load_observation(args.rgb, args.depth, args.intrinsics, args.depth_scale, args.mask)
+    check_margins(config, gripper.band)
+    from .pipeline import RobotState  # everything is checked: now the modules that work on it (JAX)
+
     if args.target_pixel is not None:
         observation = observation._replace(mask=mask_at_pixel(observation, args.target_pixel, gripper.max_width))
     if args.target is not None:
         observation = observation._replace(mask=mask_of_class(observation, args.target, args.segmenter_weights))
-    state = RobotState(
-        joints=None if args.joints is None else json_array(args.joints, "--joints", "q", (6,)),
-        T_base_camera=None if args.camera_pose is None else json_array(args.camera_pose, "--camera-pose",
-                                                                         "T_base_camera", (4, 4)))
-    return config, observation, state
+    return config, observation, RobotState(joints=joints, T_base_camera=pose)
 
 
 def read_json(path: str, what: str):

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import PipelineConfig
+from .config import PipelineConfig, check_margins
 from .models import make_generator
 from .pipeline import PlanResult, RobotState, load_observation, run
 from .robot import ur5
@@ -42,6 +42,7 @@ class Planner:
         config = config or PipelineConfig()
         self.config = config if gripper is None else dataclasses.replace(config, gripper=str(gripper))
         self.gripper = load_gripper(self.config.gripper)  # a gripper file's errors now
+        check_margins(self.config, self.gripper.band)
         size = tuple(image_size)
         if len(size) != 2 or not all(isinstance(n, int | np.integer) and 16 <= n <= 8192 for n in size):
             raise ValueError(f"image_size: expected (width, height) in pixels, 16-8192 each, got {image_size!r}")

@@ -32,6 +32,21 @@ def as_float_array(value, name: str, shape: tuple, allow_empty: bool = False) ->
     return arr
 
 
+COORDINATE_LIMIT = 1e4  # m: beyond it float32 (the kernels' precision) resolves less than a millimetre
+
+
+def check_coordinates(arr: np.ndarray, name: str) -> np.ndarray:
+    """``arr`` (positions in metres, any shape) unchanged, or a ValueError naming the first value beyond
+    +-``COORDINATE_LIMIT`` and its index (a cloud in geographic or millimetre units: move it to a local
+    frame in metres)."""
+    far = np.abs(arr) > COORDINATE_LIMIT
+    if far.any():
+        bad = tuple(int(i) for i in np.argwhere(far)[0])
+        raise ValueError(f"{name}: expected coordinates within +-{COORDINATE_LIMIT:g} m (float32 keeps "
+                         f"millimetres there), found {arr[bad]:g} at index {bad}")
+    return arr
+
+
 def check_rigid_poses(poses, name: str = "poses") -> np.ndarray:
     """Validate ``(G, 4, 4)`` rigid transforms (orthonormal, det +1, last row 0 0 0 1); return float64."""
     T = as_float_array(poses, name, (-1, 4, 4), allow_empty=True)
@@ -74,3 +89,11 @@ def project_points(K, p_camera) -> np.ndarray:
     K, p = np.asarray(K, np.float64), np.asarray(p_camera, np.float64)
     z = np.maximum(p[..., 2], 1e-3)
     return np.stack([K[0, 0] * p[..., 0] / z + K[0, 2], K[1, 1] * p[..., 1] / z + K[1, 2]], axis=-1)
+
+
+def check_poses_and_points(poses, points) -> tuple[np.ndarray, np.ndarray]:
+    """``poses (G, 4, 4)`` rigid and ``points (N, 3)`` (N may be 0), both finite and within
+    ``COORDINATE_LIMIT``; returned as float64, errors naming the argument and the index."""
+    poses = check_rigid_poses(poses, "poses")
+    check_coordinates(poses[:, :3, 3], "poses' translations")
+    return poses, check_coordinates(as_float_array(points, "points", (-1, 3), allow_empty=True), "points")

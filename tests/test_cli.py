@@ -31,7 +31,7 @@ def test_bad_file_is_a_clear_error(tmp_path):
     assert run.returncode != 0 and "poses: expected shape (any, 4, 4), got (2, 3, 3)" in run.stderr
     run = subprocess.run([sys.executable, "-m", "selgrasp.cli", "check", "--poses", "missing.npy",
                           "--points", "x.npy"], capture_output=True, text=True)
-    assert "--poses file not found: missing.npy" in run.stderr
+    assert run.returncode == 2 and "selgrasp: error: --poses: file not found: missing.npy" in run.stderr
 
 
 def test_info_lists_backends(capsys):

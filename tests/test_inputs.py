@@ -55,7 +55,7 @@ def test_float_depth_npy(files):
     ("missing", "rgb: file not found"),
     ("size", "sizes differ"),
     ("focal", "implausible"),
-    ("principal", "outside the 64x48 image"),
+    ("principal", "from its centre; intrinsics of another resolution"),
     ("keys", "must hold"),
     ("depth8", "8-bit"),
     ("scale", "depth_scale: expected a positive"),
@@ -96,9 +96,11 @@ def test_bad_inputs_name_the_file_and_value(files, case, match):
         load_observation(rgb, depth, intr, scale, mask)
 
 
-def test_implausible_depth_scale_warns_loudly(files, caplog):
-    with caplog.at_level(logging.WARNING, logger="selgrasp"):
+def test_implausible_depth_scale_is_an_error_unless_forced(files, caplog):
+    with pytest.raises(ValueError, match=r"500.000 m with depth_scale 1, .* depth scale right\? .*; --force"):
         load_observation(files / "rgb.png", files / "depth.png", files / "K.json", 1.0, files / "mask.png")
+    with caplog.at_level(logging.WARNING, logger="selgrasp"):
+        load_observation(files / "rgb.png", files / "depth.png", files / "K.json", 1.0, files / "mask.png", force=True)
     assert "depth scale right" in caplog.text and "500.000 m" in caplog.text
 
 

@@ -114,10 +114,10 @@ def test_the_target_can_be_a_pixel_instead_of_a_mask(tmp_path, capsys):
 
 def test_plan_rejects_both_robot_poses_and_bad_files(tmp_path):
     with pytest.raises(SystemExit):
-        main(plan_args(tmp_path, "--joints", "q.json", "--camera-pose", "T.json"))
+        main(plan_args(tmp_path / "out", "--joints", "q.json", "--camera-pose", "T.json"))
     (tmp_path / "q.json").write_text(json.dumps({"q": [0, 1, 2]}))
     with pytest.raises(SystemExit, match=r"--joints .*expected \(6,\)"):
-        main(plan_args(tmp_path, "--joints", str(tmp_path / "q.json")))
+        main(plan_args(tmp_path / "out", "--joints", str(tmp_path / "q.json")))
 
 
 def test_the_bundled_example_is_what_the_generator_makes(tmp_path):

@@ -29,7 +29,7 @@ import numpy as np
 from ..backend import resolve_backend, warp_device, warp_installed
 from ..robot.gripper import WIDTH_ROUNDING, GripperModel
 from ..shapes import pad_rows, padded_size
-from ..transforms import as_float_array, check_rigid_poses
+from ..transforms import as_float_array, check_poses_and_points
 from . import _collision_jax, _collision_numpy
 
 
@@ -37,8 +37,7 @@ def _check_inputs(poses, points, gripper, widths, margin):
     """Validate the public arguments; return float64 ``poses (G,4,4)``, ``widths (G,)``, ``points (N,3)``."""
     if not isinstance(gripper, GripperModel):
         raise TypeError(f"gripper: expected a GripperModel (selgrasp.load_gripper()), got {type(gripper).__name__}")
-    poses = check_rigid_poses(poses, "poses")
-    points = as_float_array(points, "points", (-1, 3), allow_empty=True)
+    poses, points = check_poses_and_points(poses, points)
     if widths is None:
         widths = np.full(len(poses), gripper.max_width)
     widths = as_float_array(widths, "widths", (len(poses),), allow_empty=True)

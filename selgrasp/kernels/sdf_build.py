@@ -10,9 +10,14 @@ and the settings, so they are rebuilt whenever either changes.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import logging
 import os
+import threading
+import uuid
+import zipfile
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -120,11 +125,15 @@ def _far_grid() -> SDFGrid:
 
 
 def build_gripper_sdf(gripper) -> GripperSDF:
-    """Build (or load from the cache) a gripper's grids."""
+    """Build (or load from the cache) a gripper's grids. A damaged cache file is rebuilt, and an unwritable
+    cache folder leaves the grids in memory only (each with a warning naming the file or folder)."""
     path = cache_dir() / f"{gripper.name}-{_cache_key(gripper)}.npz"
     if path.exists():
-        with np.load(path) as z:
-            return _unpack(z)
+        try:
+            with np.load(path) as z:
+                return _unpack(z)
+        except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as err:  # truncated, empty, bad CRC
+            log.warning("the grid cache file %s is damaged (%s: %s); rebuilding it", path, type(err).__name__, err)
     log.info("building SDF grids for %s (voxel %.4f m)", gripper.name, gripper.voxel_size)
     fixed = build_grid(list(gripper.fixed_parts), gripper.voxel_size, gripper.band)
     if gripper.finger_parts:
@@ -133,11 +142,28 @@ def build_gripper_sdf(gripper) -> GripperSDF:
         finger = _far_grid()
     sdf = GripperSDF(fixed, finger, gripper.finger_table().astype(np.float32), np.float32(gripper.max_width),
                      np.float32(gripper.band))
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".tmp{os.getpid()}.npz")
-    np.savez(tmp, **_pack(sdf))
-    os.replace(tmp, path)  # atomic, so concurrent test workers never read a half-written file
+    _save(path, sdf)
     return sdf
+
+
+_UNWRITABLE: set[Path] = set()  # cache folders already warned about
+
+
+def _save(path: Path, sdf: GripperSDF) -> None:
+    """Into the cache through a file of this thread's own, renamed into place: concurrent builders of one
+    gripper (same grids) never read a half-written file; an unwritable folder is warned about once."""
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}-{threading.get_ident()}-{uuid.uuid4().hex[:8]}.npz")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(tmp, **_pack(sdf))
+        os.replace(tmp, path)
+    except OSError as err:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        if path.parent not in _UNWRITABLE:
+            _UNWRITABLE.add(path.parent)
+            log.warning("the grid cache folder %s is not writable (%s); grids are kept in memory only "
+                        "(set SELGRASP_CACHE_DIR to a writable folder)", path.parent, err.strerror or err)
 
 
 def _pack(sdf: GripperSDF) -> dict:

@@ -20,7 +20,8 @@ from PIL import Image
 from ..types import Observation
 
 log = logging.getLogger("selgrasp")
-PLAUSIBLE_DEPTH = (0.1, 5.0)  # m, median valid depth outside this warns that depth_scale may be wrong
+PLAUSIBLE_DEPTH = (0.1, 5.0)  # m, a median valid depth outside this: depth_scale is wrong (unless forced)
+CENTRE_SHIFT = 0.2  # the principal point lies at most this share of the image's side from its centre
 
 
 def _file(path, what: str) -> Path:
@@ -30,28 +31,43 @@ def _file(path, what: str) -> Path:
     return path
 
 
+def _image(path, what: str) -> Image.Image:
+    """The decoded image at ``path``; an error naming ``what`` when the file is missing, empty, truncated or
+    not an image."""
+    path = _file(path, what)
+    try:
+        image = Image.open(path)
+        image.load()  # PIL decodes lazily: a truncated file fails here, not later
+    except (OSError, ValueError, SyntaxError) as err:  # UnidentifiedImageError is an OSError
+        raise ValueError(f"{what}: cannot decode {path} as an image ({err})") from None
+    return image
+
+
 def load_rgb(path) -> np.ndarray:
-    path = _file(path, "rgb")
-    image = Image.open(path)
+    image = _image(path, "rgb")
     if image.mode not in ("RGB", "RGBA", "L", "P"):
         raise ValueError(f"rgb: {path} has mode {image.mode}; expected an 8-bit RGB, RGBA or grey image")
     return np.asarray(image.convert("RGB"))
 
 
-def load_depth(path, depth_scale: float) -> np.ndarray:
-    """Depth in metres ``(H, W)`` float32 from a uint16 PNG (value / depth_scale) or a float .npy."""
+def load_depth(path, depth_scale: float, force: bool = False) -> np.ndarray:
+    """Depth in metres ``(H, W)`` float32 from a uint16 PNG (value / depth_scale) or a float .npy. A median
+    depth outside ``PLAUSIBLE_DEPTH`` (a wrong ``depth_scale``, mm read as m) is an error unless ``force``."""
     path = _file(path, "depth")
     if not (np.isfinite(depth_scale) and depth_scale > 0):
         raise ValueError(f"depth_scale: expected a positive number (units per metre), got {depth_scale}")
     if path.suffix.lower() == ".npy":
-        raw = np.load(path)
+        try:
+            raw = np.load(path)
+        except (OSError, ValueError, EOFError) as err:
+            raise ValueError(f"depth: cannot read {path} as a NumPy .npy array ({err})") from None
         if raw.ndim != 2 or not np.issubdtype(raw.dtype, np.floating):
             raise ValueError(f"depth: {path} must hold an (H, W) float array in metres, got {raw.dtype} {raw.shape}")
         if depth_scale != 1.0:
             raise ValueError(f"depth_scale: a float .npy depth ({path}) is in metres; expected 1, got {depth_scale}")
         depth = raw.astype(np.float32)
     else:
-        raw = np.asarray(Image.open(path))
+        raw = np.asarray(_image(path, "depth"))
         if raw.ndim != 2 or raw.dtype not in (np.uint16, np.int32, np.uint8):
             raise ValueError(f"depth: {path} must be a single-channel 16-bit PNG, got {raw.dtype} {raw.shape}")
         if raw.dtype == np.uint8:
@@ -65,9 +81,12 @@ def load_depth(path, depth_scale: float) -> np.ndarray:
         raise ValueError(f"depth: {path} has no valid (nonzero) pixel")
     median = float(np.median(valid))
     if not PLAUSIBLE_DEPTH[0] <= median <= PLAUSIBLE_DEPTH[1]:
-        log.warning("depth: median depth of %s is %.3f m with depth_scale %g, outside %.1f-%.1f m: is the "
-                    "depth scale right? (RealSense default: 1000 units per metre)", path, median, depth_scale,
-                    *PLAUSIBLE_DEPTH)
+        message = (f"depth: the median depth of {path} is {median:.3f} m with depth_scale {depth_scale:g}, outside "
+                   f"{PLAUSIBLE_DEPTH[0]:g}-{PLAUSIBLE_DEPTH[1]:g} m: is the depth scale right? (RealSense default: "
+                   "1000 units per metre)")
+        if not force:
+            raise ValueError(message + "; --force to plan anyway")
+        log.warning(message)
     return depth
 
 
@@ -87,6 +106,9 @@ def load_intrinsics(path, size: tuple[int, int]) -> np.ndarray:
     else:
         raise ValueError(f'intrinsics: {path} must hold "K" (3x3), "fx"/"fy"/"cx"/"cy" or Open3D\'s '
                          f'"intrinsic_matrix"; found keys {sorted(data) if isinstance(data, dict) else data!r}')
+    if {"width", "height"} <= set(data) and (data["height"], data["width"]) != tuple(size):
+        raise ValueError(f"intrinsics: {path} is for a {data['width']}x{data['height']} image, the images are "
+                         f"{size[1]}x{size[0]}")
     return check_intrinsics(K, size, str(path))
 
 
@@ -98,8 +120,9 @@ def check_intrinsics(K, size: tuple[int, int], where: str = "K") -> np.ndarray:
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     if not (np.allclose(K[2], [0, 0, 1]) and K[1, 0] == 0 and K[0, 1] == 0):
         raise ValueError(f"intrinsics: {where} must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]], got {K.tolist()}")
-    if not (0 <= cx <= W and 0 <= cy <= H):
-        raise ValueError(f"intrinsics: {where} principal point ({cx}, {cy}) lies outside the {W}x{H} image")
+    if not (abs(cx - W / 2) <= CENTRE_SHIFT * W and abs(cy - H / 2) <= CENTRE_SHIFT * H):
+        raise ValueError(f"intrinsics: {where} principal point ({cx}, {cy}) lies more than {CENTRE_SHIFT:.0%} of the "
+                         f"{W}x{H} image from its centre; intrinsics of another resolution?")
     if not (0.2 * W <= fx <= 10 * W and 0.2 * W <= fy <= 10 * W):
         raise ValueError(f"intrinsics: {where} focal lengths fx = {fx}, fy = {fy} px are implausible for a {W}x{H} "
                          f"image (expected {0.2 * W:.0f}-{10 * W:.0f} px); intrinsics of another resolution?")
@@ -107,8 +130,7 @@ def check_intrinsics(K, size: tuple[int, int], where: str = "K") -> np.ndarray:
 
 
 def load_mask(path, depth: np.ndarray) -> np.ndarray:
-    path = _file(path, "mask")
-    mask = np.asarray(Image.open(path))
+    mask = np.asarray(_image(path, "mask"))
     if mask.ndim == 3:
         mask = mask.max(axis=-1)
     mask = mask != 0
@@ -123,10 +145,11 @@ def load_mask(path, depth: np.ndarray) -> np.ndarray:
     return mask
 
 
-def load_observation(rgb, depth, intrinsics, depth_scale: float, mask=None) -> Observation:
-    """An ``Observation`` from file paths, every check applied (errors name the file and the value)."""
+def load_observation(rgb, depth, intrinsics, depth_scale: float, mask=None, force: bool = False) -> Observation:
+    """An ``Observation`` from file paths, every check applied (errors name the file and the value;
+    ``force``: an implausible depth scale only warns)."""
     colour = load_rgb(rgb)
-    metres = load_depth(depth, depth_scale)
+    metres = load_depth(depth, depth_scale, force)
     if colour.shape[:2] != metres.shape:
         raise ValueError(f"rgb / depth: sizes differ: {rgb} is {colour.shape[1]}x{colour.shape[0]}, {depth} is "
                          f"{metres.shape[1]}x{metres.shape[0]} (register depth to colour first)")

@@ -16,7 +16,6 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import trimesh
 
-from ..kernels.closing import closed_opening
 from ..shapes import pad_rows, padded_size
 from ..types import GripperSDF
 
@@ -223,6 +222,8 @@ class GripperModel:
             raise ValueError(f"points: expected (N, 3) metres, got shape {points.shape}")
         if not self.finger_parts:
             return widths
+        from ..kernels.closing import closed_opening  # JAX: loaded when first needed
+
         g, n = padded_size(len(poses)), padded_size(len(points))
         closed = closed_opening(*(pad_rows(a.astype(np.float32), size, fill) for a, size, fill in (
             (poses, g, np.eye(4)), (widths, g, 0.0), (points, n, 0.0))), np.arange(n) < len(points), self.sdf(),

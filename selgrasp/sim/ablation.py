@@ -13,12 +13,14 @@ counts); ``out/by_generator.json`` holds ``{generator: that summary}``; ``out/ab
 from __future__ import annotations
 
 import json
+import logging
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
 
 from ..config import COMBINED_GENERATORS, NAMED_GENERATORS, PipelineConfig
+from ..run_folders import RecordWriter, locking, read_records
 from .demo import VARIANTS, default_segmentation
 from .eval_generator import wilson
 from .objects import OBJECTS
@@ -48,7 +50,7 @@ def run_records(jobs, log, workers: int = 1, progress=None) -> list[dict]:
     jobs = [CellJob(*job) for job in jobs]
     jobs = [job._replace(segmentation=job.segmentation or segmentation) for job in jobs]
     log = Path(log)
-    records = [json.loads(line) for line in log.read_text().splitlines() if line] if log.is_file() else []
+    records = _unique(read_records(log, check=_whole_record), log)
     wanted = {_job_key(job): _made_with(job.segmentation, json.loads(json.dumps(job.overrides))) for job in jobs}
     if other := [r for r in records if record_key(r) in wanted
                  and _made_with(r.get("segmentation"), r.get("overrides")) != wanted[record_key(r)]]:
@@ -57,14 +59,30 @@ def run_records(jobs, log, workers: int = 1, progress=None) -> list[dict]:
                          f"with {wanted[record_key(other[0])]} (torch, the segmenter's weights or --config changed?): "
                          "remove those records or write to another folder")
     done = {record_key(r) for r in records}
-    with log.open("a") as f:
+    with RecordWriter(log) as writer:
         for record in run_cell_trials([job for job in jobs if _job_key(job) not in done], workers):
-            f.write(json.dumps(record) + "\n")
-            f.flush()
+            writer.write(record)
             records.append(record)
             if progress:
                 progress(record)
     return [r for r in records if record_key(r) in wanted]
+
+
+def _unique(records: list[dict], log: Path) -> list[dict]:
+    """``records`` with each trial once (the first record of it): a log that two unlocked runs wrote into
+    holds some twice, and counting both would double them in every summary."""
+    first = {}
+    for record in records:
+        first.setdefault(record_key(record), record)
+    if len(first) < len(records):
+        logging.getLogger("selgrasp").warning("%s: %d records repeat a trial already recorded; each counted once",
+                                              log, len(records) - len(first))
+    return list(first.values())
+
+
+def _whole_record(record: dict) -> None:
+    """``KeyError`` unless ``record`` has what the summaries read."""
+    record_key(record), record["success"], record["reason"]
 
 
 def summarise(records: list[dict], variants=VARIANTS) -> dict:
@@ -84,6 +102,7 @@ def summarise(records: list[dict], variants=VARIANTS) -> dict:
     return summary
 
 
+@locking("out", "ablation")
 def run_ablation(objects, trials, out, generators=("graspnet",), variants=("stages1-6", "stages1-10", "full"),
                  workers: int = 1, progress=None, overrides: dict | None = None) -> dict:
     """Run (or finish) the ablation into ``out`` (see the module docstring); returns ``{generator: summary}``

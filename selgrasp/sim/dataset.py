@@ -17,6 +17,7 @@ import numpy as np
 from PIL import Image
 
 from ..models.segmentation.coco import rle
+from ..run_folders import locking
 from .camera import Intrinsics, look_at, render
 from .cell import build_cell, object_poses, settle
 from .objects import OBJECTS, object_mesh
@@ -77,6 +78,7 @@ def _render_image(job) -> dict | None:
                 area=int(mask.sum()), segmentation=rle(mask))
 
 
+@locking("out_dir", "make-dataset")
 def write_dataset(out_dir, per_object: int = 150, seed: int = 0, intrinsics: Intrinsics | None = None,
                   val_fraction: float = 0.2, workers: int = 1, progress=None) -> dict[str, Path]:
     """Render ``per_object`` images of each of the six objects (one object per scene, as the paper pasted

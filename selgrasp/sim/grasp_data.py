@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 from pathlib import Path
 
 import jax
@@ -46,6 +47,7 @@ from ..robot.arm_clearance import ArmClearance
 from ..robot.grippers import load_gripper
 from ..robot.mount import HandEyeMount
 from ..robot.paths import level_out
+from ..run_folders import locking
 from ..transforms import invert_rigid, transform_points
 from ..types import Observation
 from .camera import DepthNoise, orbit, render
@@ -341,10 +343,13 @@ def _write_shard(job) -> tuple[int, int, int]:
     except Unseen as err:  # no shard; the note keeps a resumed run from drawing it again
         (Path(out) / f"object_{seed:06d}.unseen").write_text(f"{err}\n")
         return seed, 0, 0
-    np.savez_compressed(Path(out) / f"object_{seed:06d}.npz", **data)
+    partial = Path(out) / f".object_{seed:06d}.{os.getpid()}.partial.npz"  # a killed run leaves no cut shard
+    np.savez_compressed(partial, **data)
+    os.replace(partial, Path(out) / f"object_{seed:06d}.npz")
     return seed, int(data["success"].sum()), len(data["success"])
 
 
+@locking("out", "make-grasp-data")
 def make_grasp_data(out, objects: int, seed: int = 0, config: GraspDataConfig | None = None, workers: int = 1,
                     progress=None) -> dict:
     """Write the shards of ``objects`` objects (seeds ``seed`` .. ``seed + objects - 1``) under ``out``, by

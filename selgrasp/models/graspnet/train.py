@@ -24,6 +24,7 @@ import numpy as np
 import optax
 
 from ...robot.gripper import GripperModel
+from ...run_folders import locking
 from .frames import canonical_frame, control_point_distance, control_points
 from .model import SCALE, GraspNet, ModelConfig
 
@@ -195,6 +196,7 @@ def _optimizer(cfg: TrainConfig):
     return optax.chain(optax.clip_by_global_norm(1.0), optax.adam(schedule))
 
 
+@locking("checkpoints", "train-generator")
 def train(data_folder, gripper: GripperModel, checkpoints, cfg: TrainConfig | None = None,
           model_config: ModelConfig | None = None, progress=None, max_seconds: float | None = None,
           init: GraspNet | None = None):

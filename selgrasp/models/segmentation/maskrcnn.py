@@ -29,6 +29,7 @@ from torchvision.models.detection.mask_rcnn import MaskRCNNHeads, MaskRCNNPredic
 from torchvision.ops import MultiScaleRoIAlign
 from torchvision.transforms import v2
 
+from ...run_folders import locking
 from ...sim.objects import OBJECTS
 from .coco import decode_rle, split_path
 from .protocol import Instances, instances_from_masks, select_by_name
@@ -140,6 +141,7 @@ def _boxes(masks: torch.Tensor) -> torch.Tensor:
     return torch.tensor(boxes, dtype=torch.float32).reshape(-1, 4)
 
 
+@locking("checkpoints", "train-segmenter")
 def train_segmenter(model: MaskRCNN, data, config: SegmenterTrainConfig | None = None, checkpoints=None,
                     max_minutes: float | None = None, device: str = "cpu", progress=None) -> list[dict]:
     """Train ``model`` in place on ``data``'s train split; resumes from ``checkpoints/latest.pt`` (written every
