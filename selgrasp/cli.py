@@ -35,7 +35,7 @@ import numpy as np
 from . import __version__
 from .config import COMBINED_GENERATORS, GRASP_GENERATORS, NAMED_GENERATORS
 from .errors import CommandError, UsageError
-from .files import DEMO_FILES, PLAN_FILES
+from .files import DEMO_FILES, EVAL_FILES, EXAMPLE_FILES, PLAN_FILES
 from .names import GRIPPER_NAMES, OBJECT_NAMES
 from .outputs import OutputFile, OutputFolder
 
@@ -86,7 +86,7 @@ def _check(args) -> int:
 def _output(kind, path: str, what: str = "--out", **options):
     """``OutputFile`` / ``OutputFolder`` for ``path``, checked before any work (a usage error if unusable)."""
     try:
-        return kind(path, what, **options)
+        return kind(path, what=what, **options)
     except ValueError as err:
         raise UsageError(str(err)) from None
 
@@ -207,9 +207,11 @@ def _serve(args) -> int:
 
 
 def _example(args) -> int:
+    out = _output(OutputFolder, args.out, outputs=EXAMPLE_FILES)
     from .sim.synthetic import write_example
 
-    paths = write_example(args.out, seed=args.seed)
+    with out.writing() as folder:
+        paths = write_example(folder, seed=args.seed)
     print(f"wrote {', '.join(p.name for p in paths.values())} to {args.out} (depth scale 1000)")
     return 0
 
@@ -333,6 +335,7 @@ def _train_segmenter(args) -> int:
 
 
 def _eval_segmenter(args) -> int:
+    output = _output(OutputFolder, args.out, outputs=EVAL_FILES)
     maskrcnn = _maskrcnn("eval-segmenter")
     import torch
 
@@ -354,9 +357,9 @@ def _eval_segmenter(args) -> int:
         raise UsageError(str(err)) from None
     ap.update(images=len(seconds), seconds_per_image=float(np.median(seconds[1:] or seconds)),
               device=torch.cuda.get_device_name() if device == "cuda" else "cpu")
+    with output.writing() as folder:
+        (folder / "ap.json").write_text(json.dumps(ap, indent=1))
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "ap.json").write_text(json.dumps(ap, indent=1))
     print(f"mask AP {ap['mask_ap']:.3f} (AP50 {ap['mask_ap50']:.3f}), box AP {ap['box_ap']:.3f}; per class: "
           + ", ".join(f"{k} {v:.3f}" for k, v in ap["per_class"].items())
           + f"; {1000 * ap['seconds_per_image']:.0f} ms per image (median, {ap['device']}); wrote {out / 'ap.json'}")
@@ -412,6 +415,7 @@ def _eval_generator(args) -> int:
     from .sim.eval_generator import EvalConfig, eval_figures, evaluate_generators, held_out_objects
     from .sim.objects import OBJECTS, load_object, object_file
 
+    output = _output(OutputFolder, args.out, outputs=EVAL_FILES)
     if args.procedural and args.objects:
         raise UsageError("eval-generator: give --objects or --procedural, not both")
     if args.procedural:
@@ -426,11 +430,11 @@ def _eval_generator(args) -> int:
                         setting=args.setting, seat_depth=args.seat_depth)
     summary, scenes = evaluate_generators(objects, args.generators.split(","), config, args.weights, args.workers,
                                           progress=_progress(1 + len(objects) * args.trials, "scene"))
+    with output.writing() as folder:
+        (folder / "eval.json").write_text(json.dumps(summary, indent=1))
+        (folder / "scenes.json").write_text(json.dumps(dict(config=dataclasses.asdict(config), scenes=scenes)))
+        eval_figures(summary, scenes, folder)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "eval.json").write_text(json.dumps(summary, indent=1))
-    (out / "scenes.json").write_text(json.dumps(dict(config=dataclasses.asdict(config), scenes=scenes)))
-    eval_figures(summary, scenes, out)
     for name, objects in summary.items():
         rows = ", ".join(f"{o} {m['top1']:.2f}/{m['top10']:.2f}" for o, m in objects.items())
         means = {k: np.mean([m[k] for m in objects.values()]) for k in ("top1", "top10", "coverage",

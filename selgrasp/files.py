@@ -11,6 +11,9 @@ TRAJECTORY_HEADER = "t_s,q1_rad,q2_rad,q3_rad,q4_rad,q5_rad,q6_rad"
 PLAN_FILES = ("grasps.npz", "object_points.npy", "scene_points.npy", "trajectory.csv", "summary.json", "overlay.png",
               "funnel.png", "report.html")  # what selgrasp plan writes (report.write_outputs)
 DEMO_FILES = (*PLAN_FILES, "result.json", "camera_*.png", "execution_*.png")  # and selgrasp demo
+EXAMPLE_FILES = ("rgb.png", "depth.png", "mask.png", "intrinsics.json", "joints.json", "camera_pose.json",
+                 "config.yaml")  # selgrasp example (sim.synthetic.write_example)
+EVAL_FILES = ("eval.json", "scenes.json", "*.png", "ap.json")  # selgrasp eval-generator, eval-segmenter
 
 
 def write_grasps(path: Path, poses, widths, scores, valid, collision_free, ik_ok=None) -> Path:

@@ -1,9 +1,10 @@
 """Where a command's results go: checked before any work, written whole or not at all.
 
-``OutputFolder`` (``plan``, ``demo``): a run writes into a fresh folder beside ``--out`` and that folder
-replaces ``--out`` only once every file is written, so a folder never mixes two runs (a run that finds no
-grasp leaves no earlier ``trajectory.csv`` behind) and a failed run leaves the previous results untouched. A
-marker file tells a folder a run wrote; a non-empty folder without it is refused, never replaced.
+``OutputFolder`` (``plan``, ``demo``, ``example``, ``eval-*``): a run writes into a fresh folder beside
+``--out`` and that folder replaces ``--out`` only once every file is written, so a folder never mixes two
+runs (a run that finds no grasp leaves no earlier ``trajectory.csv`` behind) and a failed run leaves the
+previous results untouched. Only a folder holding nothing but the command's own kind of files is replaced;
+any other is refused, never deleted.
 ``OutputFile`` (``check``): the same for one file (written beside it, then renamed over it).
 """
 
@@ -14,8 +15,6 @@ import os
 import shutil
 import tempfile
 from pathlib import Path
-
-MARKER = ".selgrasp-run"  # in every folder an OutputFolder wrote
 
 
 def _writable_parent(path: Path, what: str) -> Path:
@@ -31,17 +30,16 @@ def _writable_parent(path: Path, what: str) -> Path:
 
 
 class OutputFolder:
-    """``--out`` checked now (not a file, its folder writable, empty or an earlier run's); ``writing()`` later
-    gives the folder to fill and puts it in place when the block ends without an error."""
+    """``--out`` checked now (not a file, its folder writable, new, empty or an earlier run's: nothing in it
+    but files named as ``outputs``, the command's name patterns); ``writing()`` later gives the folder to fill
+    and puts it in place when the block ends without an error."""
 
-    def __init__(self, path, what: str = "--out", outputs: tuple[str, ...] = ()):
-        """``outputs``: name patterns of the command's files; a folder of those alone (written before the
-        marker existed) also counts as an earlier run's."""
+    def __init__(self, path, outputs: tuple[str, ...], what: str = "--out"):
         self.path, self.what = Path(path), what
         if self.path.exists() and not self.path.is_dir():
             raise ValueError(f"{what}: expected a folder, got the existing file {self.path}")
-        if self.path.is_dir() and not (self.path / MARKER).exists():
-            foreign = [p.name for p in self.path.iterdir() if not any(p.match(o) for o in outputs)]
+        if self.path.is_dir():
+            foreign = [p.name for p in self.path.iterdir() if p.is_dir() or not any(p.match(o) for o in outputs)]
             if foreign:
                 raise ValueError(f"{what}: {self.path} holds files no selgrasp run wrote ({', '.join(foreign[:3])}"
                                  f"{', ...' if len(foreign) > 3 else ''}); give a new or empty folder")
@@ -52,7 +50,6 @@ class OutputFolder:
         staging = Path(tempfile.mkdtemp(dir=self.parent, prefix=f".{self.path.name}.partial-"))
         try:
             yield staging
-            (staging / MARKER).write_text("written by one selgrasp run; replaced whole by the next\n")
             old = None
             if self.path.exists():
                 old = Path(tempfile.mkdtemp(dir=self.parent, prefix=f".{self.path.name}.old-"))

@@ -20,7 +20,7 @@ import selgrasp
 from selgrasp.cli import main
 from selgrasp.errors import CommandError
 from selgrasp.files import PLAN_FILES
-from selgrasp.outputs import MARKER, OutputFile, OutputFolder
+from selgrasp.outputs import OutputFile, OutputFolder
 from selgrasp.run_folders import RecordWriter, locked, read_records
 
 
@@ -119,28 +119,22 @@ def test_bad_check_inputs_and_the_exit_codes_of_a_process(tmp_path, capsys):
 
 def test_an_output_folder_is_replaced_whole_or_not_at_all(tmp_path):
     out = tmp_path / "plan"
-    with OutputFolder(out).writing() as folder:
+    with OutputFolder(out, PLAN_FILES).writing() as folder:
         (folder / "trajectory.csv").write_text("old plan")
         (folder / "summary.json").write_text('{"chosen": 3}')
-    assert (out / "trajectory.csv").read_text() == "old plan" and (out / MARKER).exists()
-    with pytest.raises(RuntimeError), OutputFolder(out).writing() as folder:
+    assert (out / "trajectory.csv").read_text() == "old plan"
+    with pytest.raises(RuntimeError), OutputFolder(out, PLAN_FILES).writing() as folder:
         (folder / "summary.json").write_text('{"chosen": null}')
         raise RuntimeError("the run failed while writing")
     assert (out / "trajectory.csv").read_text() == "old plan"  # the failed run changed nothing
-    with OutputFolder(out).writing() as folder:  # a run that found no grasp writes no trajectory
+    with OutputFolder(out, PLAN_FILES).writing() as folder:  # a run that found no grasp writes no trajectory
         (folder / "summary.json").write_text('{"chosen": null}')
-    assert sorted(p.name for p in out.iterdir()) == [MARKER, "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json"]
     assert [p.name for p in tmp_path.iterdir()] == ["plan"]  # no staging folder left behind
-    older = tmp_path / "older"  # a plan's files from before the marker: an earlier run's too
-    older.mkdir()
-    (older / "trajectory.csv").write_text("older plan")
-    with OutputFolder(older, outputs=PLAN_FILES).writing() as folder:
-        (folder / "summary.json").write_text("{}")
-    assert not (older / "trajectory.csv").exists()
-    (older / "notes.txt").write_text("the user's")
-    (older / MARKER).unlink()
-    with pytest.raises(ValueError, match=r"holds files no selgrasp run wrote \(notes.txt\)"):
-        OutputFolder(older, outputs=PLAN_FILES)
+    (out / "notes.txt").write_text("the user's")
+    (out / "more").mkdir()
+    with pytest.raises(ValueError, match=r"holds files no selgrasp run wrote \(more, notes.txt\)"):
+        OutputFolder(out, PLAN_FILES)  # never deleted
     with OutputFile(tmp_path / "v.npy").writing() as path:
         path.write_text("x")
     assert (tmp_path / "v.npy").read_text() == "x"
