@@ -274,3 +274,13 @@ def test_check_collisions_agrees_with_the_oracle_or_refuses(seed, G, N, spread, 
         got = selgrasp.check_collisions(poses, points, gripper, widths, backend=backend)
         assert got.shape == (G,) and got.dtype == bool
         np.testing.assert_array_equal(got[sure], want[sure])
+
+
+def test_penetration_cost_checks_shapes_under_jit_too():
+    import jax
+    import jax.numpy as jnp
+
+    gripper = selgrasp.load_gripper()
+    cost = jax.jit(lambda P, W, X: selgrasp.penetration_cost(P, X, gripper, W))
+    with pytest.raises(ValueError, match=r"widths: expected .* and \(G,\), got \(3, 4, 4\), \(5, 3\) and \(2,\)"):
+        cost(jnp.tile(jnp.eye(4), (3, 1, 1)), jnp.zeros(2), jnp.zeros((5, 3)))
