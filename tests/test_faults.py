@@ -284,3 +284,42 @@ def test_penetration_cost_checks_shapes_under_jit_too():
     cost = jax.jit(lambda P, W, X: selgrasp.penetration_cost(P, X, gripper, W))
     with pytest.raises(ValueError, match=r"widths: expected .* and \(G,\), got \(3, 4, 4\), \(5, 3\) and \(2,\)"):
         cost(jnp.tile(jnp.eye(4), (3, 1, 1)), jnp.zeros(2), jnp.zeros((5, 3)))
+
+
+FAKE_ABLATION = """
+import sys, time
+from selgrasp.sim import ablation, trials
+
+def fake_trial(name, seed, variant, generator, segmentation, pose=None, overrides=None):
+    time.sleep(float(sys.argv[2]))
+    held = variant == "full" and seed % 2 == 0
+    return dict(object=name, seed=seed, variant=variant, generator=generator, segmentation=segmentation,
+                success=held, reason="held" if held else "no grasp survived")
+
+trials.cell_trial, trials._warm_up, ablation.default_segmentation = fake_trial, lambda: None, lambda: "model"
+print(ablation.run_ablation(["vase", "nozzle"], 4, sys.argv[1], variants=("full", "stages1-6")))
+"""
+
+
+def test_an_ablation_killed_mid_run_resumes_to_the_uninterrupted_summary(tmp_path):
+    """kill -9 after a few records (the trial stubbed to take 0.1 s): the rerun adds only the missing trials, no
+    record twice, and its summary equals a run never interrupted."""
+    import ast
+    import time
+
+    def run(out, delay, kill_after=None):
+        process = subprocess.Popen([sys.executable, "-c", FAKE_ABLATION, str(out), str(delay)],
+                                   stdout=subprocess.PIPE, text=True)
+        while kill_after is not None and process.poll() is None:
+            log = out / "records.jsonl"
+            if log.is_file() and len(log.read_text().splitlines()) >= kill_after:
+                process.kill()
+            time.sleep(0.02)
+        stdout, _ = process.communicate()
+        return ast.literal_eval(stdout.strip()) if process.returncode == 0 else None
+
+    assert run(tmp_path / "killed", 0.1, kill_after=5) is None
+    resumed = run(tmp_path / "killed", 0.0)
+    records = [json.loads(line) for line in (tmp_path / "killed" / "records.jsonl").read_text().splitlines()]
+    assert len(records) == 16 and len({(r["object"], r["seed"], r["variant"]) for r in records}) == 16
+    assert resumed == run(tmp_path / "whole", 0.0)
