@@ -2,11 +2,11 @@
 records that survive a kill.
 
 ``locked(folder, command)`` (or the ``locking`` decorator) holds an exclusive ``flock`` on
-``folder/.selgrasp.lock`` for the run (the
-kernel drops it when the process dies, even by ``kill -9``); a second run is refused with the holder's
-command, pid, host and start time. ``read_records`` reads a JSON-lines file, setting aside (with a warning
-naming file and line) any line that is not a whole record, so those trials are simply run again;
-``RecordWriter`` appends one record per line, flushed and ``fsync``-ed before the next.
+``folder/.selgrasp.lock`` for the run (the kernel drops it when the process dies, even by ``kill -9``); a
+second run is refused with the holder's command, pid, host and start time. ``read_records`` reads a
+JSON-lines file, setting aside (with a warning naming file and line) any line that is not a whole record, so
+those trials are simply run again; ``RecordWriter`` appends one record per line, flushed and ``fsync``-ed
+before the next.
 """
 
 from __future__ import annotations
