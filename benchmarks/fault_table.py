@@ -70,8 +70,15 @@ def cases(tmp: Path) -> list[tuple[str, list[str]]]:
                                                                  str(tmp / "v.npy")]),
         ("check with a truncated .npy", check + ["--points", str(tmp / "cut.npy"), "--out", str(tmp / "v.npy")]),
         ("check --out an existing folder", check + ["--points", str(tmp / "poses.npy"), "--out", str(tmp)]),
+        ("ablation into a folder another run holds", ["ablation", "--objects", "vase", "--trials", "1", "--out",
+                                                      str(tmp / "held")]),
+        ("make-grasp-data --out an existing file", ["make-grasp-data", "--objects", "1", "--out", str(tmp / "a_file")]),
     ]
     return found
+
+
+HOLDER = "import sys, time; from selgrasp.run_folders import locked\nwith locked(sys.argv[1], 'ablation'):\n" \
+         "    print('held', flush=True); time.sleep(600)"
 
 
 def main(argv=None):
@@ -80,6 +87,9 @@ def main(argv=None):
     args = parser.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        holder = subprocess.Popen([sys.executable, "-c", HOLDER, str(Path(tmp) / "held")], stdout=subprocess.PIPE,
+                                  text=True)
+        holder.stdout.readline()
         for name, command in cases(Path(tmp)):
             start = time.perf_counter()
             run = subprocess.run([sys.executable, "-m", "selgrasp.cli", *command], capture_output=True, text=True)
@@ -89,6 +99,7 @@ def main(argv=None):
             rows.append(dict(case=name, exit_code=run.returncode, seconds=round(seconds, 2),
                              traceback="Traceback" in run.stderr, message=message))
             print(f"{run.returncode}  {seconds:5.1f} s  {name}: {message[:110]}", flush=True)
+        holder.kill()
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "faults.json").write_text(json.dumps(rows, indent=1))
     table = ["| case | exit code | seconds | message |", "|---|---:|---:|---|"]

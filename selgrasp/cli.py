@@ -38,6 +38,7 @@ from .errors import CommandError, UsageError
 from .files import DEMO_FILES, EVAL_FILES, EXAMPLE_FILES, PLAN_FILES
 from .names import GRIPPER_NAMES, OBJECT_NAMES
 from .outputs import OutputFile, OutputFolder
+from .run_folders import check_free
 
 # The work's modules (JAX, Warp, trimesh, MuJoCo) are imported in the commands that use them, so that --help and
 # argument errors answer at once.
@@ -244,6 +245,7 @@ def _demo(args) -> int:
 
 
 def _make_dataset(args) -> int:
+    check_free(args.out, "make-dataset")
     from .sim.dataset import write_dataset
 
     paths = write_dataset(args.out, per_object=args.per_object, seed=args.seed, val_fraction=args.val_fraction,
@@ -253,6 +255,7 @@ def _make_dataset(args) -> int:
 
 
 def _ablation(args) -> int:
+    check_free(args.out, "ablation")
     from .config import yaml_mapping
     from .sim.ablation import run_ablation
     from .sim.objects import OBJECTS
@@ -283,6 +286,7 @@ def _ablation(args) -> int:
 
 
 def _make_grasp_data(args) -> int:
+    check_free(args.out, "make-grasp-data")
     from .sim.grasp_data import GraspDataConfig, make_grasp_data
     from .sim.procedural import KINDS, TABLE_KINDS
 
@@ -300,6 +304,7 @@ def _make_grasp_data(args) -> int:
 
 
 def _train_segmenter(args) -> int:
+    check_free(args.checkpoints, "train-segmenter")
     maskrcnn = _maskrcnn("train-segmenter")
     import torch
     import torchvision
@@ -367,6 +372,7 @@ def _eval_segmenter(args) -> int:
 
 
 def _train_generator(args) -> int:
+    check_free(args.checkpoints, "train-generator")
     import platform
 
     import jax
@@ -656,7 +662,7 @@ def main(argv: list[str] | None = None) -> int:
 def _error_message(err: Exception) -> str:
     """What the user reads: the message of a refused input or a failed step; for anything else (a bug, or a
     failure no check anticipated) its type too and where to look."""
-    if isinstance(err, (UsageError, ValueError, OSError, RuntimeError, ImportError)):
+    if isinstance(err, (ValueError, OSError, RuntimeError, ImportError)):  # UsageError among them
         return str(err)
     return f"{type(err).__name__}: {err} (unexpected; run again with --debug for the traceback)"
 

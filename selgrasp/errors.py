@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 
-class UsageError(Exception):
-    """A bad argument, input file, setting or missing extra, found before any work: ``selgrasp: error: <what>:
-    <why>`` and exit code 2."""
+class UsageError(ValueError):
+    """A bad argument, input file, setting, folder or missing extra, found before any work: ``selgrasp: error:
+    <what>: <why>`` and exit code 2 (a ``ValueError`` to library callers)."""
 
 
 class CommandError(SystemExit):

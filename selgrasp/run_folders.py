@@ -22,27 +22,29 @@ import socket
 import time
 from pathlib import Path
 
+from .errors import UsageError
+
 log = logging.getLogger("selgrasp")
 LOCK_NAME = ".selgrasp.lock"
 
 
 @contextlib.contextmanager
 def locked(folder, command: str):
-    """Hold ``folder``'s run lock (made, with the folder, if missing) for the block; ``ValueError`` naming
-    the holder if another process has it."""
+    """Hold ``folder``'s run lock (made, with the folder, if missing) for the block; ``UsageError`` (a
+    ``ValueError``) naming the holder if another process has it."""
     folder = Path(folder)
     try:
         folder.mkdir(parents=True, exist_ok=True)
         file = open(folder / LOCK_NAME, "a+")  # noqa: SIM115 (closed by the with block below)
     except OSError as err:  # an existing file, a folder that cannot be made or written
-        raise ValueError(f"{folder}: expected a folder this run can write, got {err.strerror or err}") from None
+        raise UsageError(f"{folder}: expected a folder this run can write, got {err.strerror or err}") from None
     with file:
         try:
             fcntl.flock(file, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             file.seek(0)
             holder = file.read().strip() or "another process"
-            raise ValueError(f"{folder} is in use by {holder}; wait for it to finish or write to another folder") \
+            raise UsageError(f"{folder} is in use by {holder}; wait for it to finish or write to another folder") \
                 from None
         file.seek(0)
         file.truncate()
@@ -54,6 +56,12 @@ def locked(folder, command: str):
         finally:
             file.truncate(0)
             fcntl.flock(file, fcntl.LOCK_UN)
+
+
+def check_free(folder, command: str) -> None:
+    """Refuse now what ``locked`` would refuse once the command has loaded its modules (seconds later)."""
+    with locked(folder, command):
+        pass
 
 
 def locking(argument: str, command: str):

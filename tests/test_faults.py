@@ -150,6 +150,10 @@ def test_a_locked_run_folder_refuses_a_second_run_and_frees_itself_when_its_hold
         assert holder.stdout.readline().strip() == "held"
         with pytest.raises(ValueError, match=rf"in use by selgrasp ablation \(pid {holder.pid} on "):
             run_ablation(["part1"], 1, tmp_path)  # refused before any trial
+        for argv in (["ablation", "--objects", "vase", "--trials", "1"], ["make-grasp-data", "--objects", "1"]):
+            with pytest.raises(CommandError, match="in use by selgrasp ablation") as raised:
+                main([*argv, "--out", str(tmp_path)])
+            assert raised.value.code == 2
         assert not (tmp_path / "records.jsonl").exists()
     finally:
         holder.kill()  # as kill -9: the kernel drops the lock
