@@ -8,6 +8,7 @@ Numbers are >= 0 unless a rule below says otherwise (every length, angle, count 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import numbers
 import types
@@ -61,13 +62,18 @@ def problems(config) -> list[str]:
 
 def _settings(config, prefix: str = ""):
     """``(key, value, type hint)`` of every leaf setting, sections flattened to "section.field"."""
-    hints = typing.get_type_hints(type(config))
+    hints = _hints(type(config))
     for field in dataclasses.fields(config):
         value = getattr(config, field.name)
         if dataclasses.is_dataclass(value):
             yield from _settings(value, f"{prefix}{field.name}.")
         else:
             yield f"{prefix}{field.name}", value, hints[field.name]
+
+
+@functools.cache
+def _hints(cls) -> dict:
+    return typing.get_type_hints(cls)
 
 
 def _field_problems(key: str, value, hint) -> list[str]:

@@ -28,8 +28,7 @@ def plan_inputs(args, config: PipelineConfig | None = None) -> tuple[PipelineCon
     ``target_pixel`` ("u,v") or ``target`` (a class name, with ``segmenter_weights``); ``joints`` or
     ``camera_pose`` (JSON paths) or neither; ``plane``, ``seed``, ``gripper``, ``backend``, ``generator`` and
     ``config`` (a YAML path), each None to keep the config's; ``force``, if present: an implausible depth scale
-    only warns). ``config``: the base, instead of ``args.config``
-    or the default."""
+    only warns). ``config``: the base, instead of ``args.config`` or the default."""
     if config is None:
         config = PipelineConfig.from_yaml(args.config) if args.config else PipelineConfig()
     collision = dataclasses.replace(config.collision, backend=args.backend or config.collision.backend)
