@@ -293,7 +293,7 @@ def _make_grasp_data(args) -> int:
     kinds = KINDS + TABLE_KINDS if args.kinds == "all" else tuple(args.kinds.split(",")) if args.kinds else None
     try:
         config = GraspDataConfig(views=args.views, grasps=args.grasps, printer=args.printer,
-                                 depth_noise=args.depth_noise, clutter=args.clutter, kinds=kinds)
+                                 depth_noise=args.depth_noise, clutter=args.clutter, kinds=kinds, bin=args.bin)
     except ValueError as err:
         raise UsageError(f"make-grasp-data: {err}") from None
     summary = make_grasp_data(args.out, args.objects, seed=args.seed, config=config, workers=args.workers,
@@ -585,6 +585,8 @@ def main(argv: list[str] | None = None) -> int:
     grasp_data.add_argument("--clutter", type=_int_pair, default=(0, 0), metavar="LOW,HIGH",
                             help="other objects around the target on a 60 cm table, drawn from LOW..HIGH "
                             "(default 0,0: the target alone on the bed)")
+    grasp_data.add_argument("--bin", action="store_true", help="the target (and its --clutter) in a 40 cm tote "
+                            "with 12 cm walls, seen from above the walls")
     grasp_data.add_argument("--kinds", help="comma-separated procedural kinds to draw from, or 'all' (default: "
                             "those of the shipped weights' data; 'all' adds tubes, mugs, bowls, plates, bananas)")
     grasp_data.add_argument("--workers", type=int, default=1, help="processes")

@@ -155,3 +155,30 @@ def test_an_object_no_camera_sees_is_noted_not_fatal(tmp_path, monkeypatch):
     assert "seen from none" in (tmp_path / "object_000031.unseen").read_text()
     monkeypatch.setattr(grasp_data, "make_object_data", lambda *a: pytest.fail("a noted seed was drawn again"))
     assert grasp_data.make_grasp_data(tmp_path, 2, seed=30)["unseen"] == 2  # resumed: nothing left to do
+
+
+def test_grasp_data_in_a_tote_sees_and_meets_its_walls(tmp_path):
+    """--bin: the target and its neighbours settle inside the tote's walls, the views look over them and the
+    scene points around the target hold the walls."""
+    pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    from selgrasp.sim.cell import TOTE, build_cell, object_poses, settle
+    from selgrasp.sim.grasp_data import GraspDataConfig, make_grasp_data
+
+    with pytest.raises(ValueError, match="bin"):
+        GraspDataConfig(bin=True, printer=True)
+    cell = build_cell(["vase", "gearbox", "nozzle"], TOTE, seed=3, frame=False)
+    settle(cell)
+    inner = TOTE.bed_side / 2
+    assert np.all(np.abs(object_poses(cell)[:, :2, 3]) < inner)
+    names = {cell.model.geom(i).name for i in range(cell.model.ngeom)}
+    assert {"bin_front", "bin_back", "bin_left", "bin_right"} <= names
+    make_grasp_data(tmp_path, 1, seed=11, config=GraspDataConfig(views=2, grasps=8, clutter=(2, 2), bin=True))
+    data = np.load(tmp_path / "object_000011.npz")
+    assert bool(data["bin"]) and int(data["clutter"]) == 2
+    for v in range(2):
+        T = data["T_world_camera"][v].astype(np.float64)
+        scene = data["scene_points"][v].astype(np.float64) @ T[:3, :3].T + T[:3, 3]  # world
+        on_walls = (np.abs(np.abs(scene[:, :2]).max(axis=1) - inner) < 0.01) & (scene[:, 2] > TOTE.bed_top + 0.01)
+        assert on_walls.any() or np.linalg.norm(data["T_world_object"][:2, 3]) < inner - 0.15  # walls in reach
+        elevation = np.degrees(np.arcsin(-T[2, 2]))  # the optical axis (+z) points down this much
+        assert 45 < elevation < 90

@@ -42,7 +42,8 @@ MAX_SLIP, MAX_TILT = 0.05, np.radians(15.0)  # m, rad
 class PrinterConfig:
     """Metres. bed: plate side and thickness, height of its top above the table; frame: outer x (depth),
     y (width), z (height) of the extrusion frame, post section; gantry: height of the bar's centre above the
-    bed top (where the X axis stopped after the print); enclosure: inner x, y, z and wall thickness."""
+    bed top (where the X axis stopped after the print); enclosure: inner x, y, z and wall thickness;
+    bin_height: walls this high around the bed, outside its edges (a tote; 0: none)."""
 
     bed_side: float = 0.235
     bed_thickness: float = 0.008
@@ -52,9 +53,11 @@ class PrinterConfig:
     gantry_height: float = 0.25
     enclosure: tuple[float, float, float] = (0.62, 0.60, 0.70)
     wall: float = 0.005
+    bin_height: float = 0.0
 
 
 TABLETOP = PrinterConfig(bed_side=0.6, bed_top=0.06)  # the bed as a 60 cm table slab (use with frame=False)
+TOTE = PrinterConfig(bed_side=0.4, bed_top=0.06, bin_height=0.12)  # a 40 cm bin, 12 cm deep (frame=False)
 
 
 @dataclasses.dataclass
@@ -84,6 +87,11 @@ def _add_printer(world, p: PrinterConfig, frame: bool = True) -> None:
     _box(world, "bed", (0, 0, p.bed_top - p.bed_thickness / 2), (s, s, p.bed_thickness / 2), bed)
     carriage = (p.bed_top - p.bed_thickness) / 2
     _box(world, "bed_carriage", (0, 0, carriage), (0.05, 0.05, carriage), metal)
+    if p.bin_height > 0:
+        h, t = p.bin_height / 2, p.wall / 2
+        for name, centre, half in (("bin_front", (-s - t, 0), (t, s + 2 * t)), ("bin_back", (s + t, 0), (t, s + 2 * t)),
+                                   ("bin_left", (0, s + t), (s, t)), ("bin_right", (0, -s - t), (s, t))):
+            _box(world, name, (*centre, p.bed_top + h), (*half, h), wall)
     if not frame:
         return
     fx, fy, fz = p.frame

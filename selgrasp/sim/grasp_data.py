@@ -22,6 +22,7 @@ One shard per object, ``DIR/object_<seed>.npz``:
   success         (G,) bool;       reason (G,) int8, index into ``REASONS``
   screened        (G,) bool: labelled by the bed-plane screen, not by a trial
   kind, size, seed, clutter        the object's kind, largest extent (m), seed and how many others lay around it
+  bin             () bool: in a tote (``GraspDataConfig.bin``)
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ from ..run_folders import locking
 from ..transforms import invert_rigid, transform_points
 from ..types import Observation
 from .camera import DepthNoise, orbit, render
-from .cell import TABLETOP, build_cell, default_robot_base, frame_points, object_poses, settle
+from .cell import TABLETOP, TOTE, build_cell, default_robot_base, frame_points, object_poses, settle
 from .demo import ENTRY_DISTANCE
 from .objects import SimObject
 from .pool import process_pool
@@ -83,7 +84,9 @@ class GraspDataConfig:
     4-12 cm) are dropped with the target, drawn uniformly; with any, the bed is a 60 cm table slab
     (``cell.TABLETOP``) seen from a wrist's or a fixed camera's 0.35-1.0 m, and the trials meet the neighbours;
     kinds: the procedural kinds the target and its neighbours are drawn from (None: ``procedural.KINDS``, as the
-    shipped weights' data; add ``procedural.TABLE_KINDS`` for tubes, mugs, bowls, plates and bananas)."""
+    shipped weights' data; add ``procedural.TABLE_KINDS`` for tubes, mugs, bowls, plates and bananas); bin: the
+    target and its neighbours in a 40 cm tote with 12 cm walls (``cell.TOTE``) instead, seen from 50-85 degrees
+    down (over the walls), the trials meeting the walls too."""
 
     views: int = 4
     grasps: int = 160
@@ -95,6 +98,7 @@ class GraspDataConfig:
     depth_noise: str = "random"
     clutter: tuple[int, int] = (0, 0)
     kinds: tuple[str, ...] | None = None
+    bin: bool = False
 
     def __post_init__(self):
         unknown = set(self.kinds or ()) - set(KINDS + TABLE_KINDS)
@@ -105,16 +109,22 @@ class GraspDataConfig:
         low, high = self.clutter
         if not 0 <= low <= high or (high and self.printer):
             raise ValueError(f"clutter: expected 0 <= low <= high, and (0, 0) inside the printer, got {self.clutter}")
+        if self.bin and self.printer:
+            raise ValueError("bin: a tote or the printer, not both")
 
 
-def view_pose(rng: np.random.Generator, target: np.ndarray, printer: bool, table: bool = False) -> np.ndarray:
+def view_pose(rng: np.random.Generator, target: np.ndarray, printer: bool, table: bool = False,
+              tote: bool = False) -> np.ndarray:
     """A training view's T_world_camera looking at ``target (3,)`` (world, m): from the printer's open front, over a
-    cluttered table (``table``: ``TABLE_DISTANCE``, 25-75 degrees down) or over a frameless bed, rolled at random."""
+    cluttered table (``table``: ``TABLE_DISTANCE``, 25-75 degrees down), into a tote (``tote``: the same distances,
+    50-85 degrees down) or over a frameless bed, rolled at random."""
     if printer:  # from the open front (-x), as the wrist camera looks in
         spread = np.radians(FRONT_AZIMUTH)
         azimuth, elevation = np.pi + rng.uniform(-spread, spread), np.radians(rng.uniform(*FRONT_ELEVATION))
     else:
-        azimuth, elevation = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(25, 75 if table else 65))
+        low, high = (50, 85) if tote else (25, 75) if table else (25, 65)
+        azimuth, elevation = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(low, high))
+        table = table or tote
     T = orbit(target, azimuth, elevation, rng.uniform(*TABLE_DISTANCE if table else (0.3, 0.5)))
     roll = np.eye(4)
     roll[:3, :3] = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi)).as_matrix()
@@ -172,8 +182,8 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     cfg = config or GraspDataConfig()
     rng = rng if rng is not None else np.random.default_rng(seed)
     gripper = load_gripper()
-    cell = build_cell([obj, *others], TABLETOP if others else None, seed=seed, free_gripper=gripper,
-                      frame=cfg.printer)
+    support = TOTE if cfg.bin else TABLETOP if others else None
+    cell = build_cell([obj, *others], support, seed=seed, free_gripper=gripper, frame=cfg.printer)
     settle(cell)
     T_obj = object_poses(cell)[0]
     surface = obj.mesh.sample(2000, seed=seed) @ T_obj[:3, :3].T + T_obj[:3, 3]
@@ -185,7 +195,7 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     for v in range(cfg.views * 3):  # views where the object is seen too little are drawn again
         if len(views) == cfg.views:
             break
-        T_wc = view_pose(rng, target, cfg.printer, table=bool(others))
+        T_wc = view_pose(rng, target, cfg.printer, table=bool(others), tote=cfg.bin)
         rgbd = render(cell, T_wc, noise=DepthNoise.random(rng) if cfg.depth_noise == "random" else True, rng=rng)
         mask = rgbd.segmentation == 0
         if mask.sum() < 50:
@@ -227,7 +237,7 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     return dict(points=np.stack(views).astype(np.float16), scene_points=np.stack(scenes).astype(np.float16),
                 T_world_camera=np.stack(cameras).astype(np.float32), T_world_object=T_obj.astype(np.float32),
                 **shard, kind=np.array(obj.name), size=np.float32(np.ptp(surface, 0).max()), seed=np.int64(seed),
-                clutter=np.int64(len(others)))
+                clutter=np.int64(len(others)), bin=np.bool_(cfg.bin))
 
 
 def _scene_near(rng, rgbd, centre: np.ndarray) -> np.ndarray:
