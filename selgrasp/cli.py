@@ -634,8 +634,9 @@ def main(argv: list[str] | None = None) -> int:
     evaluation.add_argument("--objects", nargs="+", help="mesh files (OBJ/STL, metres); default: the six paper objects")
     evaluation.add_argument("--procedural", type=int, metavar="N", help="instead, N held-out procedural objects "
                             "(every kind in turn, drawn from seeds --seed..)")
-    evaluation.add_argument("--setting", choices=("printer", "table"), default="printer",
-                            help="inside the printer, or on a cluttered table (2-6 other objects)")
+    evaluation.add_argument("--setting", choices=("printer", "table", "bin"), default="printer",
+                            help="inside the printer, on a cluttered table (2-6 other objects) or in a tote with "
+                                 "them")
     evaluation.add_argument("--trials", type=int, default=10, help="held-out scenes per object")
     evaluation.add_argument("--seat-depth", type=float, help="the learned generator's graspnet.seat_depth, m "
                             "(default: off)")

@@ -277,8 +277,9 @@ def test_wilson_interval_coverage_and_curve_area():
     assert curve_area([True, False], [0.5, 0.5]) == pytest.approx(0.5)
 
 
-def test_held_out_objects_take_every_kind_in_turn_and_table_settings_are_checked():
-    from selgrasp.sim.eval_generator import ALL_KINDS, EvalConfig, held_out_objects
+def test_held_out_objects_take_every_kind_in_turn_and_the_settings_are_checked():
+    from selgrasp.sim.cell import TOTE
+    from selgrasp.sim.eval_generator import ALL_KINDS, EvalConfig, _scene, held_out_objects
 
     objects = held_out_objects(len(ALL_KINDS) + 1, 900_000)
     assert list(objects)[:2] == ["box_900000", "cylinder_900001"] and list(objects)[-1] == "box_900015"
@@ -288,6 +289,10 @@ def test_held_out_objects_take_every_kind_in_turn_and_table_settings_are_checked
                                objects["box_900000"].mesh.vertices)  # the same seed, the same shape
     with pytest.raises(ValueError, match="setting"):
         EvalConfig(setting="shelf")
+    cell, _, T_world_object, T_wc = _scene(held_out_objects(1, 900_000)["box_900000"], 900_000,
+                                           EvalConfig(setting="bin"), None)
+    assert cell.printer == TOTE and np.all(np.abs(T_world_object[:2, 3]) < TOTE.bed_side / 2)
+    assert np.degrees(np.arcsin(-T_wc[2, 2])) > 45  # looking down over the walls
     with pytest.raises(ValueError, match="clutter"):
         EvalConfig(setting="table", clutter=(3, 1))
 

@@ -7,6 +7,7 @@ For every object and held-out scene seed, in ``EvalConfig.setting``:
 - "table": the object dropped among ``clutter`` other procedural objects (any kind, 4-12 cm) on a 60 cm table
   slab (``cell.TABLETOP``), one view from a wrist's or a fixed camera's 0.35-1.0 m, 25-75 degrees down (as
   ``make-grasp-data --clutter``'s views);
+- "bin": the same in a 40 cm tote with 12 cm walls (``cell.TOTE``), seen 50-85 degrees down (``--bin``'s views);
 then D435 noise, the simulator's mask and stages 4-8 of the pipeline (object cloud, outlier removal, scene
 cloud, 5 mm voxels). Every generator gets the same observation, key, scene cloud and support (a model that
 sees the scene gets the scene cloud; only "graspnet_refined" refines) and proposes ``candidates`` grasps;
@@ -46,7 +47,7 @@ from ..pipeline import object_cloud, scene_cloud
 from ..robot.grippers import load_gripper
 from ..types import Observation
 from .camera import orbit, render
-from .cell import TABLETOP, build_cell, frame_points, object_poses, settle
+from .cell import TABLETOP, TOTE, build_cell, frame_points, object_poses, settle
 from .grasp_data import GraspDataConfig, label_object, view_pose
 from .pool import process_pool
 from .procedural import KINDS, TABLE_KINDS, random_object
@@ -54,7 +55,7 @@ from .trials import TrialConfig, TrialRunner
 
 GENERATORS = ("graspnet", "graspnet_refined", "antipodal")
 ALL_KINDS = KINDS + TABLE_KINDS
-SETTINGS = ("printer", "table")
+SETTINGS = ("printer", "table", "bin")
 SURFACE_SAMPLES, MIN_BETWEEN = 2000, 20  # the object between the pads: 1 % of its surface in their sweep
 
 
@@ -65,9 +66,9 @@ class EvalConfig:
     match the pipeline's gripper model to about 1 mm at rest and the hand follows its moves within 2 mm; 6 mm
     was chosen when a compliant weld let it overshoot 10 mm); coverage_distance m,
     coverage_angle rad; known_views and known_grasps: the labelling that finds the object's known-good
-    grasps; setting: "printer" or "table" (the module docstring); clutter: (low, high) other objects around
-    the target on the table, drawn uniformly; seat_depth: the learned generator's ``GraspNetConfig.seat_depth``
-    (None: off, its default)."""
+    grasps; setting: "printer", "table" or "bin" (the module docstring); clutter: (low, high) other objects
+    around the target on the table or in the bin, drawn uniformly; seat_depth: the learned generator's
+    ``GraspNetConfig.seat_depth`` (None: off, its default)."""
 
     scenes: int = 10
     seed: int = 900_000
@@ -149,16 +150,16 @@ def _scene(obj, scene_seed: int, config: EvalConfig, gripper):
     """The settled cell of one scene (see the module docstring), its rng after the draws, T_world_object and
     the view's T_world_camera."""
     rng = np.random.default_rng(scene_seed)
-    table = config.setting == "table"
+    table, tote = config.setting in ("table", "bin"), config.setting == "bin"
     others = [random_object(rng, ALL_KINDS[rng.integers(len(ALL_KINDS))], size_range=(0.04, 0.12),
                             name=f"clutter{k}")
               for k in range(rng.integers(config.clutter[0], config.clutter[1] + 1))] if table else []
-    cell = build_cell([obj, *others], TABLETOP if table else None, seed=scene_seed, free_gripper=gripper,
-                      frame=not table)
+    support = TOTE if tote else TABLETOP if table else None
+    cell = build_cell([obj, *others], support, seed=scene_seed, free_gripper=gripper, frame=not table)
     settle(cell)
     T_world_object = object_poses(cell)[0]
     target = obj.mesh.vertices.mean(axis=0) @ T_world_object[:3, :3].T + T_world_object[:3, 3]
-    T_wc = view_pose(rng, target, printer=False, table=True) if table else _front_camera(rng, target)
+    T_wc = view_pose(rng, target, printer=False, table=True, tote=tote) if table else _front_camera(rng, target)
     return cell, rng, T_world_object, T_wc
 
 
