@@ -489,21 +489,16 @@ def jax_kernel(kernel, *outputs: str):
     return wp.jax_kernel(kernel, num_outputs=len(outputs), in_out_argnames=list(outputs))
 
 
-def jax_kernels(sdf: GripperSDF, margin: float = 0.0):
-    """``(mask, cost)``: functions of JAX float32 arrays ``(poses (G,4,4), widths (G,), points (N,3),
-    point_valid (N,) bool)`` returning ``(G,)`` bool (collides) and ``(G,)`` float32 (penetration cost, m^2,
-    values only) that run Warp kernels through Warp's JAX interop, so they can sit inside ``jax.jit``: the
-    mask the tiles' two passes (``_collision_warp_tiles.jax_collision_mask``), the cost ``penetration_dense``.
-    ``sdf`` and ``margin`` are baked in."""
+def jax_penetration(sdf: GripperSDF, margin: float = 0.0):
+    """A function of JAX float32 arrays ``(poses (G,4,4), widths (G,), points (N,3), point_valid (N,) bool)``
+    returning ``(G,)`` float32 penetration costs (m^2, values only) from ``penetration_dense`` through Warp's
+    JAX interop, so that it can sit inside ``jax.jit``; ``sdf`` and ``margin`` are baked in."""
     import jax.numpy as jnp
 
-    from ._collision_warp_tiles import grip_arrays, jax_collision_mask
-
-    grip = grip_arrays(jnp, sdf, [lipschitz(sdf.fixed), lipschitz(sdf.finger)])
-    fixed, finger, origins, voxels, _, table, _ = grip
-
-    def mask(poses, widths, points, point_valid):
-        return jax_collision_mask(grip, poses, widths, points, point_valid, margin)
+    fixed, finger = (jnp.asarray(g.values, jnp.float16) for g in (sdf.fixed, sdf.finger))
+    origins = jnp.asarray(np.stack([sdf.fixed.origin, sdf.finger.origin]), jnp.float32)
+    voxels = jnp.asarray([sdf.fixed.voxel_size, sdf.finger.voxel_size], jnp.float32)
+    table = jnp.asarray(sdf.finger_offsets, jnp.float32)
 
     def cost(poses, widths, points, point_valid):
         (out,) = jax_kernel(penetration_dense, "cost")(
@@ -512,4 +507,4 @@ def jax_kernels(sdf: GripperSDF, margin: float = 0.0):
             launch_dims=(poses.shape[0], POINT_BLOCKS))
         return out
 
-    return mask, cost
+    return cost

@@ -222,6 +222,11 @@ def jax_warp_kernels(gripper: GripperModel, margin: float = 0.0):
     """
     _check_inputs(np.zeros((0, 4, 4)), np.zeros((0, 3)), gripper, None, margin)
     warp_device()  # initialise Warp quietly
-    from ._collision_warp import jax_kernels
+    from ._collision_warp import jax_penetration
 
-    return jax_kernels(gripper.sdf(), margin)
+    grids, margin32 = _kernel_grids(gripper), np.float32(margin)
+
+    def mask(poses, widths, points, point_valid):
+        return _tiled_mask(grids, poses, widths, points, point_valid, margin32)
+
+    return mask, jax_penetration(gripper.sdf(), margin)
