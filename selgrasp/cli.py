@@ -290,12 +290,18 @@ def _make_grasp_data(args) -> int:
     from .sim.grasp_data import GraspDataConfig, make_grasp_data
     from .sim.procedural import KINDS, TABLE_KINDS
 
-    kinds = KINDS + TABLE_KINDS if args.kinds == "all" else tuple(args.kinds.split(",")) if args.kinds else None
+    kinds = tuple(k for name in args.kinds.split(",") for k in (KINDS + TABLE_KINDS if name == "all" else (name,))) \
+        if args.kinds else None
     try:
         config = GraspDataConfig(views=args.views, grasps=args.grasps, printer=args.printer,
-                                 depth_noise=args.depth_noise, clutter=args.clutter, kinds=kinds, bin=args.bin)
+                                 depth_noise=args.depth_noise, clutter=args.clutter, kinds=kinds, bin=args.bin,
+                                 shelf=args.shelf)
     except ValueError as err:
         raise UsageError(f"make-grasp-data: {err}") from None
+    if "mesh" in (kinds or ()):
+        from .sim.mesh_library import library_root
+
+        library_root()  # the package is there, before any worker starts
     summary = make_grasp_data(args.out, args.objects, seed=args.seed, config=config, workers=args.workers,
                               progress=_progress(None, "object"))  # shards already there are skipped
     print(f"{args.out}: {summary['objects']} objects, {summary['grasps']} grasps labelled "
@@ -405,8 +411,8 @@ def _train_generator(args) -> int:
         raise UsageError(f"train-generator: {err}") from None
     out = Path(args.out) if args.out else bundled_weights()
     steps = log["train"][-1]["step"] if log["train"] else 0
-    card = dict(model="selgrasp GraspNet (PointNet++ encoder, conditional VAE, evaluator)", data=str(args.data),
-                init=args.init, train=dataclasses.asdict(cfg), steps_done=steps,
+    card = dict(model="selgrasp GraspNet (PointNet++ encoder, conditional VAE, evaluator)",
+                data=[str(d) for d in args.data], init=args.init, train=dataclasses.asdict(cfg), steps_done=steps,
                 device=str(jax.devices()[0].device_kind),
                 host=platform.node(), date=time.strftime("%Y-%m-%d"),
                 final_train=log["train"][-1] if log["train"] else None,
@@ -418,14 +424,19 @@ def _train_generator(args) -> int:
 
 
 def _eval_generator(args) -> int:
-    from .sim.eval_generator import EvalConfig, eval_figures, evaluate_generators, held_out_objects
+    from .sim.eval_generator import EvalConfig, eval_figures, evaluate_generators, held_out_meshes, held_out_objects
     from .sim.objects import OBJECTS, load_object, object_file
 
     output = _output(OutputFolder, args.out, outputs=EVAL_FILES)
-    if args.procedural and args.objects:
-        raise UsageError("eval-generator: give --objects or --procedural, not both")
+    if sum(map(bool, (args.procedural, args.library, args.objects))) > 1:
+        raise UsageError("eval-generator: give one of --objects, --procedural and --library")
     if args.procedural:
         objects = held_out_objects(args.procedural, args.seed)
+    elif args.library:
+        try:
+            objects = held_out_meshes(args.library, args.seed)
+        except ValueError as err:
+            raise UsageError(f"eval-generator: --{err}") from None
     else:
         paths = [Path(p) for p in args.objects] if args.objects else [object_file(name) for name in OBJECTS]
         if len({p.stem for p in paths}) != len(paths):
@@ -587,8 +598,12 @@ def main(argv: list[str] | None = None) -> int:
                             "(default 0,0: the target alone on the bed)")
     grasp_data.add_argument("--bin", action="store_true", help="the target (and its --clutter) in a 40 cm tote "
                             "with 12 cm walls, seen from above the walls")
-    grasp_data.add_argument("--kinds", help="comma-separated procedural kinds to draw from, or 'all' (default: "
-                            "those of the shipped weights' data; 'all' adds tubes, mugs, bowls, plates, bananas)")
+    grasp_data.add_argument("--shelf", action="store_true", help="the target (and its --clutter) on a shelf's 40 cm "
+                            "compartment under a board 30 cm up, seen and grasped from its open front")
+    grasp_data.add_argument("--kinds", help="comma-separated procedural kinds to draw from, 'all' for every one "
+                            "(default: those of the shipped weights' data; 'all' adds tubes, mugs, bowls, plates, "
+                            "bananas), and 'mesh' for the objects of pybullet_data's mesh library (the 'meshes' "
+                            "extra); e.g. all,mesh")
     grasp_data.add_argument("--workers", type=int, default=1, help="processes")
     grasp_data.set_defaults(run=_make_grasp_data)
 
@@ -614,7 +629,8 @@ def main(argv: list[str] | None = None) -> int:
     seg_eval.set_defaults(run=_eval_segmenter)
 
     trainer = add_command("train-generator", help="train the learned grasp generator on make-grasp-data shards")
-    trainer.add_argument("--data", required=True, help="folder of object_*.npz shards")
+    trainer.add_argument("--data", required=True, nargs="+", metavar="DIR",
+                         help="folders of object_*.npz shards (make-grasp-data's), trained on together")
     trainer.add_argument("--steps", type=int, default=20000)
     trainer.add_argument("--clouds", type=int, default=32, help="observations per step")
     trainer.add_argument("--learning-rate", type=float, default=1e-3)
@@ -634,9 +650,11 @@ def main(argv: list[str] | None = None) -> int:
     evaluation.add_argument("--objects", nargs="+", help="mesh files (OBJ/STL, metres); default: the six paper objects")
     evaluation.add_argument("--procedural", type=int, metavar="N", help="instead, N held-out procedural objects "
                             "(every kind in turn, drawn from seeds --seed..)")
-    evaluation.add_argument("--setting", choices=("printer", "table", "bin"), default="printer",
-                            help="inside the printer, on a cluttered table (2-6 other objects) or in a tote with "
-                                 "them")
+    evaluation.add_argument("--library", type=int, metavar="N", help="instead, N held-out objects of pybullet_data's "
+                            "mesh library (the 'meshes' extra; make-grasp-data --kinds mesh never draws them)")
+    evaluation.add_argument("--setting", choices=("printer", "table", "bin", "shelf"), default="printer",
+                            help="inside the printer, on a cluttered table (2-6 other objects), in a tote or on a "
+                                 "shelf with them")
     evaluation.add_argument("--trials", type=int, default=10, help="held-out scenes per object")
     evaluation.add_argument("--seat-depth", type=float, help="the learned generator's graspnet.seat_depth, m "
                             "(default: off)")

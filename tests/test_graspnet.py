@@ -168,11 +168,11 @@ def test_refinement_lifts_grasps_above_the_support_plane_and_opens_within_its_ca
         assert np.allclose(np.linalg.det(R), 1.0, atol=1e-5)
 
 
-def _toy_shards(folder, objects=6):
+def _toy_shards(folder, objects=6, first=0):
     """Shards shaped as make-grasp-data's: a box-like cloud per object and grasps around it whose success is
-    'approach from above' (learnable)."""
-    rng = np.random.default_rng(6)
-    for o in range(objects):
+    'approach from above' (learnable); seeds ``first``.."""
+    rng = np.random.default_rng(6 + first)
+    for o in range(first, first + objects):
         world = rng.normal(0, 0.02, (256, 3)) + [0, 0, 0.1]
         T_wc = np.eye(4)
         T_wc[:3, :3] = Rotation.from_euler("x", np.pi - 0.7).as_matrix()
@@ -278,21 +278,24 @@ def test_wilson_interval_coverage_and_curve_area():
 
 
 def test_held_out_objects_take_every_kind_in_turn_and_the_settings_are_checked():
-    from selgrasp.sim.cell import TOTE
-    from selgrasp.sim.eval_generator import ALL_KINDS, EvalConfig, _scene, held_out_objects
+    from selgrasp.sim.cell import SHELF, TOTE
+    from selgrasp.sim.eval_generator import EVAL_KINDS, EvalConfig, _scene, held_out_objects
 
-    objects = held_out_objects(len(ALL_KINDS) + 1, 900_000)
+    objects = held_out_objects(len(EVAL_KINDS) + 1, 900_000)
     assert list(objects)[:2] == ["box_900000", "cylinder_900001"] and list(objects)[-1] == "box_900015"
     extents = [np.ptp(o.mesh.vertices, axis=0).max() for o in objects.values()]
     assert 0.04 / np.sqrt(3) < min(extents) and max(extents) < 0.12 * np.sqrt(3)  # 4-12 cm as built, then turned
     np.testing.assert_allclose(held_out_objects(1, 900_000)["box_900000"].mesh.vertices,
                                objects["box_900000"].mesh.vertices)  # the same seed, the same shape
     with pytest.raises(ValueError, match="setting"):
-        EvalConfig(setting="shelf")
-    cell, _, T_world_object, T_wc = _scene(held_out_objects(1, 900_000)["box_900000"], 900_000,
-                                           EvalConfig(setting="bin"), None)
+        EvalConfig(setting="attic")
+    box = held_out_objects(1, 900_000)["box_900000"]
+    cell, _, T_world_object, T_wc = _scene(box, 900_000, EvalConfig(setting="bin"), None)
     assert cell.printer == TOTE and np.all(np.abs(T_world_object[:2, 3]) < TOTE.bed_side / 2)
     assert np.degrees(np.arcsin(-T_wc[2, 2])) > 45  # looking down over the walls
+    cell, _, T_world_object, T_wc = _scene(box, 900_000, EvalConfig(setting="shelf"), None)
+    assert cell.printer == SHELF and np.all(np.abs(T_world_object[:2, 3]) < SHELF.bed_side / 2)
+    assert T_wc[0, 3] < T_world_object[0, 3] and T_wc[2, 3] < SHELF.bed_top + SHELF.shelf_height  # in at the front
     with pytest.raises(ValueError, match="clutter"):
         EvalConfig(setting="table", clutter=(3, 1))
 
@@ -335,6 +338,23 @@ def test_eval_generator_writes_the_documented_json(tmp_path, gripper):
         assert {"top1", "top10", "coverage_auc", "trials"} <= set(m) and 0 <= m["top1"] <= 1
         assert m["trials"] <= 3
     assert (out / "top1.png").is_file() and (out / "success_coverage.png").is_file()
+
+
+def test_the_dataset_joins_folders_and_refuses_a_shard_in_two(tmp_path):
+    from selgrasp.models.graspnet.train import load_dataset
+
+    table, printer = tmp_path / "table", tmp_path / "printer"
+    table.mkdir(), printer.mkdir()
+    _toy_shards(table, objects=3)
+    _toy_shards(printer, objects=2, first=3)
+    data = load_dataset([table, printer])
+    assert data.objects == [f"object_{k:06d}" for k in range(5)] and data.grasps.shape[0] == 5
+    np.testing.assert_array_equal(np.unique(data.cloud_object), np.arange(5))
+    _toy_shards(printer, objects=1, first=2)
+    with pytest.raises(ValueError, match=r"object_000002\.npz is in both .*table and .*printer"):
+        load_dataset([table, printer])
+    with pytest.raises(FileNotFoundError, match="no object_"):
+        load_dataset([table, tmp_path / "empty"])
 
 
 def test_the_vae_can_learn_only_the_grasps_that_face_the_camera(tmp_path):

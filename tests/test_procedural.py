@@ -164,7 +164,7 @@ def test_grasp_data_in_a_tote_sees_and_meets_its_walls(tmp_path):
     from selgrasp.sim.cell import TOTE, build_cell, object_poses, settle
     from selgrasp.sim.grasp_data import GraspDataConfig, make_grasp_data
 
-    with pytest.raises(ValueError, match="bin"):
+    with pytest.raises(ValueError, match="one of printer, bin and shelf"):
         GraspDataConfig(bin=True, printer=True)
     cell = build_cell(["vase", "gearbox", "nozzle"], TOTE, seed=3, frame=False)
     settle(cell)
@@ -182,3 +182,28 @@ def test_grasp_data_in_a_tote_sees_and_meets_its_walls(tmp_path):
         assert on_walls.any() or np.linalg.norm(data["T_world_object"][:2, 3]) < inner - 0.15  # walls in reach
         elevation = np.degrees(np.arcsin(-T[2, 2]))  # the optical axis (+z) points down this much
         assert 45 < elevation < 90
+
+
+def test_grasp_data_on_a_shelf_is_seen_and_grasped_from_its_open_front(tmp_path):
+    """--shelf: the objects settle on the compartment's floor under its board, the views look in from the open
+    front (-x) below the board, and the random grasps come in through the front."""
+    pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    from selgrasp.sim.cell import SHELF, build_cell, object_poses, settle
+    from selgrasp.sim.grasp_data import GraspDataConfig, make_grasp_data
+
+    with pytest.raises(ValueError, match="one of printer, bin and shelf"):
+        GraspDataConfig(shelf=True, bin=True)
+    cell = build_cell(["vase", "gearbox"], SHELF, seed=3, frame=False)
+    settle(cell)
+    board = cell.model.geom("shelf_board")
+    assert abs(cell.data.geom_xpos[board.id][2] - board.size[2] - (SHELF.bed_top + SHELF.shelf_height)) < 1e-6
+    assert np.all(np.abs(object_poses(cell)[:, :2, 3]) < SHELF.bed_side / 2)
+    assert "shelf_front" not in {cell.model.geom(i).name for i in range(cell.model.ngeom)}  # open at the front
+    make_grasp_data(tmp_path, 1, seed=12, config=GraspDataConfig(views=2, grasps=12, clutter=(1, 1), shelf=True))
+    data = np.load(tmp_path / "object_000012.npz")
+    assert bool(data["shelf"]) and not bool(data["bin"]) and int(data["clutter"]) == 1
+    for T in data["T_world_camera"].astype(np.float64):
+        assert T[0, 3] < data["T_world_object"][0, 3]  # in front of the object (-x)
+        assert T[2, 3] < SHELF.bed_top + SHELF.shelf_height  # under the board
+    random = data["T_world_grasp"][data["source"] == 2]
+    assert len(random) and (random[:, 0, 2] > 0).all()  # approaching towards +x: in through the front

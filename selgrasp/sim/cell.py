@@ -43,7 +43,9 @@ class PrinterConfig:
     """Metres. bed: plate side and thickness, height of its top above the table; frame: outer x (depth),
     y (width), z (height) of the extrusion frame, post section; gantry: height of the bar's centre above the
     bed top (where the X axis stopped after the print); enclosure: inner x, y, z and wall thickness;
-    bin_height: walls this high around the bed, outside its edges (a tote; 0: none)."""
+    bin_height: walls this high around the bed, outside its edges (a tote; 0: none); shelf_height: a shelf's
+    compartment: back and side walls this high outside the bed's edges and a board over them, open towards -x
+    (0: none)."""
 
     bed_side: float = 0.235
     bed_thickness: float = 0.008
@@ -54,10 +56,12 @@ class PrinterConfig:
     enclosure: tuple[float, float, float] = (0.62, 0.60, 0.70)
     wall: float = 0.005
     bin_height: float = 0.0
+    shelf_height: float = 0.0
 
 
 TABLETOP = PrinterConfig(bed_side=0.6, bed_top=0.06)  # the bed as a 60 cm table slab (use with frame=False)
 TOTE = PrinterConfig(bed_side=0.4, bed_top=0.06, bin_height=0.12)  # a 40 cm bin, 12 cm deep (frame=False)
+SHELF = PrinterConfig(bed_side=0.4, bed_top=0.06, shelf_height=0.3)  # a 40 cm compartment, 30 cm clear (frame=False)
 
 
 @dataclasses.dataclass
@@ -92,6 +96,12 @@ def _add_printer(world, p: PrinterConfig, frame: bool = True) -> None:
         for name, centre, half in (("bin_front", (-s - t, 0), (t, s + 2 * t)), ("bin_back", (s + t, 0), (t, s + 2 * t)),
                                    ("bin_left", (0, s + t), (s, t)), ("bin_right", (0, -s - t), (s, t))):
             _box(world, name, (*centre, p.bed_top + h), (*half, h), wall)
+    if p.shelf_height > 0:
+        h, t = p.shelf_height / 2, p.wall / 2
+        for name, centre, half in (("shelf_back", (s + t, 0), (t, s + 2 * t)), ("shelf_left", (0, s + t), (s, t)),
+                                   ("shelf_right", (0, -s - t), (s, t))):
+            _box(world, name, (*centre, p.bed_top + h), (*half, h), wall)
+        _box(world, "shelf_board", (t, 0, p.bed_top + 2 * h + t), (s + t, s + 2 * t, t), wall)
     if not frame:
         return
     fx, fy, fz = p.frame

@@ -8,6 +8,8 @@ For every object and held-out scene seed, in ``EvalConfig.setting``:
   slab (``cell.TABLETOP``), one view from a wrist's or a fixed camera's 0.35-1.0 m, 25-75 degrees down (as
   ``make-grasp-data --clutter``'s views);
 - "bin": the same in a 40 cm tote with 12 cm walls (``cell.TOTE``), seen 50-85 degrees down (``--bin``'s views);
+- "shelf": the same on a shelf's 40 cm compartment (``cell.SHELF``), seen from its open front 5-25 degrees above
+  level, 0.3-0.5 m (``--shelf``'s views);
 then D435 noise, the simulator's mask and stages 4-8 of the pipeline (object cloud, outlier removal, scene
 cloud, 5 mm voxels). Every generator gets the same observation, key, scene cloud and support (a model that
 sees the scene gets the scene cloud; only "graspnet_refined" refines) and proposes ``candidates`` grasps;
@@ -47,15 +49,15 @@ from ..pipeline import object_cloud, scene_cloud
 from ..robot.grippers import load_gripper
 from ..types import Observation
 from .camera import orbit, render
-from .cell import TABLETOP, TOTE, build_cell, frame_points, object_poses, settle
+from .cell import SHELF, TABLETOP, TOTE, build_cell, frame_points, object_poses, settle
 from .grasp_data import GraspDataConfig, label_object, view_pose
 from .pool import process_pool
 from .procedural import KINDS, TABLE_KINDS, random_object
 from .trials import TrialConfig, TrialRunner
 
 GENERATORS = ("graspnet", "graspnet_refined", "antipodal")
-ALL_KINDS = KINDS + TABLE_KINDS
-SETTINGS = ("printer", "table", "bin")
+EVAL_KINDS = KINDS + TABLE_KINDS  # the procedural ones
+SETTINGS = ("printer", "table", "bin", "shelf")
 SURFACE_SAMPLES, MIN_BETWEEN = 2000, 20  # the object between the pads: 1 % of its surface in their sweep
 
 
@@ -66,9 +68,9 @@ class EvalConfig:
     match the pipeline's gripper model to about 1 mm at rest and the hand follows its moves within 2 mm; 6 mm
     was chosen when a compliant weld let it overshoot 10 mm); coverage_distance m,
     coverage_angle rad; known_views and known_grasps: the labelling that finds the object's known-good
-    grasps; setting: "printer", "table" or "bin" (the module docstring); clutter: (low, high) other objects
-    around the target on the table or in the bin, drawn uniformly; seat_depth: the learned generator's
-    ``GraspNetConfig.seat_depth`` (None: off, its default)."""
+    grasps; setting: "printer", "table", "bin" or "shelf" (the module docstring); clutter: (low, high) other
+    objects around the target on the table, in the bin or on the shelf, drawn uniformly; seat_depth: the
+    learned generator's ``GraspNetConfig.seat_depth`` (None: off, its default)."""
 
     scenes: int = 10
     seed: int = 900_000
@@ -150,16 +152,19 @@ def _scene(obj, scene_seed: int, config: EvalConfig, gripper):
     """The settled cell of one scene (see the module docstring), its rng after the draws, T_world_object and
     the view's T_world_camera."""
     rng = np.random.default_rng(scene_seed)
-    table, tote = config.setting in ("table", "bin"), config.setting == "bin"
-    others = [random_object(rng, ALL_KINDS[rng.integers(len(ALL_KINDS))], size_range=(0.04, 0.12),
+    table, tote, shelf = config.setting in ("table", "bin", "shelf"), config.setting == "bin", config.setting == "shelf"
+    others = [random_object(rng, EVAL_KINDS[rng.integers(len(EVAL_KINDS))], size_range=(0.04, 0.12),
                             name=f"clutter{k}")
               for k in range(rng.integers(config.clutter[0], config.clutter[1] + 1))] if table else []
-    support = TOTE if tote else TABLETOP if table else None
+    support = TOTE if tote else SHELF if shelf else TABLETOP if table else None
     cell = build_cell([obj, *others], support, seed=scene_seed, free_gripper=gripper, frame=not table)
     settle(cell)
     T_world_object = object_poses(cell)[0]
     target = obj.mesh.vertices.mean(axis=0) @ T_world_object[:3, :3].T + T_world_object[:3, 3]
-    T_wc = view_pose(rng, target, printer=False, table=True, tote=tote) if table else _front_camera(rng, target)
+    if shelf:
+        T_wc = view_pose(rng, target, printer=False, shelf=True)
+    else:
+        T_wc = view_pose(rng, target, printer=False, table=True, tote=tote) if table else _front_camera(rng, target)
     return cell, rng, T_world_object, T_wc
 
 
@@ -261,10 +266,24 @@ def held_out_objects(count: int, seed: int) -> dict:
     its own seeds: keep these apart, as the default 900 000 is), named ``<kind>_<seed>``."""
     objects = {}
     for k in range(count):
-        kind = ALL_KINDS[k % len(ALL_KINDS)]
+        kind = EVAL_KINDS[k % len(EVAL_KINDS)]
         objects[f"{kind}_{seed + k}"] = random_object(np.random.default_rng(seed + k), kind, (0.04, 0.12),
                                                       name=f"{kind}_{seed + k}")
     return objects
+
+
+def held_out_meshes(count: int, seed: int) -> dict:
+    """``{name: SimObject}``: ``count`` of the mesh library's held-out objects (``mesh_library``: never in
+    ``make-grasp-data --kinds mesh``), every tenth of them in turn, 4-12 cm, drawn from seeds ``seed``..,
+    named ``mesh_<index>``."""
+    from .mesh_library import library_indices, library_object
+
+    held = library_indices(held_out=True)
+    if not 0 < count <= len(held):
+        raise ValueError(f"library: expected 1..{len(held)} held-out meshes, got {count}")
+    picked = held[np.linspace(0, len(held), count, endpoint=False).astype(int)]
+    return {f"mesh_{i:03d}": library_object(np.random.default_rng(seed + k), (0.04, 0.12), index=int(i))
+            for k, i in enumerate(picked)}
 
 
 def evaluate_generators(objects: dict, names=GENERATORS, config: EvalConfig | None = None, weights=None,

@@ -22,7 +22,7 @@ One shard per object, ``DIR/object_<seed>.npz``:
   success         (G,) bool;       reason (G,) int8, index into ``REASONS``
   screened        (G,) bool: labelled by the bed-plane screen, not by a trial
   kind, size, seed, clutter        the object's kind, largest extent (m), seed and how many others lay around it
-  bin             () bool: in a tote (``GraspDataConfig.bin``)
+  bin             () bool: in a tote (``GraspDataConfig.bin``); shelf () bool: on a shelf (``.shelf``)
 """
 
 from __future__ import annotations
@@ -52,11 +52,11 @@ from ..run_folders import locking
 from ..transforms import invert_rigid, transform_points
 from ..types import Observation
 from .camera import DepthNoise, orbit, render
-from .cell import TABLETOP, TOTE, build_cell, default_robot_base, frame_points, object_poses, settle
+from .cell import SHELF, TABLETOP, TOTE, build_cell, default_robot_base, frame_points, object_poses, settle
 from .demo import ENTRY_DISTANCE
 from .objects import SimObject
 from .pool import process_pool
-from .procedural import KINDS, TABLE_KINDS, random_object
+from .procedural import ALL_KINDS, random_object
 from .trials import TrialConfig, TrialRunner
 
 POINTS = 1024
@@ -66,6 +66,9 @@ POINTS = 1024
 # gantry is 0.25 m above the bed); a hand that meets the frame at the pre-grasp or on the way in fails them.
 # Grasps the demo's arm could not reach there (``_ArmReach``) are labelled "unreachable" without a trial.
 FRONT_AZIMUTH, FRONT_ELEVATION, FRONT_DESCENT, PRINTER_LIFT = 35.0, (15.0, 40.0), (10.0, 60.0), 0.03
+# A shelf (``GraspDataConfig.shelf``, ``cell.SHELF``): seen and grasped from its open front as the printer is, but
+# from lower (SHELF_ELEVATION deg above level: under its board), with no arm; trials lift PRINTER_LIFT m
+SHELF_ELEVATION = (5.0, 25.0)
 ARM_MARGIN, HAND_STEPS = 0.005, 3  # m; hand poses checked between the entry and the pre-grasp
 LIFT_GAP, MAX_LIFT = 0.003, 0.02  # m: grasps into the bed are moved back along the approach (see _Labeller)
 TABLE_DISTANCE = (0.35, 1.0)  # m: cameras over a cluttered table, a wrist's or a fixed one's
@@ -84,9 +87,11 @@ class GraspDataConfig:
     4-12 cm) are dropped with the target, drawn uniformly; with any, the bed is a 60 cm table slab
     (``cell.TABLETOP``) seen from a wrist's or a fixed camera's 0.35-1.0 m, and the trials meet the neighbours;
     kinds: the procedural kinds the target and its neighbours are drawn from (None: ``procedural.KINDS``, as the
-    shipped weights' data; add ``procedural.TABLE_KINDS`` for tubes, mugs, bowls, plates and bananas); bin: the
+    shipped weights' data; add ``procedural.TABLE_KINDS`` for tubes, mugs, bowls, plates and bananas, "mesh" for
+    the installed mesh library's objects, ``mesh_library``); bin: the
     target and its neighbours in a 40 cm tote with 12 cm walls (``cell.TOTE``) instead, seen from 50-85 degrees
-    down (over the walls), the trials meeting the walls too."""
+    down (over the walls), the trials meeting the walls too; shelf: on a shelf's 40 cm compartment (walls at the
+    back and sides, a board 30 cm over it: ``cell.SHELF``), seen and grasped from its open front."""
 
     views: int = 4
     grasps: int = 160
@@ -99,28 +104,31 @@ class GraspDataConfig:
     clutter: tuple[int, int] = (0, 0)
     kinds: tuple[str, ...] | None = None
     bin: bool = False
+    shelf: bool = False
 
     def __post_init__(self):
-        unknown = set(self.kinds or ()) - set(KINDS + TABLE_KINDS)
+        unknown = set(self.kinds or ()) - set(ALL_KINDS)
         if unknown or self.kinds == ():
-            raise ValueError(f"kinds: expected some of {list(KINDS + TABLE_KINDS)}, got {self.kinds}")
+            raise ValueError(f"kinds: expected some of {list(ALL_KINDS)}, got {self.kinds}")
         if self.depth_noise not in ("random", "d435"):
             raise ValueError(f"depth_noise: expected 'random' or 'd435', got {self.depth_noise!r}")
         low, high = self.clutter
         if not 0 <= low <= high or (high and self.printer):
             raise ValueError(f"clutter: expected 0 <= low <= high, and (0, 0) inside the printer, got {self.clutter}")
-        if self.bin and self.printer:
-            raise ValueError("bin: a tote or the printer, not both")
+        if self.bin + self.printer + self.shelf > 1:
+            raise ValueError(f"setting: one of printer, bin and shelf, got printer={self.printer}, bin={self.bin}, "
+                             f"shelf={self.shelf}")
 
 
 def view_pose(rng: np.random.Generator, target: np.ndarray, printer: bool, table: bool = False,
-              tote: bool = False) -> np.ndarray:
-    """A training view's T_world_camera looking at ``target (3,)`` (world, m): from the printer's open front, over a
-    cluttered table (``table``: ``TABLE_DISTANCE``, 25-75 degrees down), into a tote (``tote``: the same distances,
-    50-85 degrees down) or over a frameless bed, rolled at random."""
-    if printer:  # from the open front (-x), as the wrist camera looks in
+              tote: bool = False, shelf: bool = False) -> np.ndarray:
+    """A training view's T_world_camera looking at ``target (3,)`` (world, m): from the printer's open front, from a
+    shelf's (``shelf``: lower), over a cluttered table (``table``: ``TABLE_DISTANCE``, 25-75 degrees down), into a
+    tote (``tote``: the same distances, 50-85 degrees down) or over a frameless bed, rolled at random."""
+    if printer or shelf:  # from the open front (-x), as the wrist camera looks in
         spread = np.radians(FRONT_AZIMUTH)
-        azimuth, elevation = np.pi + rng.uniform(-spread, spread), np.radians(rng.uniform(*FRONT_ELEVATION))
+        azimuth = np.pi + rng.uniform(-spread, spread)
+        elevation = np.radians(rng.uniform(*SHELF_ELEVATION if shelf else FRONT_ELEVATION))
     else:
         low, high = (50, 85) if tote else (25, 75) if table else (25, 65)
         azimuth, elevation = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(low, high))
@@ -182,7 +190,7 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     cfg = config or GraspDataConfig()
     rng = rng if rng is not None else np.random.default_rng(seed)
     gripper = load_gripper()
-    support = TOTE if cfg.bin else TABLETOP if others else None
+    support = TOTE if cfg.bin else SHELF if cfg.shelf else TABLETOP if others else None
     cell = build_cell([obj, *others], support, seed=seed, free_gripper=gripper, frame=cfg.printer)
     settle(cell)
     T_obj = object_poses(cell)[0]
@@ -195,7 +203,7 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     for v in range(cfg.views * 3):  # views where the object is seen too little are drawn again
         if len(views) == cfg.views:
             break
-        T_wc = view_pose(rng, target, cfg.printer, table=bool(others), tote=cfg.bin)
+        T_wc = view_pose(rng, target, cfg.printer, table=bool(others), tote=cfg.bin, shelf=cfg.shelf)
         rgbd = render(cell, T_wc, noise=DepthNoise.random(rng) if cfg.depth_noise == "random" else True, rng=rng)
         mask = rgbd.segmentation == 0
         if mask.sum() < 50:
@@ -215,7 +223,8 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     if not views:
         raise Unseen(f"seed {seed}: the object was seen from none of {cfg.views * 3} camera poses")
     antipodal = (np.concatenate([c[0] for c in candidates]), np.concatenate([c[1] for c in candidates]))
-    runner = TrialRunner(cell, config=TrialConfig(lift_height=PRINTER_LIFT) if cfg.printer else None)
+    front = cfg.printer or cfg.shelf  # seen, grasped and lifted as in the printer
+    runner = TrialRunner(cell, config=TrialConfig(lift_height=PRINTER_LIFT) if front else None)
     reach = _ArmReach(cell, gripper, runner.config.pregrasp_distance) if cfg.printer else None
     labeller = _Labeller(runner, gripper, cell.printer.bed_top, reach)
     pad_depth = float(np.asarray(gripper.finger_offset(np.array([gripper.max_width])))[0, 2])
@@ -224,7 +233,7 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     n_antipodal = cfg.grasps - n_perturbed - n_random
     order = rng.permutation(len(antipodal[0]))
     labeller.add(antipodal[0][order], antipodal[1][order], 0, n_antipodal)
-    random_poses = _random_grasps(rng, surface, 4 * n_random, pad_depth, cfg.printer)
+    random_poses = _random_grasps(rng, surface, 4 * n_random, pad_depth, front)
     labeller.add(random_poses, np.full(len(random_poses), gripper.max_width), 2, n_random)
     held = labeller.held()
     parents = held if held.size else labeller.tried()
@@ -237,7 +246,7 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     return dict(points=np.stack(views).astype(np.float16), scene_points=np.stack(scenes).astype(np.float16),
                 T_world_camera=np.stack(cameras).astype(np.float32), T_world_object=T_obj.astype(np.float32),
                 **shard, kind=np.array(obj.name), size=np.float32(np.ptp(surface, 0).max()), seed=np.int64(seed),
-                clutter=np.int64(len(others)), bin=np.bool_(cfg.bin))
+                clutter=np.int64(len(others)), bin=np.bool_(cfg.bin), shelf=np.bool_(cfg.shelf))
 
 
 def _scene_near(rng, rgbd, centre: np.ndarray) -> np.ndarray:

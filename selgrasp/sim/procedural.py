@@ -26,6 +26,8 @@ KINDS = ("box", "cylinder", "superquadric", "union", "bracket", "gear", "clamp",
 # kinds a real table shows that KINDS lacks; drawn only when asked for (``random_object``'s draws from KINDS, and
 # so every seed's object, stay as they were)
 TABLE_KINDS = ("tube", "mug", "bowl", "plate", "banana")
+LIBRARY_KIND = "mesh"  # not procedural: an object of an installed mesh package (``mesh_library``), when asked for
+ALL_KINDS = KINDS + TABLE_KINDS + (LIBRARY_KIND,)
 
 
 def _box(centre, half) -> np.ndarray:
@@ -190,17 +192,22 @@ def _table_parts(kind: str, rng: np.random.Generator) -> list[np.ndarray]:
             return centres[k] + taper[k] * (np.cos(a)[:, None] * side + np.sin(a)[:, None] * [0.0, 1.0, 0.0])
 
         return [np.concatenate([disk(k), disk(k + 1)]) for k in range(count)]
-    raise ValueError(f"kind: expected one of {list(KINDS + TABLE_KINDS)}, got {kind!r}")
+    raise ValueError(f"kind: expected one of {list(ALL_KINDS)}, got {kind!r}")
 
 
 def random_object(rng: np.random.Generator, kind: str | None = None, size_range=(0.03, 0.12),
                   name: str | None = None) -> SimObject:
-    """A random object of ``kind`` (of ``KINDS`` or ``TABLE_KINDS``; default: drawn from ``KINDS``) whose largest
-    extent (of its bounding box as built, before it is turned) is drawn uniformly from ``size_range`` (m), turned
-    at random and resting on z = 0; ``name`` defaults to the kind."""
+    """A random object of ``kind`` (of ``KINDS`` or ``TABLE_KINDS``, or "mesh": a training object of the installed
+    mesh library, ``mesh_library``; default: drawn from ``KINDS``) whose largest extent (of its bounding box as
+    built, before it is turned) is drawn uniformly from ``size_range`` (m), turned at random and resting on z = 0;
+    ``name`` defaults to the kind."""
     kind = kind if kind is not None else KINDS[rng.integers(len(KINDS))]
+    if kind == LIBRARY_KIND:
+        from .mesh_library import library_object  # reads the library's files: only where asked for
+
+        return library_object(rng, size_range, name=name or kind)
     if kind not in KINDS + TABLE_KINDS:
-        raise ValueError(f"kind: expected one of {list(KINDS + TABLE_KINDS)}, got {kind!r}")
+        raise ValueError(f"kind: expected one of {list(ALL_KINDS)}, got {kind!r}")
     if not 0 < size_range[0] <= size_range[1]:
         raise ValueError(f"size_range: expected 0 < low <= high (m), got {size_range}")
     parts = _parts(kind, rng)

@@ -77,11 +77,22 @@ class GraspDataset:
                             None if self.scenes is None else self.scenes[keep])
 
 
-def load_dataset(folder) -> GraspDataset:
-    """Every ``object_*.npz`` shard under ``folder``."""
-    paths = sorted(Path(folder).glob("object_*.npz"))
-    if not paths:
-        raise FileNotFoundError(f"data: no object_*.npz shards in {folder} (make them with selgrasp make-grasp-data)")
+def load_dataset(folders) -> GraspDataset:
+    """Every ``object_*.npz`` shard in ``folders`` (a folder or a list of them: tables, totes, the printer);
+    shards are named by their object's seed, so a name in two folders is an error, not a silent duplicate."""
+    folders = [folders] if isinstance(folders, str | Path) else list(folders)
+    paths, seen = [], {}
+    for folder in folders:
+        found = sorted(Path(folder).glob("object_*.npz"))
+        if not found:
+            raise FileNotFoundError(f"data: no object_*.npz shards in {folder} (make them with selgrasp "
+                                    "make-grasp-data)")
+        for path in found:
+            if path.name in seen:
+                raise ValueError(f"data: {path.name} is in both {seen[path.name]} and {folder}: give each "
+                                 "make-grasp-data run its own --seed range")
+            seen[path.name] = folder
+        paths += found
     shards = [dict(np.load(p)) for p in paths]
     G = max(len(s["success"]) for s in shards)
     clouds, owner, frames, axes, scenes = [], [], [], [], []
@@ -197,19 +208,19 @@ def _optimizer(cfg: TrainConfig):
 
 
 @locking("checkpoints", "train-generator")
-def train(data_folder, gripper: GripperModel, checkpoints, cfg: TrainConfig | None = None,
+def train(data_folders, gripper: GripperModel, checkpoints, cfg: TrainConfig | None = None,
           model_config: ModelConfig | None = None, progress=None, max_seconds: float | None = None,
           init: GraspNet | None = None):
-    """Fit a ``GraspNet`` to the shards in ``data_folder``; resumes from the latest checkpoint under
+    """Fit a ``GraspNet`` to the shards in ``data_folders`` (one or a list); resumes from the latest checkpoint under
     ``checkpoints``, else starts from ``init`` (a model to fine-tune; its config is used) or from scratch.
     Stops after ``cfg.steps`` steps or ``max_seconds`` (then checkpoints). Returns ``(model, log)``:
     log = {"train": [rows], "validation": [rows]} (step, seconds and the loss parts)."""
     cfg = cfg or TrainConfig()
     model_config = init.config if init is not None else model_config or ModelConfig()
-    data = load_dataset(data_folder)
+    data = load_dataset(data_folders)
     if model_config.scene_points and data.scenes is None:
         raise ValueError(f"data: a model with scene_points = {model_config.scene_points} needs shards with "
-                         f"scene_points (make them again with selgrasp make-grasp-data): {data_folder}")
+                         f"scene_points (make them again with selgrasp make-grasp-data): {data_folders}")
     rng = np.random.default_rng(cfg.seed)
     order = rng.permutation(len(data.objects))
     held = max(1, int(round(cfg.validation * len(order)))) if len(order) > 1 else 0
