@@ -91,7 +91,8 @@ class GraspNetConfig:
     seat_depth: None, or m: each decoded grasp is first moved along its approach until the pads' centre lies
     this far past the object's nearest point between the fingers, and opened to the object's extent there
     plus ``seat_clearance`` m (the object deep between the pads; before any refinement);
-    weights: a weights file (default: the bundled ones)."""
+    weights: a weights file, or "printer" (the bundled weights fine-tuned on the printer alone: the simulated
+    printer cell's; default: the bundled default weights, trained on tables, totes and the printer)."""
 
     num_candidates: int = 1000
     refine_steps: int = 10

@@ -27,6 +27,20 @@ def test_demo_writes_its_report(tmp_path):
         assert (out / name).is_file()
 
 
+def test_the_printer_cell_runs_the_printer_weights_and_a_table_the_default_ones():
+    from selgrasp.config import PipelineConfig
+    from selgrasp.models.graspnet import bundled_weights, load_weights
+    from selgrasp.sim.demo import cell_config
+
+    config = cell_config("graspnet+antipodal", (0.0, 0.0, 1.0, -0.1))
+    assert config.graspnet.weights == "printer" and PipelineConfig().graspnet.weights is None
+    assert bundled_weights("printer").name == "graspnet-printer.eqx" and bundled_weights().name == "graspnet.eqx"
+    printer, default = load_weights("printer"), load_weights()
+    assert printer is load_weights(bundled_weights("printer")) and printer is not default  # one load per file
+    with pytest.raises(ValueError, match="weights: expected a file or one of"):
+        bundled_weights("kitchen")
+
+
 def test_a_full_cell_trial_is_a_record():
     from selgrasp.sim.demo import RESAMPLE
     from selgrasp.sim.trials import cell_trial

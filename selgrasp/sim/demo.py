@@ -32,7 +32,7 @@ import time
 import mujoco
 import numpy as np
 
-from ..config import CollisionConfig, PipelineConfig, RobotConfig
+from ..config import CollisionConfig, GraspNetConfig, PipelineConfig, RobotConfig
 from ..kernels import quintic
 from ..pipeline.pipeline import MotionInputs, PlanResult, RobotState, plan_motion
 from ..planner import Planner
@@ -209,6 +209,16 @@ class _ObjectMask:
             self.ms = 1000 * (time.perf_counter() - start)
 
 
+def cell_config(generator: str, bed_in_base) -> PipelineConfig:
+    """The printer cell's ``PipelineConfig``: stage 9's ``generator`` with the learned generator's printer
+    weights (its own fine-tune, ``weights.BUNDLED``), the bed's plane ``(a, b, c, d)`` in the robot base frame
+    (m), the hand's margin and the arm's lift, entry and link clearance inside the printer."""
+    return PipelineConfig(
+        grasp_generator=generator, graspnet=GraspNetConfig(weights="printer"),
+        collision=CollisionConfig(plane=tuple(bed_in_base), plane_frame="base", margin=HAND_MARGIN),
+        robot=RobotConfig(lift_height=LIFT_HEIGHT, entry_distance=ENTRY_DISTANCE, min_link_height=LINK_HEIGHT))
+
+
 def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", config: PipelineConfig | None = None,
              progress=None, generator: str = "graspnet", segmentation: str | None = None,
              pose: tuple[float, float, float] | None = None, execute: bool = True,
@@ -236,10 +246,7 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
     centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
     executor = _Executor(cell)
     bed_in_base = (0.0, 0.0, 1.0, -cell.printer.bed_top + float(T_world_base[2, 3]))
-    config = PipelineConfig.from_dict(overrides or {}, config or PipelineConfig(
-        grasp_generator=generator,
-        collision=CollisionConfig(plane=bed_in_base, plane_frame="base", margin=HAND_MARGIN),
-        robot=RobotConfig(lift_height=LIFT_HEIGHT, entry_distance=ENTRY_DISTANCE, min_link_height=LINK_HEIGHT)))
+    config = PipelineConfig.from_dict(overrides or {}, config or cell_config(generator, bed_in_base))
     fixtures = transform_points(invert_rigid(T_world_base), frame_points(cell))  # the printer's CAD, base frame
     planner = Planner(config, warm=False)  # a trial plans a view or two: warming up would cost more
     frames, rng, plan, observation = [], np.random.default_rng(seed), None, None

@@ -1,5 +1,7 @@
 """Weights on disk: ``NAME.eqx`` (the model's arrays, float16) beside ``NAME.json`` (its ``ModelConfig`` and
-the model card). The bundled weights are ``selgrasp/assets/models/graspnet.eqx``."""
+the model card). Two ship in ``selgrasp/assets/models`` (``BUNDLED``): ``graspnet.eqx``, the default (tables,
+totes and the printer), and ``graspnet-printer.eqx`` ("printer": fine-tuned on the printer alone, what the
+simulated printer cell runs)."""
 
 from __future__ import annotations
 
@@ -16,9 +18,14 @@ import numpy as np
 
 from .model import GraspNet, ModelConfig
 
+BUNDLED = {"default": "graspnet.eqx", "printer": "graspnet-printer.eqx"}
 
-def bundled_weights() -> Path:
-    return Path(str(resources.files("selgrasp") / "assets" / "models" / "graspnet.eqx"))
+
+def bundled_weights(name: str = "default") -> Path:
+    """The bundled weights file of ``name`` (a key of ``BUNDLED``)."""
+    if name not in BUNDLED:
+        raise ValueError(f"weights: expected a file or one of {list(BUNDLED)}, got {name!r}")
+    return Path(str(resources.files("selgrasp") / "assets" / "models" / BUNDLED[name]))
 
 
 def _cast(model, dtype):
@@ -36,11 +43,12 @@ def save_weights(model: GraspNet, path, card: dict) -> Path:
 
 
 def load_weights(path=None) -> GraspNet:
-    """The model saved at ``path`` (default: the bundled weights), as float32. Loaded once per file version
+    """The model saved at ``path`` (a file, or a name of ``BUNDLED``; default: the bundled default weights), as
+    float32. Loaded once per file version
     (path and modification times): the model is immutable, so every caller shares it (the pipeline asks
     for it on each run). The first load in a process takes ~1.3 s on a 2-core CPU (built from its shapes:
     initialising it for real first took 10 s of small compiles)."""
-    path = Path(path) if path is not None else bundled_weights()
+    path = bundled_weights(path or "default") if path is None or path in BUNDLED else Path(path)
     meta_path = path.with_suffix(".json")
     if not path.is_file() or not meta_path.is_file():
         raise FileNotFoundError(f"weights: {path} and {meta_path.name} are needed; train them with "
