@@ -44,10 +44,9 @@ def save_weights(model: GraspNet, path, card: dict) -> Path:
 
 def load_weights(path=None) -> GraspNet:
     """The model saved at ``path`` (a file, or a name of ``BUNDLED``; default: the bundled default weights), as
-    float32. Loaded once per file version
-    (path and modification times): the model is immutable, so every caller shares it (the pipeline asks
-    for it on each run). The first load in a process takes ~1.3 s on a 2-core CPU (built from its shapes:
-    initialising it for real first took 10 s of small compiles)."""
+    float32. Loaded once per file version (path and modification times): the model is immutable, so every
+    caller shares it (the pipeline asks for it on each run). The first load in a process takes ~1.3 s on a
+    2-core CPU (built from its shapes: initialising it for real first took 10 s of small compiles)."""
     path = bundled_weights(path or "default") if path is None or path in BUNDLED else Path(path)
     meta_path = path.with_suffix(".json")
     if not path.is_file() or not meta_path.is_file():
