@@ -406,13 +406,15 @@ def _train_generator(args) -> int:
     try:
         model, log = train(args.data, load_gripper(), args.checkpoints, cfg,
                            ModelConfig(scene_points=args.scene_points), progress=show, init=init,
-                           max_seconds=None if args.max_minutes is None else 60 * args.max_minutes)
+                           max_seconds=None if args.max_minutes is None else 60 * args.max_minutes,
+                           folder_weights=args.data_weights)
     except ValueError as err:
         raise UsageError(f"train-generator: {err}") from None
     out = Path(args.out) if args.out else bundled_weights()
     steps = log["train"][-1]["step"] if log["train"] else 0
     card = dict(model="selgrasp GraspNet (PointNet++ encoder, conditional VAE, evaluator)",
-                data=[str(d) for d in args.data], init=args.init, train=dataclasses.asdict(cfg), steps_done=steps,
+                data=[str(d) for d in args.data], data_weights=args.data_weights, init=args.init,
+                train=dataclasses.asdict(cfg), steps_done=steps,
                 device=str(jax.devices()[0].device_kind),
                 host=platform.node(), date=time.strftime("%Y-%m-%d"),
                 final_train=log["train"][-1] if log["train"] else None,
@@ -631,6 +633,8 @@ def main(argv: list[str] | None = None) -> int:
     trainer = add_command("train-generator", help="train the learned grasp generator on make-grasp-data shards")
     trainer.add_argument("--data", required=True, nargs="+", metavar="DIR",
                          help="folders of object_*.npz shards (make-grasp-data's), trained on together")
+    trainer.add_argument("--data-weights", nargs="+", type=float, metavar="W",
+                         help="each --data folder's share of the drawn clouds (default: every cloud alike)")
     trainer.add_argument("--steps", type=int, default=20000)
     trainer.add_argument("--clouds", type=int, default=32, help="observations per step")
     trainer.add_argument("--learning-rate", type=float, default=1e-3)

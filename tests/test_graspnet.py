@@ -357,6 +357,24 @@ def test_the_dataset_joins_folders_and_refuses_a_shard_in_two(tmp_path):
         load_dataset([table, tmp_path / "empty"])
 
 
+def test_folder_weights_set_each_folders_share_of_the_drawn_clouds(tmp_path):
+    from selgrasp.models.graspnet.train import _draw, load_dataset
+
+    table, printer = tmp_path / "table", tmp_path / "printer"
+    table.mkdir(), printer.mkdir()
+    _toy_shards(table, objects=4)
+    _toy_shards(printer, objects=1, first=4)  # one cloud of five: drawn 20 % of the time unweighted
+    data = load_dataset([table, printer], folder_weights=[1.0, 3.0])
+    cfg = TrainConfig(clouds=4000)
+    share = np.mean(data.cloud_object[_draw(np.random.default_rng(0), data, cfg)["cloud"]] == 4)
+    assert abs(share - 0.75) < 0.03
+    assert data.subset(np.array([3, 4])).cloud_weight.tolist() == [0.25, 3.0]
+    assert load_dataset([table, printer]).cloud_weight is None
+    for bad in ([1.0], [1.0, -1.0], [0.0, 0.0]):
+        with pytest.raises(ValueError, match="data weights: expected one weight >= 0 per folder"):
+            load_dataset([table, printer], folder_weights=bad)
+
+
 def test_the_vae_can_learn_only_the_grasps_that_face_the_camera(tmp_path):
     from selgrasp.models.graspnet.train import _draw, load_dataset
 

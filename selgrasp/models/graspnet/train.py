@@ -53,7 +53,8 @@ class GraspDataset:
     its object; T_canon_world (C, 4, 4) (m); view_axis (C, 3) the camera's optical axis, canonical frame;
     grasps (O, G, 4, 4) T_world_grasp; widths (O, G) m; success (O, G) bool; grasp_valid (O, G) bool (padding
     False); screened (O, G) bool (labelled by the bed-plane screen, no trial); objects: shard names; scenes
-    (C, Q, 3) canonical units, each view's scene points around the object, or None (shards without them)."""
+    (C, Q, 3) canonical units, each view's scene points around the object, or None (shards without them);
+    cloud_weight (C,) how often each cloud is drawn, relative (None: every cloud alike)."""
 
     clouds: np.ndarray
     cloud_object: np.ndarray
@@ -66,6 +67,7 @@ class GraspDataset:
     screened: np.ndarray
     objects: list
     scenes: np.ndarray | None = None
+    cloud_weight: np.ndarray | None = None
 
     def subset(self, objects: np.ndarray) -> GraspDataset:
         keep = np.isin(self.cloud_object, objects)
@@ -74,15 +76,22 @@ class GraspDataset:
         return GraspDataset(self.clouds[keep], remap[self.cloud_object[keep]], self.T_canon_world[keep],
                             self.view_axis[keep], self.grasps[objects], self.widths[objects], self.success[objects],
                             self.grasp_valid[objects], self.screened[objects], [self.objects[k] for k in objects],
-                            None if self.scenes is None else self.scenes[keep])
+                            None if self.scenes is None else self.scenes[keep],
+                            None if self.cloud_weight is None else self.cloud_weight[keep])
 
 
-def load_dataset(folders) -> GraspDataset:
+def load_dataset(folders, folder_weights=None) -> GraspDataset:
     """Every ``object_*.npz`` shard in ``folders`` (a folder or a list of them: tables, totes, the printer);
-    shards are named by their object's seed, so a name in two folders is an error, not a silent duplicate."""
+    shards are named by their object's seed, so a name in two folders is an error, not a silent duplicate.
+    ``folder_weights`` (one per folder, >= 0): each folder's share of the drawn clouds (None: every cloud
+    alike, so a folder's share is its size)."""
     folders = [folders] if isinstance(folders, str | Path) else list(folders)
-    paths, seen = [], {}
-    for folder in folders:
+    if folder_weights is not None and (len(folder_weights) != len(folders) or min(folder_weights) < 0
+                                       or not sum(folder_weights) > 0):
+        raise ValueError(f"data weights: expected one weight >= 0 per folder ({len(folders)}), not all 0, got "
+                         f"{list(folder_weights)}")
+    paths, seen, folder_of = [], {}, []
+    for k, folder in enumerate(folders):
         found = sorted(Path(folder).glob("object_*.npz"))
         if not found:
             raise FileNotFoundError(f"data: no object_*.npz shards in {folder} (make them with selgrasp "
@@ -93,6 +102,7 @@ def load_dataset(folders) -> GraspDataset:
                                  "make-grasp-data run its own --seed range")
             seen[path.name] = folder
         paths += found
+        folder_of += [k] * len(found)
     shards = [dict(np.load(p)) for p in paths]
     G = max(len(s["success"]) for s in shards)
     clouds, owner, frames, axes, scenes = [], [], [], [], []
@@ -116,14 +126,22 @@ def load_dataset(folders) -> GraspDataset:
             frames.append(T_canon_camera @ np.linalg.inv(T_wc))
             axes.append(T_canon_camera[:3, 2])  # the camera's +z in canonical coordinates
             owner.append(o)
+    weight = None
+    if folder_weights is not None:  # a cloud's weight: its folder's, shared among that folder's clouds
+        cloud_folder = np.asarray(folder_of)[owner]
+        weight = np.asarray(folder_weights, np.float64)[cloud_folder] / np.bincount(cloud_folder)[cloud_folder]
     return GraspDataset(np.stack(clouds).astype(np.float32), np.array(owner), np.stack(frames).astype(np.float32),
                         np.stack(axes).astype(np.float32), grasps, widths, success, valid, screened,
-                        [p.stem for p in paths], np.stack(scenes).astype(np.float32) if with_scene else None)
+                        [p.stem for p in paths], np.stack(scenes).astype(np.float32) if with_scene else None,
+                        weight)
 
 
 def _draw(rng, data: GraspDataset, cfg: TrainConfig):
     """Host-side indices of one batch: clouds, their VAE grasps and evaluator grasps (with masks)."""
-    clouds = rng.integers(len(data.clouds), size=cfg.clouds)
+    if data.cloud_weight is None:
+        clouds = rng.integers(len(data.clouds), size=cfg.clouds)
+    else:
+        clouds = rng.choice(len(data.clouds), size=cfg.clouds, p=data.cloud_weight / data.cloud_weight.sum())
     objects = data.cloud_object[clouds]
     good = data.success[objects] & data.grasp_valid[objects]  # (B, G)
     bad = ~data.success[objects] & data.grasp_valid[objects]
@@ -210,14 +228,15 @@ def _optimizer(cfg: TrainConfig):
 @locking("checkpoints", "train-generator")
 def train(data_folders, gripper: GripperModel, checkpoints, cfg: TrainConfig | None = None,
           model_config: ModelConfig | None = None, progress=None, max_seconds: float | None = None,
-          init: GraspNet | None = None):
+          init: GraspNet | None = None, folder_weights=None):
     """Fit a ``GraspNet`` to the shards in ``data_folders`` (one or a list); resumes from the latest checkpoint under
     ``checkpoints``, else starts from ``init`` (a model to fine-tune; its config is used) or from scratch.
-    Stops after ``cfg.steps`` steps or ``max_seconds`` (then checkpoints). Returns ``(model, log)``:
+    ``folder_weights``: each folder's share of the drawn clouds (``load_dataset``). Stops after ``cfg.steps``
+    steps or ``max_seconds`` (then checkpoints). Returns ``(model, log)``:
     log = {"train": [rows], "validation": [rows]} (step, seconds and the loss parts)."""
     cfg = cfg or TrainConfig()
     model_config = init.config if init is not None else model_config or ModelConfig()
-    data = load_dataset(data_folders)
+    data = load_dataset(data_folders, folder_weights)
     if model_config.scene_points and data.scenes is None:
         raise ValueError(f"data: a model with scene_points = {model_config.scene_points} needs shards with "
                          f"scene_points (make them again with selgrasp make-grasp-data): {data_folders}")
