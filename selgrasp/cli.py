@@ -288,7 +288,7 @@ def _ablation(args) -> int:
 def _make_grasp_data(args) -> int:
     check_free(args.out, "make-grasp-data")
     from .sim.grasp_data import GraspDataConfig, make_grasp_data
-    from .sim.procedural import KINDS, TABLE_KINDS
+    from .sim.procedural import KINDS, LIBRARY_KIND, TABLE_KINDS
 
     kinds = tuple(k for name in args.kinds.split(",") for k in (KINDS + TABLE_KINDS if name == "all" else (name,))) \
         if args.kinds else None
@@ -298,7 +298,7 @@ def _make_grasp_data(args) -> int:
                                  shelf=args.shelf)
     except ValueError as err:
         raise UsageError(f"make-grasp-data: {err}") from None
-    if "mesh" in (kinds or ()):
+    if LIBRARY_KIND in (kinds or ()):
         from .sim.mesh_library import library_root
 
         library_root()  # the package is there, before any worker starts

@@ -91,17 +91,20 @@ def _add_printer(world, p: PrinterConfig, frame: bool = True) -> None:
     _box(world, "bed", (0, 0, p.bed_top - p.bed_thickness / 2), (s, s, p.bed_thickness / 2), bed)
     carriage = (p.bed_top - p.bed_thickness) / 2
     _box(world, "bed_carriage", (0, 0, carriage), (0.05, 0.05, carriage), metal)
+    t = p.wall / 2
+    sides = {"front": ((-s - t, 0), (t, s + 2 * t)), "back": ((s + t, 0), (t, s + 2 * t)),
+             "left": ((0, s + t), (s, t)), "right": ((0, -s - t), (s, t))}  # walls just outside the bed's edges
+
+    def walls(prefix: str, height: float, names) -> None:
+        for side in names:
+            centre, half = sides[side]
+            _box(world, f"{prefix}_{side}", (*centre, p.bed_top + height / 2), (*half, height / 2), wall)
+
     if p.bin_height > 0:
-        h, t = p.bin_height / 2, p.wall / 2
-        for name, centre, half in (("bin_front", (-s - t, 0), (t, s + 2 * t)), ("bin_back", (s + t, 0), (t, s + 2 * t)),
-                                   ("bin_left", (0, s + t), (s, t)), ("bin_right", (0, -s - t), (s, t))):
-            _box(world, name, (*centre, p.bed_top + h), (*half, h), wall)
-    if p.shelf_height > 0:
-        h, t = p.shelf_height / 2, p.wall / 2
-        for name, centre, half in (("shelf_back", (s + t, 0), (t, s + 2 * t)), ("shelf_left", (0, s + t), (s, t)),
-                                   ("shelf_right", (0, -s - t), (s, t))):
-            _box(world, name, (*centre, p.bed_top + h), (*half, h), wall)
-        _box(world, "shelf_board", (t, 0, p.bed_top + 2 * h + t), (s + t, s + 2 * t, t), wall)
+        walls("bin", p.bin_height, sides)
+    if p.shelf_height > 0:  # open at the front, a board on top
+        walls("shelf", p.shelf_height, ("back", "left", "right"))
+        _box(world, "shelf_board", (t, 0, p.bed_top + p.shelf_height + t), (s + t, s + 2 * t, t), wall)
     if not frame:
         return
     fx, fy, fz = p.frame
@@ -114,7 +117,6 @@ def _add_printer(world, p: PrinterConfig, frame: bool = True) -> None:
     for name, x in (("top_bar_front", -fx / 2 + px), ("top_bar_back", fx / 2 - px)):
         _box(world, name, (x, 0, fz - py), (px, fy / 2 - 2 * py, py), metal)
     ex, ey, ez = p.enclosure
-    t = p.wall / 2
     _box(world, "wall_back", (ex / 2 + t, 0, ez / 2), (t, ey / 2 + 2 * t, ez / 2), wall)
     _box(world, "wall_left", (0, ey / 2 + t, ez / 2), (ex / 2, t, ez / 2), wall)
     _box(world, "wall_right", (0, -ey / 2 - t, ez / 2), (ex / 2, t, ez / 2), wall)
