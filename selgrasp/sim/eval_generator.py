@@ -161,10 +161,8 @@ def _scene(obj, scene_seed: int, config: EvalConfig, gripper):
     settle(cell)
     T_world_object = object_poses(cell)[0]
     target = obj.mesh.vertices.mean(axis=0) @ T_world_object[:3, :3].T + T_world_object[:3, 3]
-    if shelf:
-        T_wc = view_pose(rng, target, printer=False, shelf=True)
-    else:
-        T_wc = view_pose(rng, target, printer=False, table=True, tote=tote) if table else _front_camera(rng, target)
+    T_wc = view_pose(rng, target, printer=False, table=True, tote=tote, shelf=shelf) if table else \
+        _front_camera(rng, target)
     return cell, rng, T_world_object, T_wc
 
 

@@ -122,9 +122,11 @@ class GraspDataConfig:
 
 def view_pose(rng: np.random.Generator, target: np.ndarray, printer: bool, table: bool = False,
               tote: bool = False, shelf: bool = False) -> np.ndarray:
-    """A training view's T_world_camera looking at ``target (3,)`` (world, m): from the printer's open front, from a
-    shelf's (``shelf``: lower), over a cluttered table (``table``: ``TABLE_DISTANCE``, 25-75 degrees down), into a
-    tote (``tote``: the same distances, 50-85 degrees down) or over a frameless bed, rolled at random."""
+    """A training view's T_world_camera looking at ``target (3,)`` (world, m): from the printer's open front or a
+    shelf's (``shelf``: lower, under its board), 0.3-0.5 m, whatever ``table`` says; over a cluttered table
+    (``table``: ``TABLE_DISTANCE``, 25-75 degrees down), into a tote (``tote``: the same distances, 50-85 degrees
+    down) or over a frameless bed (0.3-0.5 m), rolled at random."""
+    distance = (0.3, 0.5)
     if printer or shelf:  # from the open front (-x), as the wrist camera looks in
         spread = np.radians(FRONT_AZIMUTH)
         azimuth = np.pi + rng.uniform(-spread, spread)
@@ -132,8 +134,8 @@ def view_pose(rng: np.random.Generator, target: np.ndarray, printer: bool, table
     else:
         low, high = (50, 85) if tote else (25, 75) if table else (25, 65)
         azimuth, elevation = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(low, high))
-        table = table or tote
-    T = orbit(target, azimuth, elevation, rng.uniform(*TABLE_DISTANCE if table else (0.3, 0.5)))
+        distance = TABLE_DISTANCE if table or tote else distance
+    T = orbit(target, azimuth, elevation, rng.uniform(*distance))
     roll = np.eye(4)
     roll[:3, :3] = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi)).as_matrix()
     return T @ roll
