@@ -21,7 +21,9 @@
 #   mixed N MIN  data for MIN minutes at once on 3/8 of the CPUs (cluttered tables: DATA_ARGS, seeds DATA_SEED..,
 #                into data/table), a quarter (in the tote: BIN_ARGS, default "--clutter 2,6 --kinds all", seeds
 #                BIN_SEED.., default 70000, into data/bin) and a quarter (inside the printer: seeds PRINTER_SEED..,
-#                default 50000, into data/printer); the folders back to $OUT (table.tar.*, bin.tar.*, printer.tar.*)
+#                default 50000, into data/printer); the folders back to $OUT (table.tar.*, bin.tar.*, printer.tar.*);
+#                SHELF_SEED set: a fourth run on shelves (SHELF_ARGS, default "--clutter 2,6 --kinds all,mesh", into
+#                data/shelf, shelf.tar.*), the CPUs shared 5/16, 3/16, 3/16, 3/16
 #   all N MIN1 MIN2  data (N, MIN1) with mjx beside it, then train MIN2 minutes; the small outputs (MJX
 #                tables, logs, weights, the training checkpoint) in $OUT/results.tar
 #   timing       benchmarks/bench_cell_timing.py --seeds ${SEEDS:-3} on the GPU (with Warp once assembled);
@@ -38,6 +40,11 @@
 #                (trimesh and pycocotools wheels) instead of .gpu/ml; SEG_INIT=W.pt starts from earlier
 #                weights (carry them) instead of scratch; SEG_RENDER="--per-object 400 --seed 1" renders
 #                data/seg there first when it was not carried (then carry .gpu/sim and .gl)
+#   evaluate     every weights file in WEIGHTS (carried, or made by an earlier call): eval-generator's held-out
+#                procedural scenes on the table (45), in the tote, inside the printer and on the shelf (30 each;
+#                --tested 10 --known-grasps 100, EVAL_GENERATORS default graspnet_refined, EVAL_ARGS added: e.g.
+#                "--seat-depth learned") on all CPUs but one, then (ABLATION=1) the printer ablation's full pipeline
+#                with graspnet+antipodal (120 trials); each to $OUT/eval-NAME-SETTING/ and $OUT/ablation-NAME/
 #   stash        keep the carried .gpu/warp1 in .gpu/stash for a later call's .gpu/warp2
 #   latency      benchmarks/bench_latency.py on the GPU (carry .gpu/ml, .gpu/serve, .gpu/cache; Warp where assembled,
 #                else the JAX backend) to $OUT
@@ -135,6 +142,27 @@ cell() {
   fi
   mkdir -p "$OUT/ablation" && cp results/ablation/* "$OUT/ablation/" && cp -r results/ablation-* "$OUT/"
 }
+evaluate() {
+  gl
+  export MUJOCO_GL=egl JAX_PLATFORMS=cpu OMP_NUM_THREADS=1 XLA_FLAGS="--xla_cpu_multi_thread_eigen=false"
+  local workers=$(( $(nproc) - 1 )) w name run
+  for w in $WEIGHTS; do
+    name=$(basename "$w" .eqx)
+    for run in "table 3" "bin 2" "printer 2" "shelf 2"; do
+      set -- $run
+      python3 -m selgrasp.cli eval-generator --procedural 15 --setting "$1" --trials "$2" --tested 10 \
+        --known-grasps 100 --generators "${EVAL_GENERATORS:-graspnet_refined}" --weights "$w" --workers "$workers" \
+        ${EVAL_ARGS:-} --out "$OUT/eval-$name-$1" > "$OUT/eval-$name-$1.log" 2>&1
+      echo "$name $1 (${SECONDS} s): $(grep -o 'mean .*' "$OUT/eval-$name-$1.log" | tr '\n' ' ')"
+    done
+    if [ "${ABLATION:-0}" = 1 ]; then
+      printf 'graspnet:\n  weights: %s\n' "$PWD/$w" > "/tmp/$name.yaml"
+      python3 -m selgrasp.cli ablation --objects all --trials 20 --variants full --generators graspnet+antipodal \
+        --config "/tmp/$name.yaml" --workers "$workers" --out "$OUT/ablation-$name" 2>> "$OUT/ablation-$name.log" |
+        tail -3
+    fi
+  done
+}
 case "${1:-mjx}" in
   mjx) mjx ;;
   bench) python3 benchmarks/bench_generator.py --out "$OUT" ;;
@@ -142,15 +170,22 @@ case "${1:-mjx}" in
   cell) cell "${2:-20}" "${3:-560}" ;;
   timing) timing ;;
   latency) python3 benchmarks/bench_latency.py --keep-grids --out "$OUT" 2>&1 | grep -v Warning | tail -16 ;;
+  evaluate) evaluate ;;
   stash) mkdir -p .gpu/stash && cp .gpu/warp1/* .gpu/stash/ && ls -la .gpu/stash ;;
   data) data "${2:-600}" "${3:-8}" ;;
   train) train "${2:-8}" 2>&1 | tee "$OUT/train-${TRAIN_NAME:-graspnet}.log" | awk 'NR % 10 == 1' ;;
-  mixed)
+  mixed)  # with SHELF_SEED set, a fourth run on shelves (SHELF_ARGS) into data/shelf, the CPUs shared four ways
     gl
-    DATA_DIR=data/table WORKERS=$(( $(nproc) * 3 / 8 )) data "${2:-600}" "${3:-8}" &
-    DATA_DIR=data/bin WORKERS=$(( $(nproc) / 4 )) DATA_SEED=${BIN_SEED:-70000} \
+    n=$(nproc) table=$(( $(nproc) * 3 / 8 )) other=$(( $(nproc) / 4 ))
+    [ -n "${SHELF_SEED:-}" ] && table=$(( n * 5 / 16 )) other=$(( n * 3 / 16 ))
+    DATA_DIR=data/table WORKERS=$table data "${2:-600}" "${3:-8}" &
+    DATA_DIR=data/bin WORKERS=$other DATA_SEED=${BIN_SEED:-70000} \
       DATA_ARGS="${BIN_ARGS:---clutter 2,6 --kinds all} --bin" data "${2:-600}" "${3:-8}" &
-    DATA_DIR=data/printer WORKERS=$(( $(nproc) / 4 )) DATA_SEED=${PRINTER_SEED:-50000} DATA_ARGS="--printer" \
+    if [ -n "${SHELF_SEED:-}" ]; then
+      DATA_DIR=data/shelf WORKERS=$other DATA_SEED=$SHELF_SEED \
+        DATA_ARGS="${SHELF_ARGS:---clutter 2,6 --kinds all,mesh} --shelf" data "${2:-600}" "${3:-8}" &
+    fi
+    DATA_DIR=data/printer WORKERS=$other DATA_SEED=${PRINTER_SEED:-50000} DATA_ARGS="--printer" \
       data "${2:-600}" "${3:-8}"
     wait
     ;;

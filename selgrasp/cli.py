@@ -377,6 +377,16 @@ def _eval_segmenter(args) -> int:
     return 0
 
 
+def _seat_depth(text: str):
+    """``--seat-depth``: a depth in m or the word "learned"."""
+    if text == "learned":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a depth in m or 'learned', got {text!r}") from None
+
+
 def _train_generator(args) -> int:
     check_free(args.checkpoints, "train-generator")
     import platform
@@ -395,8 +405,9 @@ def _train_generator(args) -> int:
     def show(row, val):
         extra = f"; validation: evaluator {val['evaluator']:.3f} acc {val['accuracy']:.3f} cp " \
                 f"{val['control_points']:.3f}" if val else ""
+        seat = f" seat {row['seat']:.3f}" if "seat" in row else ""
         advance(f"step {row['step']} ({row['seconds']:.0f} s): cp {row['control_points']:.3f} kl {row['kl']:.2f} "
-                f"width {row['width']:.3f} evaluator {row['evaluator']:.3f} acc {row['accuracy']:.3f}{extra}",
+                f"width {row['width']:.3f}{seat} evaluator {row['evaluator']:.3f} acc {row['accuracy']:.3f}{extra}",
                 row["step"] - show.step)
         show.step = row["step"]
 
@@ -405,7 +416,8 @@ def _train_generator(args) -> int:
     init = load_weights(args.init) if args.init else None
     try:
         model, log = train(args.data, load_gripper(), args.checkpoints, cfg,
-                           ModelConfig(scene_points=args.scene_points), progress=show, init=init,
+                           ModelConfig(scene_points=args.scene_points, seat_head=args.seat_head), progress=show,
+                           init=init,
                            max_seconds=None if args.max_minutes is None else 60 * args.max_minutes,
                            folder_weights=args.data_weights)
     except ValueError as err:
@@ -644,6 +656,8 @@ def main(argv: list[str] | None = None) -> int:
     trainer.add_argument("--scene-points", type=int, default=0,
                          help="scene points around the object the model sees with it (0: the object alone; shards "
                          "need scene_points; ignored with --init, whose model decides)")
+    trainer.add_argument("--seat-head", action="store_true", help="learn how deep each grasp holds the object too "
+                         "(graspnet.seat_depth: learned; added fresh to an --init model without one)")
     trainer.add_argument("--init", help="fine-tune these weights (an earlier train-generator's) instead of scratch")
     trainer.add_argument("--checkpoints", default="checkpoints/graspnet", help="resumable state (git-ignored)")
     trainer.add_argument("--max-minutes", type=float, help="stop (and checkpoint) after this long")
@@ -660,8 +674,8 @@ def main(argv: list[str] | None = None) -> int:
                             help="inside the printer, on a cluttered table (2-6 other objects), in a tote or on a "
                                  "shelf with them")
     evaluation.add_argument("--trials", type=int, default=10, help="held-out scenes per object")
-    evaluation.add_argument("--seat-depth", type=float, help="the learned generator's graspnet.seat_depth, m "
-                            "(default: off)")
+    evaluation.add_argument("--seat-depth", type=_seat_depth, help="the learned generator's graspnet.seat_depth, "
+                            "m or 'learned' (default: off)")
     evaluation.add_argument("--generators", default="graspnet,graspnet_refined,antipodal")
     evaluation.add_argument("--weights", help="learned generator's weights (default: the bundled ones)")
     evaluation.add_argument("--seed", type=int, default=900_000, help="first scene seed")

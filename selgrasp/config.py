@@ -88,9 +88,10 @@ class GraspNetConfig:
     and max_opening (m, of the width): the cap on each step; collision_margin: clearance the costs ask for,
     m; refine_points: the refinement sees this many scene points, those nearest the object (stage 11 still
     checks all), and each grasp the ``near_points`` of them nearest its gripper before the first step;
-    seat_depth: None, or m: each decoded grasp is first moved along its approach until the pads' centre lies
-    this far past the object's nearest point between the fingers, and opened to the object's extent there
-    plus ``seat_clearance`` m (the object deep between the pads; before any refinement);
+    seat_depth: None, m or "learned": each decoded grasp is first moved along its approach until the pads'
+    centre lies this far past the object's nearest point between the fingers ("learned": as far as the
+    weights' seat head predicts for that grasp), and opened to the object's extent there plus
+    ``seat_clearance`` m (the object deep between the pads; before any refinement);
     weights: a weights file, or "printer" (the bundled weights fine-tuned on the printer alone: the simulated
     printer cell's; default: the bundled default weights, trained on tables, totes and the printer)."""
 
@@ -104,7 +105,7 @@ class GraspNetConfig:
     collision_margin: float = 0.008
     refine_points: int = 512
     near_points: int = 64
-    seat_depth: float | None = None
+    seat_depth: float | str | None = None
     seat_clearance: float = 0.02
     weights: str | None = None
 

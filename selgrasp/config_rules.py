@@ -41,6 +41,7 @@ RANGES = {  # "section.field" -> (low, high[, "> 0": low excluded]); numbers not
     "robot.min_link_height": ANY,
 }
 CHOICES = {"collision.backend": ("auto", "jax", "warp", "numpy"), "collision.plane_frame": ("camera", "base")}
+WORDS = {"graspnet.seat_depth": ("learned",)}  # a number's setting that may also hold one of these words
 LENGTHS = {"generator.depth_range": 2, "collision.plane": 4, "robot.home": 6}
 MATRICES = ("robot.T_flange_gripper", "robot.T_gripper_camera")  # 4 x 4 nested lists
 
@@ -83,6 +84,8 @@ def _field_problems(key: str, value, hint) -> list[str]:
     kind = _base(hint)
     if key in CHOICES:
         return [] if value in CHOICES[key] else [f"expected one of {list(CHOICES[key])}, got {value!r}"]
+    if key in WORDS and isinstance(value, str):
+        return [] if value in WORDS[key] else [f"expected a number or one of {list(WORDS[key])}, got {value!r}"]
     if kind in (int, float):
         return _number_problems(key, value, kind)
     if kind is bool:

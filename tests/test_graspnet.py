@@ -12,7 +12,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import selgrasp
-from selgrasp.config import GraspNetConfig
+from selgrasp.config import GraspNetConfig, PipelineConfig
 from selgrasp.kernels.collision import penetration_cost
 from selgrasp.kernels.plane import plane_clearance
 from selgrasp.models.graspnet import GraspNet, GraspNetGenerator, ModelConfig, load_weights, save_weights
@@ -471,6 +471,7 @@ def test_a_model_that_sees_the_scene_learns_what_the_scene_decides(tmp_path, gri
 
 
 def test_seating_puts_the_object_deep_between_the_pads_and_fits_the_opening(gripper):
+    from selgrasp.models.graspnet.frames import pad_geometry
     from selgrasp.models.graspnet.generator import _seat
     from selgrasp.models.graspnet.model import SCALE
 
@@ -478,15 +479,61 @@ def test_seating_puts_the_object_deep_between_the_pads_and_fits_the_opening(grip
     cloud = rng.uniform([-0.02, -0.01, 0.0], [0.02, 0.01, 0.06], (500, 3)) / SCALE  # 4 x 2 x 6 cm, top at 6 cm
     R = np.stack([np.diag([1.0, -1.0, -1.0])] * 2)  # approach -z (down onto the top), closing along x
     t = np.array([[0.0, 0.0, 0.30], [0.5, 0.0, 0.30]]) / SCALE  # above it; the second 50 cm to the side
-    widths = np.linspace(0.0, gripper.max_width, 64)
-    pad = gripper.finger_parts[0].extents
-    pads = (jnp.asarray(gripper.pad_depth(widths), jnp.float32), float(pad[1] / 2), float(pad[2] / 2))
-    config = GraspNetConfig(seat_depth=0.025, seat_clearance=0.01)
     w = np.full(2, 0.9)
-    t1, w1 = (np.asarray(a) for a in _seat(jnp.asarray(R), jnp.asarray(t), jnp.asarray(w), jnp.asarray(cloud), pads,
-                                           gripper.max_width, config))
+    t1, w1 = (np.asarray(a) for a in _seat(jnp.asarray(R), jnp.asarray(t), jnp.asarray(w), jnp.asarray(cloud),
+                                           pad_geometry(gripper), 0.025 / SCALE, 0.01))
     centre = t1[0, 2] * SCALE - gripper.pad_depth(w1[0] * gripper.max_width)[0]  # the pads' centre height, m
     seated = 0.06 - 0.025 + gripper.pad_depth(0.9 * gripper.max_width)[0]  # the pads' centre 2.5 cm under the top
     assert abs(t1[0, 2] * SCALE - seated) < 1e-3
     assert 0.0 < centre < 0.04 and abs(w1[0] * gripper.max_width - 0.06) < 0.002  # 4 cm + 2 x 1 cm; then closed
     np.testing.assert_allclose(np.r_[t1[1], w1[1]], np.r_[t[1], w[1]], rtol=0, atol=1e-5)  # none between its fingers
+
+
+def test_a_seat_head_learns_how_deep_the_grasps_hold_the_object_whatever_their_pose_along_the_approach(
+        tmp_path, gripper):
+    from selgrasp.models.graspnet.frames import between_pads, pad_geometry
+    from selgrasp.models.graspnet.generator import _seat
+    from selgrasp.models.graspnet.model import SCALE, with_seat_head
+
+    _toy_shards(tmp_path)
+    cfg = TrainConfig(steps=200, clouds=4, positives=4, evaluated=8, learning_rate=3e-3, validation=0.0,
+                      checkpoint_every=1000)
+    plain = GraspNet(TINY, jax.random.key(0))
+    grown = with_seat_head(plain, jax.random.key(1))
+    assert grown.config.seat_head and plain.seat_head is None and with_seat_head(grown, jax.random.key(2)) is grown
+    np.testing.assert_array_equal(np.asarray(grown.eval_head.out.weight), np.asarray(plain.eval_head.out.weight))
+    model, log = train(tmp_path, gripper, tmp_path / "ckpt", cfg, dataclasses.replace(TINY, seat_head=True),
+                       init=plain)  # the head added to a model without one
+    first, last = log["train"][0]["seat"], log["train"][-1]["seat"]
+    print("seat loss, first / last:", first, last)
+    assert model.seat_head is not None and last < first / 2
+
+    data = np.load(tmp_path / "object_000000.npz")
+    points = data["points"][0].astype(np.float32)
+    T_wc = data["T_world_camera"][0].astype(np.float64)
+    T_canon_camera = canonical_frame(points.astype(np.float64), np.ones(len(points), bool),
+                                     T_wc[:3, :3].T @ [0, 0, 1.0])
+    T = np.einsum("ij,gjk->gik", T_canon_camera @ np.linalg.inv(T_wc), data["T_world_grasp"][data["success"]][:8])
+    R, t = jnp.asarray(T[:, :3, :3], jnp.float32), jnp.asarray(T[:, :3, 3] / SCALE, jnp.float32)
+    w = jnp.full(len(T), 0.06 / gripper.max_width)
+    cloud = jnp.asarray((points @ T_canon_camera[:3, :3].T + T_canon_camera[:3, 3]) / SCALE, jnp.float32)
+    _, _, nearest, centre = between_pads(R, t, w, cloud, pad_geometry(gripper), SCALE)
+    label = np.asarray(centre - nearest)
+    assert np.all(np.isfinite(label))
+    t_seated, _ = _seat(R, t, w, cloud, pad_geometry(gripper), jnp.asarray(label), 0.01)
+    np.testing.assert_allclose(np.asarray(t_seated), np.asarray(t), atol=1e-4)  # at its own depth: unmoved
+    features = model.encode(cloud[:TINY.points])
+    for shift in (-0.015, 0.0, 0.015):  # the same grasp moved along its approach: about the same depth
+        depth = jax.vmap(model.seat_depth, in_axes=(None, 0, 0, 0))(features, R, t + shift / SCALE * R[:, :, 2], w)
+        assert np.median(np.abs(np.asarray(depth) - label)) * SCALE < 0.01
+
+    generator = GraspNetGenerator(gripper, GraspNetConfig(num_candidates=16, refine_steps=0, seat_depth="learned"),
+                                  model)
+    up = T_wc[:3, :3].T @ [0.0, 0.0, 1.0]
+    grasps = generator(jax.random.key(3), points, np.ones(len(points), bool), support_normal=up)
+    assert np.all(np.asarray(grasps.valid)) and np.all(np.isfinite(np.asarray(grasps.poses)))
+    with pytest.raises(ValueError, match="seat-depth head"):
+        GraspNetGenerator(gripper, GraspNetConfig(seat_depth="learned"), plain)
+    assert PipelineConfig.from_dict({"graspnet": {"seat_depth": "learned"}}).graspnet.seat_depth == "learned"
+    with pytest.raises(ValueError, match="seat_depth: expected a number or one of"):
+        PipelineConfig.from_dict({"graspnet": {"seat_depth": "deep"}})

@@ -83,7 +83,7 @@ class EvalConfig:
     known_grasps: int = 400
     setting: str = "printer"
     clutter: tuple[int, int] = (2, 6)
-    seat_depth: float | None = None
+    seat_depth: float | str | None = None
 
     def __post_init__(self):
         if self.setting not in SETTINGS:

@@ -8,10 +8,12 @@ camera roll looks the same there, and the support is always below.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import jax.numpy as jnp
 import numpy as np
 
-from ...robot.gripper import GripperModel
+from ...robot.gripper import FINGER_TABLE_SIZE, GripperModel
 
 
 def canonical_frame(points, valid, support_normal):
@@ -54,3 +56,36 @@ def control_point_distance(points_a, points_b):
     direct = jnp.mean(jnp.sum(jnp.abs(points_a - points_b), axis=-1))
     swapped = jnp.mean(jnp.sum(jnp.abs(points_a - points_b[SWAPPED]), axis=-1))
     return jnp.minimum(direct, swapped)
+
+
+class PadGeometry(NamedTuple):
+    """A gripper's pads, for seating grasps: ``centre (T,)`` m, how far along +z from the base the pads' centre
+    lies at T openings evenly spaced over 0..``max_width`` m; ``half_width`` (across y) and ``half_length``
+    (along z) of a pad, m."""
+
+    centre: jnp.ndarray
+    half_width: float
+    half_length: float
+    max_width: float
+
+
+def pad_geometry(gripper: GripperModel) -> PadGeometry:
+    """The ``PadGeometry`` of ``gripper`` (a padless gripper: 2 mm pads at its ``tcp_depth``)."""
+    widths = np.linspace(0.0, gripper.max_width, FINGER_TABLE_SIZE)
+    pad = gripper.finger_parts[0].extents if gripper.finger_parts else np.full(3, 0.002)
+    return PadGeometry(jnp.asarray(gripper.pad_depth(widths), jnp.float32), float(pad[1] / 2), float(pad[2] / 2),
+                       float(gripper.max_width))
+
+
+def between_pads(R, t, w, cloud, pads: PadGeometry, scale: float):
+    """Where ``cloud (P, 3)`` meets grasps ``R (K, 3, 3)``, ``t (K, 3)``, ``w (K,)`` (openings / max_width),
+    coordinates divided by ``scale`` m: ``(local (K, P, 3), band (K, P), nearest (K,), centre (K,))``. local: the
+    points in each grasp's frame; band: those between the fingers (within the opening across x, a pad's
+    half-width along y); nearest: the band's smallest depth along the approach (inf where the band is empty);
+    centre: the pads' centre depth at each opening."""
+    local = jnp.einsum("kij,kpi->kpj", R, cloud[None] - t[:, None])  # R^T (p - t)
+    band = (jnp.abs(local[..., 0]) < w[:, None] * pads.max_width / scale / 2) \
+        & (jnp.abs(local[..., 1]) < pads.half_width / scale)
+    nearest = jnp.min(jnp.where(band, local[..., 2], jnp.inf), axis=1)
+    centre = jnp.interp(w, jnp.linspace(0.0, 1.0, pads.centre.shape[0]), pads.centre) / scale
+    return local, band, nearest, centre

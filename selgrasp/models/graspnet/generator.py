@@ -18,9 +18,9 @@ from ...config import GraspNetConfig
 from ...kernels import _collision_jax
 from ...kernels.collision import _jax_sdf
 from ...kernels.plane import plane_clearance
-from ...robot.gripper import FINGER_TABLE_SIZE, GripperModel
+from ...robot.gripper import GripperModel
 from ...types import Grasps
-from .frames import canonical_frame
+from .frames import PadGeometry, between_pads, canonical_frame, pad_geometry
 from .model import SCALE, SCENE_RADIUS, GraspNet
 from .weights import load_weights
 
@@ -47,24 +47,19 @@ def _rigid_inverse(T):
     return jnp.eye(4).at[:3, :3].set(R.T).at[:3, 3].set(-R.T @ t)
 
 
-def _seat(R, t, w, cloud, pads, max_width, config: GraspNetConfig):
+def _seat(R, t, w, cloud, pads: PadGeometry, depth, clearance: float):
     """Grasps ``(R (K, 3, 3), t (K, 3), w (K,))`` (canonical) seated on ``cloud (P, 3)`` (canonical units):
-    moved along the approach so the pads' centre lies ``config.seat_depth`` past the cloud's nearest point
-    between the fingers (within the opening across x, the pad's half-width along y), then opened to the
-    points' extent across x within the pads' reach plus ``seat_clearance`` on each side. ``pads``: (centre
-    depth table over openings 0..max_width, half-width, half-length), m. A grasp with no point between its
+    moved along the approach so the pads' centre lies ``depth`` (canonical units; a number or (K,)) past the
+    cloud's nearest point between the fingers (``frames.between_pads``), then opened to the points' extent
+    across x within the pads' reach plus ``clearance`` m on each side. A grasp with no point between its
     fingers is kept as it is."""
-    depths, half_width, half_length = pads
-    local = jnp.einsum("kij,kpi->kpj", R, cloud[None] - t[:, None])  # R^T (p - t)
-    band = (jnp.abs(local[..., 0]) < w[:, None] * max_width / SCALE / 2) & (jnp.abs(local[..., 1]) < half_width / SCALE)
-    nearest = jnp.min(jnp.where(band, local[..., 2], jnp.inf), axis=1)
-    centre = jnp.interp(w, jnp.linspace(0.0, 1.0, depths.shape[0]), depths) / SCALE
+    local, band, nearest, centre = between_pads(R, t, w, cloud, pads, SCALE)
     found = jnp.isfinite(nearest)
-    shift = jnp.where(found, nearest + config.seat_depth / SCALE - centre, 0.0)
+    shift = jnp.where(found, nearest + depth - centre, 0.0)
     z = local[..., 2] - shift[:, None]
-    held = band & (jnp.abs(z - centre[:, None]) < half_length / SCALE)
+    held = band & (jnp.abs(z - centre[:, None]) < pads.half_length / SCALE)
     extent = jnp.max(jnp.where(held, jnp.abs(local[..., 0]), 0.0), axis=1) * 2 * SCALE
-    w = jnp.where(found, jnp.clip((extent + 2 * config.seat_clearance) / max_width, 0.0, 1.0), w)
+    w = jnp.where(found, jnp.clip((extent + 2 * clearance) / pads.max_width, 0.0, 1.0), w)
     return t + shift[:, None] * R[:, :, 2], w
 
 
@@ -83,7 +78,7 @@ def sample_grasps(model: GraspNet, key, points, valid, support_normal, max_width
     ``config.refine_steps`` > 0), and against ``support_plane (4,)`` (n, d: free where n . p + d > 0) when
     given too; ``sdf``: the gripper's ``GripperSDF``, ``hull``: its ``hull_vertices()`` (with the plane);
     ``around (A, 3)`` / ``around_valid (A,)``: the scene near the object the encoder sees (a model with
-    ``scene_points``); ``pads``: the gripper's pad geometry for ``config.seat_depth`` (see ``_seat``)."""
+    ``scene_points``); ``pads``: the gripper's ``PadGeometry``, for ``config.seat_depth`` (see ``_seat``)."""
     k_points, k_latent = jax.random.split(key)
     T_canon_camera = canonical_frame(points, valid, support_normal)
     T_camera_canon = _rigid_inverse(T_canon_camera)
@@ -100,7 +95,9 @@ def sample_grasps(model: GraspNet, key, points, valid, support_normal, max_width
     latent = jax.random.normal(k_latent, (config.num_candidates, model.config.latent))
     R, t, w = jax.vmap(model.decode, in_axes=(None, 0))(features, latent)
     if config.seat_depth is not None:
-        t, w = _seat(R, t, w, cloud, pads, max_width, config)
+        depth = jax.vmap(model.seat_depth, in_axes=(None, 0, 0, 0))(features, R, t, w) \
+            if config.seat_depth == "learned" else config.seat_depth / SCALE
+        t, w = _seat(R, t, w, cloud, pads, depth, config.seat_clearance)
     evaluate = jax.vmap(model.evaluate, in_axes=(None, 0, 0, 0))
 
     if scene_points is not None and config.refine_steps > 0:
@@ -158,11 +155,10 @@ class GraspNetGenerator:
     def __init__(self, gripper: GripperModel, config: GraspNetConfig | None = None, model: GraspNet | None = None):
         self.gripper, self.config = gripper, config or GraspNetConfig()
         self.model = model if model is not None else load_weights(self.config.weights)
-        self._pads = None  # the pads' geometry, for seat_depth (see _seat)
-        if self.config.seat_depth is not None:
-            widths = np.linspace(0.0, gripper.max_width, FINGER_TABLE_SIZE)
-            pad = gripper.finger_parts[0].extents if gripper.finger_parts else np.full(3, 0.002)
-            self._pads = (jnp.asarray(gripper.pad_depth(widths), jnp.float32), float(pad[1] / 2), float(pad[2] / 2))
+        if self.config.seat_depth == "learned" and self.model.seat_head is None:
+            raise ValueError("graspnet.seat_depth: 'learned' needs weights with a seat-depth head (train-generator "
+                             "--seat-head); these have none: give a depth in m or none")
+        self._pads = pad_geometry(gripper) if self.config.seat_depth is not None else None  # for _seat
 
     @property
     def wants_scene(self) -> bool:

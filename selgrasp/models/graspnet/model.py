@@ -33,7 +33,8 @@ class ModelConfig:
     once per grasp, so it is kept narrow); scene_points: Q scene points within ``SCENE_RADIUS`` of the object
     (the support, the neighbours, the object itself) encoded with the object's P, each point flagged (1: the
     object's, 0: the scene's), so that what lies around shapes the proposals and the evaluator (0: the object
-    alone, as the shipped weights)."""
+    alone, as the shipped weights); seat_head: a head that predicts, per grasp, how deep the object should sit
+    between the pads (``GraspNet.seat_depth``)."""
 
     points: int = 1024
     centres: tuple[int, int] = (128, 32)
@@ -44,6 +45,7 @@ class ModelConfig:
     hidden: int = 256
     evaluator: int = 64
     scene_points: int = 0
+    seat_head: bool = False
 
 
 class CloudFeatures(NamedTuple):
@@ -96,11 +98,12 @@ class GraspNet(eqx.Module):
     eval_features: eqx.nn.Linear
     eval_local: SharedMLP
     eval_head: _Head
+    seat_head: _Head | None
     config: ModelConfig = eqx.field(static=True)
 
     def __init__(self, config: ModelConfig, key):
         c = config
-        keys = jax.random.split(key, 9)
+        keys = jax.random.split(key, 10)
         r1, r2 = (r / SCALE for r in c.radii)
         f1, f2, f3 = c.features
         self.sa1 = SetAbstraction(c.centres[0], c.neighbours[0], r1, 1 if c.scene_points else 0, (32, f1), keys[0])
@@ -113,6 +116,7 @@ class GraspNet(eqx.Module):
         self.eval_features = eqx.nn.Linear(f2, e, use_bias=False, key=keys[6])
         self.eval_local = SharedMLP((e, e), keys[7])
         self.eval_head = _Head((f3 + e + 1, c.hidden, 1), keys[8])
+        self.seat_head = _Head((f3 + e + 1, c.hidden, 1), keys[9]) if c.seat_head else None
         self.config = config
 
     def encode(self, points, scene=None) -> CloudFeatures:
@@ -138,11 +142,30 @@ class GraspNet(eqx.Module):
         """p(grasp | cloud, latent): ``(R, t, width)`` (see ``grasp_from_vector``)."""
         return grasp_from_vector(self.decoder_mlp(jnp.concatenate([features.whole, latent])))
 
-    def evaluate(self, features: CloudFeatures, R, t, width):
-        """Success logit of the grasp ``(R, t, width)`` on the cloud: the S2 centres seen from the grasp frame
-        (with their features) pooled, joined to the global feature and the width."""
+    def _grasp_view(self, features: CloudFeatures, R, t, width):
+        """``(C3 + E + 1,)``: the S2 centres seen from the grasp frame (with their features) pooled, joined to
+        the global feature and the width: what the evaluator and the seat head read."""
         seen = (features.centres - t) @ R  # (S2, 3): R^T (p - t) for every centre
         hidden = jax.nn.relu(seen @ self.eval_points.weight.T + self.eval_points.bias
                              + features.local @ self.eval_features.weight.T)
         pooled = jnp.max(self.eval_local(hidden), axis=0)
-        return self.eval_head(jnp.concatenate([features.whole, pooled, jnp.atleast_1d(width)]))[0]
+        return jnp.concatenate([features.whole, pooled, jnp.atleast_1d(width)])
+
+    def evaluate(self, features: CloudFeatures, R, t, width):
+        """Success logit of the grasp ``(R, t, width)`` on the cloud."""
+        return self.eval_head(self._grasp_view(features, R, t, width))[0]
+
+    def seat_depth(self, features: CloudFeatures, R, t, width):
+        """How far (canonical units) past the cloud's nearest point between the fingers the pads' centre of
+        the grasp ``(R, t, width)`` should lie (``frames.between_pads``); read from the grasp's view, so a
+        grasp shifted along its approach gets the same answer. Needs ``config.seat_head``."""
+        return self.seat_head(self._grasp_view(features, R, t, width))[0]
+
+
+def with_seat_head(model: GraspNet, key) -> GraspNet:
+    """``model`` with a fresh seat head added (its other arrays unchanged); a model that has one is returned."""
+    if model.seat_head is not None:
+        return model
+    grown = GraspNet(dataclasses.replace(model.config, seat_head=True), key)
+    names = [f.name for f in dataclasses.fields(GraspNet) if f.name not in ("seat_head", "config")]
+    return eqx.tree_at(lambda m: [getattr(m, n) for n in names], grown, [getattr(model, n) for n in names])

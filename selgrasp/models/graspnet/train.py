@@ -4,7 +4,10 @@ Each step draws ``clouds`` observations; for each, ``positives`` of its object's
 (symmetric control-point loss of the reconstruction + ``kl_weight`` x KL divergence) and ``evaluated`` of
 its grasps, half held and half not where it has both, train the evaluator (binary cross-entropy; a failure
 screened out by the bed plane is drawn ``screened_weight`` times as often as one a trial found). Grasps go
-to the observation's canonical frame (``frames.canonical_frame``, support up-normal = world +z). Clouds are
+to the observation's canonical frame (``frames.canonical_frame``, support up-normal = world +z). A model with
+a seat head learns, for the VAE's grasps, how deep past the cloud's nearest point between the fingers their
+pads' centre lies (Huber loss, x ``seat_weight``), from the grasp moved by up to ``seat_shift`` m along its
+approach (so that it learns the depth from what it sees, not from the VAE's pose). Clouds are
 shuffled (a random FPS start) and jittered by 1 mm. Adam with a cosine schedule. Checkpoints (model and
 optimiser state) go to ``checkpoints`` every ``checkpoint_every`` steps and a run resumes from the latest.
 """
@@ -25,8 +28,8 @@ import optax
 
 from ...robot.gripper import GripperModel
 from ...run_folders import locking
-from .frames import canonical_frame, control_point_distance, control_points
-from .model import SCALE, GraspNet, ModelConfig
+from .frames import PadGeometry, between_pads, canonical_frame, control_point_distance, control_points, pad_geometry
+from .model import SCALE, GraspNet, ModelConfig, with_seat_head
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,6 +46,8 @@ class TrainConfig:
     # the VAE learns only the held grasps approaching within this angle (rad) of the view's optical axis (the
     # wrist camera looks along the hand's approach, and stage 10 keeps grasps near it); pi: all of them
     vae_max_approach: float = math.pi
+    seat_weight: float = 1.0
+    seat_shift: float = 0.02  # m
     checkpoint_every: int = 500
     seed: int = 0
 
@@ -189,10 +194,23 @@ def _batch(data: GraspDataset, draw: dict, rng, max_width: float, scene_points: 
                 te=te, we=we, label=label.astype(np.float32))
 
 
-def losses(model: GraspNet, batch: dict, key, control: jax.Array, cfg: TrainConfig):
-    """``(total, parts)``: the VAE's control-point, width and KL terms and the evaluator's cross-entropy,
-    means over the batch (control points in canonical units)."""
+def _seat_loss(model: GraspNet, features, points, R, t, w, pads: PadGeometry, key, cfg: TrainConfig):
+    """Mean Huber loss (canonical units) of the seat head's depth for the grasps ``R (G, 3, 3), t (G, 3),
+    w (G,)`` on ``points (P, 3)``, over those with points between their fingers (0 where none has)."""
+    _, _, nearest, centre = between_pads(R, t, w, points, pads, SCALE)
+    found = jnp.isfinite(nearest)
+    target = jnp.where(found, centre - nearest, 0.0)
+    shift = jax.random.uniform(key, (R.shape[0], 1), minval=-1.0, maxval=1.0) * cfg.seat_shift / SCALE
+    depth = jax.vmap(model.seat_depth, in_axes=(None, 0, 0, 0))(features, R, t + shift * R[:, :, 2], w)
+    return jnp.sum(optax.huber_loss(depth, target, delta=0.2) * found) / jnp.maximum(jnp.sum(found), 1.0)
+
+
+def losses(model: GraspNet, batch: dict, key, control: jax.Array, cfg: TrainConfig, pads: PadGeometry | None = None):
+    """``(total, parts)``: the VAE's control-point, width and KL terms, the evaluator's cross-entropy and, for a
+    model with a seat head (then ``pads`` is the gripper's), the seat depth's loss, means over the batch
+    (control points in canonical units)."""
     def one(points, scene, R, t, w, mask, Re, te, we, label, key):
+        key, seat_key = jax.random.split(key)
         features = model.encode(points, scene)
         mean, log_var = jax.vmap(model.posterior, in_axes=(None, 0, 0, 0))(features, R, t, w)
         latent = mean + jnp.exp(0.5 * log_var) * jax.random.normal(key, mean.shape)
@@ -206,17 +224,21 @@ def losses(model: GraspNet, batch: dict, key, control: jax.Array, cfg: TrainConf
         logits = jax.vmap(model.evaluate, in_axes=(None, 0, 0, 0))(features, Re, te, we)
         bce = jnp.mean(optax.sigmoid_binary_cross_entropy(logits, label))
         accuracy = jnp.mean((logits > 0) == (label > 0.5))
-        return reconstruction, width, kl, bce, accuracy
+        seat = _seat_loss(model, features, points, R, t, w, pads, seat_key, cfg) * mask \
+            if model.seat_head is not None else 0.0
+        return reconstruction, width, kl, bce, accuracy, seat
 
     keys = jax.random.split(key, batch["points"].shape[0])
-    rec, width, kl, bce, accuracy = jax.vmap(one)(batch["points"], batch["scene"], batch["R"], batch["t"], batch["w"],
-                                                  batch["vae_mask"], batch["Re"], batch["te"], batch["we"],
-                                                  batch["label"], keys)
+    rec, width, kl, bce, accuracy, seat = jax.vmap(one)(
+        batch["points"], batch["scene"], batch["R"], batch["t"], batch["w"], batch["vae_mask"], batch["Re"],
+        batch["te"], batch["we"], batch["label"], keys)
     n = jnp.maximum(jnp.sum(batch["vae_mask"]), 1.0)
     parts = dict(control_points=jnp.sum(rec) / n, width=jnp.sum(width) / n, kl=jnp.sum(kl) / n,
                  evaluator=jnp.mean(bce), accuracy=jnp.mean(accuracy))
+    if model.seat_head is not None:
+        parts["seat"] = jnp.sum(seat) / n
     total = parts["control_points"] + cfg.width_weight * parts["width"] + cfg.kl_weight * parts["kl"] \
-        + parts["evaluator"]
+        + parts["evaluator"] + cfg.seat_weight * parts.get("seat", 0.0)
     return total, parts
 
 
@@ -230,11 +252,14 @@ def train(data_folders, gripper: GripperModel, checkpoints, cfg: TrainConfig | N
           model_config: ModelConfig | None = None, progress=None, max_seconds: float | None = None,
           init: GraspNet | None = None, folder_weights=None):
     """Fit a ``GraspNet`` to the shards in ``data_folders`` (one or a list); resumes from the latest checkpoint under
-    ``checkpoints``, else starts from ``init`` (a model to fine-tune; its config is used) or from scratch.
+    ``checkpoints``, else starts from ``init`` (a model to fine-tune; its config is used, with a fresh seat head
+    added when ``model_config.seat_head`` asks for one) or from scratch.
     ``folder_weights``: each folder's share of the drawn clouds (``load_dataset``). Stops after ``cfg.steps``
     steps or ``max_seconds`` (then checkpoints). Returns ``(model, log)``:
     log = {"train": [rows], "validation": [rows]} (step, seconds and the loss parts)."""
     cfg = cfg or TrainConfig()
+    if init is not None and model_config is not None and model_config.seat_head:
+        init = with_seat_head(init, jax.random.key(cfg.seed + 1))
     model_config = init.config if init is not None else model_config or ModelConfig()
     data = load_dataset(data_folders, folder_weights)
     if model_config.scene_points and data.scenes is None:
@@ -256,15 +281,15 @@ def train(data_folders, gripper: GripperModel, checkpoints, cfg: TrainConfig | N
         model, state = eqx.tree_deserialise_leaves(latest, (model, state))
         step, log = meta["step"], meta["log"]
         rng = np.random.default_rng([cfg.seed, step])
-    control = jnp.asarray(control_points(gripper))
+    control, pads = jnp.asarray(control_points(gripper)), pad_geometry(gripper)
 
     @eqx.filter_jit
     def update(model, state, batch, key):
-        (_, parts), grads = eqx.filter_value_and_grad(losses, has_aux=True)(model, batch, key, control, cfg)
+        (_, parts), grads = eqx.filter_value_and_grad(losses, has_aux=True)(model, batch, key, control, cfg, pads)
         updates, state = optimizer.update(grads, state, eqx.filter(model, eqx.is_inexact_array))
         return eqx.apply_updates(model, updates), state, parts
 
-    evaluate = eqx.filter_jit(lambda model, batch, key: losses(model, batch, key, control, cfg)[1])
+    evaluate = eqx.filter_jit(lambda model, batch, key: losses(model, batch, key, control, cfg, pads)[1])
 
     def save():
         eqx.tree_serialise_leaves(latest, (model, state))
