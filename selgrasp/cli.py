@@ -398,7 +398,7 @@ def _train_generator(args) -> int:
     from .robot.grippers import load_gripper
 
     cfg = TrainConfig(steps=args.steps, clouds=args.clouds, learning_rate=args.learning_rate, seed=args.seed,
-                      vae_max_approach=math.radians(args.vae_max_approach))
+                      vae_max_approach=math.radians(args.vae_max_approach), seat_only=args.seat_only)
 
     advance = _progress(args.steps, "step")
 
@@ -658,6 +658,8 @@ def main(argv: list[str] | None = None) -> int:
                          "need scene_points; ignored with --init, whose model decides)")
     trainer.add_argument("--seat-head", action="store_true", help="learn how deep each grasp holds the object too "
                          "(graspnet.seat_depth: learned; added fresh to an --init model without one)")
+    trainer.add_argument("--seat-only", action="store_true", help="train the seat head alone (with --seat-head and "
+                         "--init: the proposals stay those of the --init weights)")
     trainer.add_argument("--init", help="fine-tune these weights (an earlier train-generator's) instead of scratch")
     trainer.add_argument("--checkpoints", default="checkpoints/graspnet", help="resumable state (git-ignored)")
     trainer.add_argument("--max-minutes", type=float, help="stop (and checkpoint) after this long")

@@ -507,6 +507,14 @@ def test_a_seat_head_learns_how_deep_the_grasps_hold_the_object_whatever_their_p
     first, last = log["train"][0]["seat"], log["train"][-1]["seat"]
     print("seat loss, first / last:", first, last)
     assert model.seat_head is not None and last < first / 2
+    head_only, _ = train(tmp_path, gripper, tmp_path / "ckpt-seat", dataclasses.replace(cfg, steps=20, seat_only=True),
+                         dataclasses.replace(TINY, seat_head=True), init=plain)
+    headless = eqx.tree_at(lambda m: m.seat_head, head_only, None)
+    for a, b in zip(jax.tree_util.tree_leaves(eqx.filter(headless, eqx.is_array)),
+                    jax.tree_util.tree_leaves(eqx.filter(plain, eqx.is_array)), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # all but the seat head as it was
+    assert not np.array_equal(np.asarray(head_only.seat_head.out.weight),
+                              np.asarray(with_seat_head(plain, jax.random.key(1)).seat_head.out.weight))
 
     data = np.load(tmp_path / "object_000000.npz")
     points = data["points"][0].astype(np.float32)

@@ -7,7 +7,8 @@ screened out by the bed plane is drawn ``screened_weight`` times as often as one
 to the observation's canonical frame (``frames.canonical_frame``, support up-normal = world +z). A model with
 a seat head learns, for the VAE's grasps, how deep past the cloud's nearest point between the fingers their
 pads' centre lies (Huber loss, x ``seat_weight``), from the grasp moved by up to ``seat_shift`` m along its
-approach (so that it learns the depth from what it sees, not from the VAE's pose). Clouds are
+approach (so that it learns the depth from what it sees, not from the VAE's pose); ``seat_only`` trains that
+head alone on a model otherwise kept as it is. Clouds are
 shuffled (a random FPS start) and jittered by 1 mm. Adam with a cosine schedule. Checkpoints (model and
 optimiser state) go to ``checkpoints`` every ``checkpoint_every`` steps and a run resumes from the latest.
 """
@@ -48,6 +49,7 @@ class TrainConfig:
     vae_max_approach: float = math.pi
     seat_weight: float = 1.0
     seat_shift: float = 0.02  # m
+    seat_only: bool = False  # train the seat head alone, every other array frozen (the proposals unchanged)
     checkpoint_every: int = 500
     seed: int = 0
 
@@ -242,6 +244,17 @@ def losses(model: GraspNet, batch: dict, key, control: jax.Array, cfg: TrainConf
     return total, parts
 
 
+def _trained_arrays(model: GraspNet, cfg: TrainConfig):
+    """The filter spec of the arrays training changes: every float array, or with ``cfg.seat_only`` the seat
+    head's alone."""
+    if not cfg.seat_only:
+        return eqx.is_inexact_array
+    if model.seat_head is None:
+        raise ValueError("seat only: the model has no seat head to train (ask for one: --seat-head)")
+    spec = jax.tree_util.tree_map(lambda _: False, model)
+    return eqx.tree_at(lambda m: m.seat_head, spec, jax.tree_util.tree_map(eqx.is_inexact_array, model.seat_head))
+
+
 def _optimizer(cfg: TrainConfig):
     schedule = optax.warmup_cosine_decay_schedule(0.0, cfg.learning_rate, min(500, cfg.steps // 10 + 1), cfg.steps)
     return optax.chain(optax.clip_by_global_norm(1.0), optax.adam(schedule))
@@ -271,7 +284,7 @@ def train(data_folders, gripper: GripperModel, checkpoints, cfg: TrainConfig | N
     val, fit = data.subset(np.sort(order[:held])), data.subset(np.sort(order[held:]))
     optimizer = _optimizer(cfg)
     model = init if init is not None else GraspNet(model_config, jax.random.key(cfg.seed))
-    state = optimizer.init(eqx.filter(model, eqx.is_inexact_array))
+    state = optimizer.init(eqx.filter(model, _trained_arrays(model, cfg)))
     checkpoints = Path(checkpoints)
     checkpoints.mkdir(parents=True, exist_ok=True)
     step, log = 0, {"train": [], "validation": []}
@@ -283,11 +296,18 @@ def train(data_folders, gripper: GripperModel, checkpoints, cfg: TrainConfig | N
         rng = np.random.default_rng([cfg.seed, step])
     control, pads = jnp.asarray(control_points(gripper)), pad_geometry(gripper)
 
+    trained = _trained_arrays(model, cfg)
+
     @eqx.filter_jit
     def update(model, state, batch, key):
-        (_, parts), grads = eqx.filter_value_and_grad(losses, has_aux=True)(model, batch, key, control, cfg, pads)
-        updates, state = optimizer.update(grads, state, eqx.filter(model, eqx.is_inexact_array))
-        return eqx.apply_updates(model, updates), state, parts
+        learned, frozen = eqx.partition(model, trained)
+
+        def loss(learned):
+            return losses(eqx.combine(learned, frozen), batch, key, control, cfg, pads)
+
+        (_, parts), grads = eqx.filter_value_and_grad(loss, has_aux=True)(learned)
+        updates, state = optimizer.update(grads, state, learned)
+        return eqx.combine(eqx.apply_updates(learned, updates), frozen), state, parts
 
     evaluate = eqx.filter_jit(lambda model, batch, key: losses(model, batch, key, control, cfg, pads)[1])
 

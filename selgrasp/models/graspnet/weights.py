@@ -1,7 +1,7 @@
 """Weights on disk: ``NAME.eqx`` (the model's arrays, float16) beside ``NAME.json`` (its ``ModelConfig`` and
 the model card). Two ship in ``selgrasp/assets/models`` (``BUNDLED``): ``graspnet.eqx``, the default (tables,
-totes and the printer), and ``graspnet-printer.eqx`` ("printer": fine-tuned on the printer alone, what the
-simulated printer cell runs)."""
+totes and the printer; with a seat head, for ``graspnet.seat_depth: learned``), and ``graspnet-printer.eqx``
+("printer": fine-tuned on the printer alone, what the simulated printer cell runs)."""
 
 from __future__ import annotations
 
