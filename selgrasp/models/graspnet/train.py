@@ -284,7 +284,8 @@ def train(data_folders, gripper: GripperModel, checkpoints, cfg: TrainConfig | N
     val, fit = data.subset(np.sort(order[:held])), data.subset(np.sort(order[held:]))
     optimizer = _optimizer(cfg)
     model = init if init is not None else GraspNet(model_config, jax.random.key(cfg.seed))
-    state = optimizer.init(eqx.filter(model, _trained_arrays(model, cfg)))
+    trained = _trained_arrays(model, cfg)
+    state = optimizer.init(eqx.filter(model, trained))
     checkpoints = Path(checkpoints)
     checkpoints.mkdir(parents=True, exist_ok=True)
     step, log = 0, {"train": [], "validation": []}
@@ -295,8 +296,6 @@ def train(data_folders, gripper: GripperModel, checkpoints, cfg: TrainConfig | N
         step, log = meta["step"], meta["log"]
         rng = np.random.default_rng([cfg.seed, step])
     control, pads = jnp.asarray(control_points(gripper)), pad_geometry(gripper)
-
-    trained = _trained_arrays(model, cfg)
 
     @eqx.filter_jit
     def update(model, state, batch, key):
