@@ -29,13 +29,13 @@ from torchvision.models.detection.mask_rcnn import MaskRCNNHeads, MaskRCNNPredic
 from torchvision.ops import MultiScaleRoIAlign
 from torchvision.transforms import v2
 
+from ...names import OBJECT_NAMES
 from ...run_folders import locking
-from ...sim.objects import OBJECTS
 from .coco import decode_rle, split_path
 from .protocol import Instances, instances_from_masks, select_by_name
 
 log = logging.getLogger(__name__)
-CLASSES = OBJECTS  # label k + 1 is CLASSES[k]; 0 is the background
+CLASSES = OBJECT_NAMES  # label k + 1 is CLASSES[k]; 0 is the background
 
 
 @dataclasses.dataclass(frozen=True)

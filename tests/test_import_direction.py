@@ -1,0 +1,46 @@
+"""Imports between selgrasp's packages go one way (issue 43): the kernels know no robot, model, pipeline or
+simulator; models and the pipeline know no simulator. Parsed from the sources, nothing imported."""
+
+import ast
+from pathlib import Path
+
+import selgrasp
+
+ROOT = Path(selgrasp.__file__).parent
+FORBIDDEN = {"kernels": {"robot", "models", "pipeline", "sim"}, "models": {"sim"}, "pipeline": {"sim"}}
+# back-arrows that remain, each to be removed (issue 43 item 1); a new one fails the test, a removed one too
+KNOWN = {("kernels/collision.py", "robot")}
+
+
+def _imported_packages(path: Path) -> set[str]:
+    """The selgrasp sub-packages that ``path`` imports (absolute or relative, at any depth of the file)."""
+    package = path.relative_to(ROOT).parent.parts
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[:len(package) - node.level + 1]
+                parts = [*base, *(node.module.split(".") if node.module else [])]
+                names = [parts] if parts else [[alias.name] for alias in node.names]
+            elif node.module and node.module.startswith("selgrasp."):
+                names = [node.module.split(".")[1:]]
+            else:
+                continue
+            found |= {name[0] for name in names if name}
+        elif isinstance(node, ast.Import):
+            found |= {a.name.split(".")[1] for a in node.names if a.name.startswith("selgrasp.")}
+    return found
+
+
+def test_no_package_imports_against_the_direction():
+    arrows = set()
+    for path in ROOT.rglob("*.py"):
+        rel = path.relative_to(ROOT)
+        if len(rel.parts) > 1 and rel.parts[0] in FORBIDDEN:
+            arrows |= {(rel.as_posix(), target) for target in _imported_packages(path) & FORBIDDEN[rel.parts[0]]}
+    assert arrows == KNOWN, f"back-arrows: new {sorted(arrows - KNOWN)}, gone from KNOWN {sorted(KNOWN - arrows)}"
+
+
+def test_the_parser_sees_relative_imports():
+    source = ROOT / "kernels" / "collision.py"
+    assert {"robot", "backend", "kernels"} <= _imported_packages(source)  # ..robot, ..backend, .sdf_grid
