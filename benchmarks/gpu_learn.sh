@@ -176,7 +176,8 @@ case "${1:-mjx}" in
   train) train "${2:-8}" 2>&1 | tee "$OUT/train-${TRAIN_NAME:-graspnet}.log" | awk 'NR % 10 == 1' ;;
   mixed)  # with SHELF_SEED set, a fourth run on shelves (SHELF_ARGS) into data/shelf, the CPUs shared four ways
     gl
-    n=$(nproc) table=$(( $(nproc) * 3 / 8 )) other=$(( $(nproc) / 4 ))
+    n=$(nproc)
+    table=$(( n * 3 / 8 )) other=$(( n / 4 ))
     [ -n "${SHELF_SEED:-}" ] && table=$(( n * 5 / 16 )) other=$(( n * 3 / 16 ))
     DATA_DIR=data/table WORKERS=$table data "${2:-600}" "${3:-8}" &
     DATA_DIR=data/bin WORKERS=$other DATA_SEED=${BIN_SEED:-70000} \

@@ -280,8 +280,9 @@ def held_out_meshes(count: int, seed: int) -> dict:
     if not 0 < count <= len(held):
         raise ValueError(f"library: expected 1..{len(held)} held-out meshes, got {count}")
     picked = held[np.linspace(0, len(held), count, endpoint=False).astype(int)]
-    return {f"mesh_{i:03d}": library_object(np.random.default_rng(seed + k), (0.04, 0.12), index=int(i))
-            for k, i in enumerate(picked)}
+    objects = [library_object(np.random.default_rng(seed + k), (0.04, 0.12), index=int(i))
+               for k, i in enumerate(picked)]
+    return {obj.name: obj for obj in objects}
 
 
 def evaluate_generators(objects: dict, names=GENERATORS, config: EvalConfig | None = None, weights=None,

@@ -47,7 +47,8 @@ def load_weights(path=None) -> GraspNet:
     float32. Loaded once per file version (path and modification times): the model is immutable, so every
     caller shares it (the pipeline asks for it on each run). The first load in a process takes ~1.3 s on a
     2-core CPU (built from its shapes: initialising it for real first took 10 s of small compiles)."""
-    path = bundled_weights(path or "default") if path is None or path in BUNDLED else Path(path)
+    path = bundled_weights(path or "default") if path is None or path in BUNDLED else path
+    path = Path(path)
     meta_path = path.with_suffix(".json")
     if not path.is_file() or not meta_path.is_file():
         raise FileNotFoundError(f"weights: {path} and {meta_path.name} are needed; train them with "
