@@ -11,6 +11,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+WIDTH_ROUNDING = 1e-6  # m: a width (or margin) this close outside its range is rounding (GripperModel.check_width)
+
 
 class SDFGrid(NamedTuple):
     """Signed distance sampled on a regular grid (metres; negative inside the geometry).

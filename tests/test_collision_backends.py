@@ -74,11 +74,11 @@ def test_nearest_points_and_the_cost_against_them():
     import jax.numpy as jnp
 
     from selgrasp.kernels import _collision_jax, _collision_numpy
-    from selgrasp.kernels.collision import _jax_sdf
+    from selgrasp.kernels.collision import gripper_grids
 
     gripper, poses, points, widths = _case(16, 300, seed=11)
     valid = np.arange(300) % 5 != 0
-    sdf, f32 = _jax_sdf(gripper), (lambda a: jnp.asarray(a, jnp.float32))
+    sdf, f32 = gripper_grids(gripper).sdf, (lambda a: jnp.asarray(a, jnp.float32))
     near, near_valid = _collision_jax.nearest_points(sdf, f32(poses), f32(widths), f32(points), 8, jnp.asarray(valid))
     d = np.where(valid, point_distances(gripper.sdf(), poses, widths, points), np.inf)
     want = np.sort(d, axis=1)[:, :8]

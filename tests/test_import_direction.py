@@ -8,8 +8,6 @@ import selgrasp
 
 ROOT = Path(selgrasp.__file__).parent
 FORBIDDEN = {"kernels": {"robot", "models", "pipeline", "sim"}, "models": {"sim"}, "pipeline": {"sim"}}
-# back-arrows that remain, each to be removed (issue 43 item 1); a new one fails the test, a removed one too
-KNOWN = {("kernels/collision.py", "robot")}
 
 
 def _imported_packages(path: Path) -> set[str]:
@@ -38,9 +36,9 @@ def test_no_package_imports_against_the_direction():
         rel = path.relative_to(ROOT)
         if len(rel.parts) > 1 and rel.parts[0] in FORBIDDEN:
             arrows |= {(rel.as_posix(), target) for target in _imported_packages(path) & FORBIDDEN[rel.parts[0]]}
-    assert arrows == KNOWN, f"back-arrows: new {sorted(arrows - KNOWN)}, gone from KNOWN {sorted(KNOWN - arrows)}"
+    assert not arrows, f"back-arrows: {sorted(arrows)}"
 
 
 def test_the_parser_sees_relative_imports():
     source = ROOT / "kernels" / "collision.py"
-    assert {"robot", "backend", "kernels"} <= _imported_packages(source)  # ..robot, ..backend, .sdf_grid
+    assert {"types", "backend", "kernels"} <= _imported_packages(source)  # ..types, ..backend, ._collision_jax

@@ -148,6 +148,19 @@ def test_bad_input_is_named(kwargs, error, words):
     assert words in str(info.value)
 
 
+def test_the_kernels_take_the_gripper_or_its_sdf():
+    gripper = selgrasp.load_gripper()
+    poses = np.repeat(np.eye(4)[None], 3, axis=0)
+    poses[:, 2, 3] = [-0.2, 0.0, 0.2]  # the base 20 cm past the points, on them, 20 cm short
+    for backend in ("numpy", "jax"):
+        by_model = selgrasp.check_collisions(poses, PTS, gripper, backend=backend)
+        np.testing.assert_array_equal(selgrasp.check_collisions(poses, PTS, gripper.sdf(), backend=backend),
+                                      by_model)
+    assert by_model.any() and not by_model.all()
+    np.testing.assert_array_equal(selgrasp.penetration_cost(poses, PTS, gripper.sdf(), None, 0.01, "numpy"),
+                                  selgrasp.penetration_cost(poses, PTS, gripper, None, 0.01, "numpy"))
+
+
 def test_bad_input_to_penetration_cost_and_loaders():
     gripper = selgrasp.load_gripper()
     with pytest.raises(ValueError, match="poses: must be finite"):

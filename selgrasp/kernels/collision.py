@@ -27,46 +27,73 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..backend import resolve_backend, warp_device, warp_installed
-from ..robot.gripper import WIDTH_ROUNDING, GripperModel
 from ..shapes import pad_rows, padded_size
 from ..transforms import as_float_array, check_poses_and_points
+from ..types import WIDTH_ROUNDING, GripperSDF
 from . import _collision_jax, _collision_numpy
 
 
-def _check_inputs(poses, points, gripper, widths, margin):
+def gripper_sdf(gripper) -> GripperSDF:
+    """The ``GripperSDF`` the kernels take: ``gripper`` itself, or ``gripper.sdf()`` for a model that makes one
+    (a ``GripperModel``, ``selgrasp.load_gripper()``)."""
+    if isinstance(gripper, GripperSDF):
+        return gripper
+    sdf = getattr(gripper, "sdf", None)
+    sdf = sdf() if callable(sdf) else None
+    if not isinstance(sdf, GripperSDF):
+        raise TypeError("gripper: expected a GripperModel (selgrasp.load_gripper()) or its GripperSDF, got "
+                        f"{type(gripper).__name__}")
+    return sdf
+
+
+def _check_inputs(poses, points, sdf: GripperSDF, widths, margin):
     """Validate the public arguments; return float64 ``poses (G,4,4)``, ``widths (G,)``, ``points (N,3)``."""
-    if not isinstance(gripper, GripperModel):
-        raise TypeError(f"gripper: expected a GripperModel (selgrasp.load_gripper()), got {type(gripper).__name__}")
     poses, points = check_poses_and_points(poses, points)
+    max_width, band = float(sdf.max_width), float(sdf.band)
     if widths is None:
-        widths = np.full(len(poses), gripper.max_width)
+        widths = np.full(len(poses), max_width)
     widths = as_float_array(widths, "widths", (len(poses),), allow_empty=True)
-    widest = gripper.max_width + WIDTH_ROUNDING  # max_width rounded to float32 is still the widest opening
+    widest = max_width + WIDTH_ROUNDING  # the model's max_width, rounded to float32 in the grids, is the widest
     if len(widths) and (widths.min() < 0 or widths.max() > widest):
         bad = widths[(widths < 0) | (widths > widest)][0]
-        raise ValueError(f"widths: expected values in [0, max_width = {gripper.max_width}] m, got {bad}")
+        raise ValueError(f"widths: expected values in [0, max_width = {max_width:.6g}] m, got {bad}")
     margin = float(margin)
-    if not 0.0 <= margin <= gripper.band:
-        raise ValueError(f"margin: expected 0 <= margin <= gripper.band = {gripper.band} m, got {margin}")
+    if not 0.0 <= margin <= band + WIDTH_ROUNDING:
+        raise ValueError(f"margin: expected 0 <= margin <= gripper.band = {band:.6g} m, got {margin}")
     return poses, widths, points, margin
 
 
-@functools.lru_cache(maxsize=8)
-def _kernel_grids(gripper: GripperModel) -> _collision_jax.KernelGrids:
+def _cached_by_identity(make):
+    """``make(sdf, *rest)`` cached on the identity of ``sdf`` (a ``GripperSDF`` holds arrays: no hash) and the
+    hashable ``rest``; eight entries, each holding its ``sdf`` so that its id stays its own."""
+    cache: dict = {}
+
+    @functools.wraps(make)
+    def cached(gripper, *rest):
+        sdf = gripper_sdf(gripper)
+        key = (id(sdf), *rest)
+        if key not in cache:
+            if len(cache) >= 8:
+                cache.pop(next(iter(cache)))
+            cache[key] = (sdf, make(sdf, *rest))
+        return cache[key][1]
+
+    cached.cache_clear = cache.clear
+    return cached
+
+
+@_cached_by_identity
+def _kernel_grids(sdf: GripperSDF) -> _collision_jax.KernelGrids:
     """The gripper's grids and their coarse bounds as concrete JAX arrays, cached: made eagerly even when the
     first call comes from inside a caller's ``jax.jit`` (a cached tracer would break every later call)."""
     with jax.ensure_compile_time_eval():
-        return _collision_jax.prepare(gripper.sdf())
+        return _collision_jax.prepare(sdf)
 
 
-def _jax_sdf(gripper: GripperModel):
-    """The gripper's signed-distance grids (``GripperSDF``) as concrete JAX arrays (cached)."""
-    return _kernel_grids(gripper).sdf
-
-
-def gripper_grids(gripper: GripperModel) -> _collision_jax.KernelGrids:
-    """The gripper's grids as the JAX kernels take them, for ``collision_mask`` in a caller's own jitted
-    code (pass them in as an argument or close over them; made once per gripper)."""
+def gripper_grids(gripper) -> _collision_jax.KernelGrids:
+    """The gripper's grids as the JAX kernels take them (``.sdf``: its ``GripperSDF`` as concrete JAX arrays),
+    for ``collision_mask`` in a caller's own jitted code (pass them in as an argument or close over them;
+    made once per gripper). ``gripper``: a ``GripperModel`` or its ``GripperSDF``."""
     return _kernel_grids(gripper)
 
 
@@ -101,11 +128,11 @@ def _tiled_mask(grids, poses, widths, points, valid, margin):
                                     valid, margin)
 
 
-@functools.lru_cache(maxsize=8)
-def _warp_gripper(gripper: GripperModel, device: str):
+@_cached_by_identity
+def _warp_gripper(sdf: GripperSDF, device: str):
     from ._collision_warp import WarpGripper
 
-    return WarpGripper(gripper.sdf(), device)
+    return WarpGripper(sdf, device)
 
 
 GRASPS_PER_CALL = 1024  # the JAX backend checks grasps in calls of this many, fewer padded (_padded_grasps)
@@ -120,35 +147,36 @@ def _padded_grasps(n_grasps: int, n_points: int) -> int:
     return padded_size(max(n_grasps, min(GRASPS_PER_CALL, 1 << (per_block.bit_length() - 1))))
 
 
-def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: float = 0.0,
+def check_collisions(poses, points, gripper, widths=None, margin: float = 0.0,
                      backend: str = "auto") -> np.ndarray:
     """Which grasps collide with a point cloud.
 
     poses:   ``(G, 4, 4)`` ``T_world_grasp`` (grasp frame: origin at the gripper base, +z approach,
              +x closing), rigid, metres
     points:  ``(N, 3)`` scene points in the world frame, metres (N = 0: nothing collides)
-    gripper: a ``GripperModel`` (``selgrasp.load_gripper()``)
+    gripper: a ``GripperModel`` (``selgrasp.load_gripper()``) or its ``GripperSDF`` (``gripper.sdf()``)
     widths:  ``(G,)`` openings in [0, gripper.max_width] m; default: fully open
     margin:  clearance in [0, gripper.band] m; a point closer than this to the gripper counts as a hit
     backend: ``"auto" | "jax" | "warp" | "numpy"`` (see ``selgrasp.backend``)
 
     Returns ``(G,)`` bool, True = some point is inside the gripper (or within ``margin`` of it).
     """
-    poses, widths, points, margin = _check_inputs(poses, points, gripper, widths, margin)
+    sdf = gripper_sdf(gripper)
+    poses, widths, points, margin = _check_inputs(poses, points, sdf, widths, margin)
     if len(poses) == 0 or len(points) == 0:
         return np.zeros(len(poses), dtype=bool)
     backend = resolve_backend(backend)
     if backend == "numpy":
-        return _collision_numpy.collision_mask(gripper.sdf(), poses, widths, points, margin)
+        return _collision_numpy.collision_mask(sdf, poses, widths, points, margin)
     if backend == "warp":
-        return _warp_gripper(gripper, warp_device()).collision_mask(poses, widths, points, margin)
+        return _warp_gripper(sdf, warp_device()).collision_mask(poses, widths, points, margin)
     # padded (masked out) to a bucket of sizes, the grasps in calls of at most GRASPS_PER_CALL: a planner's
     # varying grasps and clouds compile one kernel per point bucket (and a few for the fewest grasps)
     G, N = len(poses), len(points)
     N_pad = padded_size(N, per_octave=2)
     poses, widths = poses.astype(np.float32), widths.astype(np.float32)
     points, point_valid = jnp.asarray(pad_rows(points.astype(np.float32), N_pad, 0.0)), np.arange(N_pad) < N
-    grids, hits = _kernel_grids(gripper), []
+    grids, hits = _kernel_grids(sdf), []
     if _warp_in_jax():  # every grasp in one call: the tiles are built once
         G_pad = padded_size(G, per_octave=2)
         return np.asarray(_tiled_mask(grids, pad_rows(poses, G_pad, np.eye(4)), pad_rows(widths, G_pad, 0.0),
@@ -162,7 +190,7 @@ def check_collisions(poses, points, gripper: GripperModel, widths=None, margin: 
     return np.concatenate([np.asarray(hit) for hit in hits])[:G]
 
 
-def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: float = 0.0,
+def penetration_cost(poses, points, gripper, widths=None, margin: float = 0.0,
                      backend: str = "jax"):
     """Smooth collision cost per grasp: ``(G,)`` sum over points of ``max(margin - signed distance, 0)^2``
     in m^2, zero when every point is at least ``margin`` outside the gripper, growing with depth.
@@ -174,28 +202,28 @@ def penetration_cost(poses, points, gripper: GripperModel, widths=None, margin: 
     concrete, not when traced inside ``jax.jit``. ``"warp"`` and ``"numpy"`` return NumPy values (no
     gradient), for checking and for speed.
     """
-    backend = resolve_backend(backend)
+    backend, sdf = resolve_backend(backend), gripper_sdf(gripper)
     if backend != "jax":
-        poses, widths, points, margin = _check_inputs(poses, points, gripper, widths, margin)
+        poses, widths, points, margin = _check_inputs(poses, points, sdf, widths, margin)
         if len(poses) == 0 or len(points) == 0:
             return np.zeros(len(poses))
         if backend == "numpy":
-            return _collision_numpy.penetration_cost(gripper.sdf(), poses, widths, points, margin)
-        return _warp_gripper(gripper, warp_device()).penetration_cost(poses, widths, points, margin)
+            return _collision_numpy.penetration_cost(sdf, poses, widths, points, margin)
+        return _warp_gripper(sdf, warp_device()).penetration_cost(poses, widths, points, margin)
     if widths is None:
-        widths = jnp.full(jnp.shape(poses)[:1], gripper.max_width, jnp.float32)
+        widths = jnp.full(jnp.shape(poses)[:1], sdf.max_width, jnp.float32)
     if not any(isinstance(a, jax.core.Tracer) for a in (poses, points, widths, margin)):
-        _check_inputs(np.asarray(poses), np.asarray(points), gripper, np.asarray(widths), margin)
+        _check_inputs(np.asarray(poses), np.asarray(points), sdf, np.asarray(widths), margin)
     elif (jnp.ndim(poses) != 3 or jnp.shape(poses)[1:] != (4, 4) or jnp.ndim(points) != 2
           or jnp.shape(points)[1] != 3 or jnp.shape(widths) != jnp.shape(poses)[:1]):
         raise ValueError(f"poses, points, widths: expected (G, 4, 4), (N, 3) and (G,), got {jnp.shape(poses)}, "
                          f"{jnp.shape(points)} and {jnp.shape(widths)}")
-    return _collision_jax.penetration_cost(_kernel_grids(gripper), jnp.asarray(poses, jnp.float32),
+    return _collision_jax.penetration_cost(_kernel_grids(sdf), jnp.asarray(poses, jnp.float32),
                                            jnp.asarray(widths, jnp.float32), jnp.asarray(points, jnp.float32),
                                            margin)
 
 
-def warp_gripper(gripper: GripperModel, device: str | None = None):
+def warp_gripper(gripper, device: str | None = None):
     """The gripper resident on a Warp device (default: CUDA when present, else the CPU), for callers
     whose data already lives in Warp arrays::
 
@@ -209,7 +237,7 @@ def warp_gripper(gripper: GripperModel, device: str | None = None):
     return _warp_gripper(gripper, device or warp_device())
 
 
-def jax_warp_kernels(gripper: GripperModel, margin: float = 0.0):
+def jax_warp_kernels(gripper, margin: float = 0.0):
     """The Warp collision check and penetration cost as JAX functions, for use inside ``jax.jit`` (CPU or
     CUDA, through Warp's JAX interop).
 
@@ -220,13 +248,14 @@ def jax_warp_kernels(gripper: GripperModel, margin: float = 0.0):
     is the Warp tiles' two passes (``collision_mask``'s on a GPU); the cost scans every valid point per
     grasp, so for large clouds prefer ``penetration_cost``.
     """
-    _check_inputs(np.zeros((0, 4, 4)), np.zeros((0, 3)), gripper, None, margin)
+    sdf = gripper_sdf(gripper)
+    margin = _check_inputs(np.zeros((0, 4, 4)), np.zeros((0, 3)), sdf, None, margin)[3]
     warp_device()  # initialise Warp quietly
     from ._collision_warp import jax_penetration
 
-    grids, margin32 = _kernel_grids(gripper), np.float32(margin)
+    grids, margin32 = _kernel_grids(sdf), np.float32(margin)
 
     def mask(poses, widths, points, point_valid):
         return _tiled_mask(grids, poses, widths, points, point_valid, margin32)
 
-    return mask, jax_penetration(gripper.sdf(), margin)
+    return mask, jax_penetration(sdf, margin)

@@ -17,10 +17,9 @@ import numpy as np
 import trimesh
 
 from ..shapes import pad_rows, padded_size
-from ..types import GripperSDF
+from ..types import WIDTH_ROUNDING, GripperSDF
 
 FINGER_TABLE_SIZE = 65  # widths at which finger_offset is tabulated for the kernels
-WIDTH_ROUNDING = 1e-6  # m: a width this close outside [0, max_width] is rounding, clipped (check_width)
 MIRROR_X = np.diag([-1.0, 1.0, 1.0, 1.0])
 MAX_SPAN = 1.0  # m: no gripper mesh is larger; one that is is in the wrong units (millimetres)
 

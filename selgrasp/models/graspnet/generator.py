@@ -16,7 +16,7 @@ import numpy as np
 
 from ...config import GraspNetConfig
 from ...kernels import _collision_jax
-from ...kernels.collision import _jax_sdf
+from ...kernels.collision import gripper_grids
 from ...kernels.plane import plane_clearance
 from ...robot.gripper import GripperModel
 from ...types import Grasps
@@ -193,7 +193,7 @@ class GraspNetGenerator:
             if len(scene) > count:
                 scene = scene[np.argpartition(np.linalg.norm(scene - centre, axis=1), count)[:count]]
             scene_points, scene_valid = _padded(scene, count)
-            sdf = _jax_sdf(self.gripper)
+            sdf = gripper_grids(self.gripper).sdf
         if support_plane is not None:
             support_plane = np.asarray(support_plane, np.float32)
             if support_plane.shape != (4,) or not np.isclose(np.linalg.norm(support_plane[:3]), 1.0, atol=1e-4):
