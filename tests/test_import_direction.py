@@ -42,3 +42,40 @@ def test_no_package_imports_against_the_direction():
 def test_the_parser_sees_relative_imports():
     source = ROOT / "kernels" / "collision.py"
     assert {"types", "backend", "kernels"} <= _imported_packages(source)  # ..types, ..backend, ._collision_jax
+
+
+def _package_graph() -> dict[str, set[str]]:
+    """Which of selgrasp's packages and top-level modules import which others."""
+    graph: dict[str, set[str]] = {}
+    for path in ROOT.rglob("*.py"):
+        node = path.relative_to(ROOT).parts[0].removesuffix(".py")
+        if node != "__init__":
+            graph.setdefault(node, set()).update(_imported_packages(path) - {node, "__version__"})
+    return graph
+
+
+def _a_circle(graph: dict[str, set[str]]) -> list[str]:
+    """One import circle between the graph's nodes (its nodes in order), or [] when there is none."""
+    state: dict[str, str] = {}
+
+    def visit(node, trail):
+        state[node] = "open"
+        for after in sorted(graph.get(node, ())):
+            if state.get(after) == "open":
+                return trail[trail.index(after):] + [after]
+            if after not in state and (circle := visit(after, trail + [after])):
+                return circle
+        state[node] = "done"
+        return []
+
+    for start in sorted(graph):
+        if start not in state and (circle := visit(start, [start])):
+            return circle
+    return []
+
+
+def test_no_import_circle_between_packages():
+    graph = _package_graph()
+    assert {"kernels", "robot", "pipeline", "sim"} <= graph.keys() and "kernels" in graph["robot"]
+    assert _a_circle(graph) == [], f"import circle: {' -> '.join(_a_circle(graph))}"
+    assert _a_circle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
