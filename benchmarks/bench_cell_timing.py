@@ -29,7 +29,7 @@ from selgrasp.backend import package_versions, resolve_backend  # noqa: E402
 from selgrasp.config import PipelineConfig  # noqa: E402
 from selgrasp.kernels.collision import GRASPS_PER_CALL, check_collisions  # noqa: E402
 from selgrasp.pipeline import RobotState, run  # noqa: E402
-from selgrasp.pipeline.pipeline import BETWEEN_STAGES  # noqa: E402
+from selgrasp.pipeline.runner import BETWEEN_STAGES  # noqa: E402
 from selgrasp.robot.grippers import load_gripper  # noqa: E402
 from selgrasp.shapes import padded_size  # noqa: E402
 from selgrasp.sim.demo import resampled, run_demo  # noqa: E402

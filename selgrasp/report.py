@@ -16,7 +16,7 @@ import numpy as np
 
 from .backend import package_versions
 from .files import write_grasps, write_trajectory
-from .pipeline.pipeline import PlanResult
+from .pipeline.runner import PlanResult
 from .robot.gripper import GripperModel
 from .transforms import project_points
 from .types import Observation

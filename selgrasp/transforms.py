@@ -97,3 +97,27 @@ def check_poses_and_points(poses, points) -> tuple[np.ndarray, np.ndarray]:
     poses = check_rigid_poses(poses, "poses")
     check_coordinates(poses[:, :3, 3], "poses' translations")
     return poses, check_coordinates(as_float_array(points, "points", (-1, 3), allow_empty=True), "points")
+
+
+def quaternion_wxyz(R) -> np.ndarray:
+    """Unit quaternions ``(..., 4)`` as (w, x, y, z), MuJoCo's order, of rotation matrices ``R (..., 3, 3)``
+    (float64): the largest of |w|, |x|, |y|, |z| from the trace or the diagonal, the others from it (stable
+    for any rotation), normalised where rounding left them off unit length: bit for bit MuJoCo's
+    ``mju_mat2Quat`` (a model built with either is the same model)."""
+    R = np.asarray(R, np.float64)
+    m = R.reshape(*R.shape[:-2], 9)
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = np.moveaxis(m, -1, 0)
+    with np.errstate(divide="ignore", invalid="ignore"):  # each branch computed everywhere, one kept
+        w = 0.5 * np.sqrt(1 + m0 + m4 + m8)
+        by_w = np.stack([w, 0.25 * (m7 - m5) / w, 0.25 * (m2 - m6) / w, 0.25 * (m3 - m1) / w], -1)
+        x = 0.5 * np.sqrt(1 + m0 - m4 - m8)
+        by_x = np.stack([0.25 * (m7 - m5) / x, x, 0.25 * (m1 + m3) / x, 0.25 * (m2 + m6) / x], -1)
+        y = 0.5 * np.sqrt(1 - m0 + m4 - m8)
+        by_y = np.stack([0.25 * (m2 - m6) / y, 0.25 * (m1 + m3) / y, y, 0.25 * (m5 + m7) / y], -1)
+        z = 0.5 * np.sqrt(1 - m0 - m4 + m8)
+        by_z = np.stack([0.25 * (m3 - m1) / z, 0.25 * (m2 + m6) / z, 0.25 * (m5 + m7) / z, z], -1)
+    q = np.where((m0 + m4 + m8 > 0)[..., None], by_w, np.where(((m0 > m4) & (m0 > m8))[..., None], by_x,
+                                                               np.where((m4 > m8)[..., None], by_y, by_z)))
+    square = q * q
+    norm = np.sqrt((square[..., 0] + square[..., 1]) + (square[..., 2] + square[..., 3]))
+    return np.where((np.abs(norm - 1) > 1e-15)[..., None], q * (1 / norm)[..., None], q)  # unit, to rounding

@@ -146,7 +146,7 @@ def test_run_checks_a_hand_made_observation():
 
 def test_the_wrist_cameras_view_of_its_own_gripper_is_dropped():
     from selgrasp.config import PipelineConfig
-    from selgrasp.pipeline.pipeline import _downsample
+    from selgrasp.pipeline.perception import _downsample
 
     gripper = selgrasp.load_gripper()
     T_camera_gripper = HandEyeMount().T_camera_gripper
@@ -167,7 +167,7 @@ def _example_observation():
 
 def test_known_obstacles_and_the_approach_corridor_reject_grasps():
     from selgrasp.config import CollisionConfig, PipelineConfig
-    from selgrasp.pipeline.pipeline import RobotState, run
+    from selgrasp.pipeline import RobotState, run
 
     observation, q = _example_observation()
     state = RobotState(joints=q)
@@ -190,15 +190,16 @@ def test_known_obstacles_and_the_approach_corridor_reject_grasps():
 
 def test_stage_11_keeps_the_orientation_survivors_whose_approach_is_free():
     from selgrasp.config import PipelineConfig
-    from selgrasp.pipeline.pipeline import RobotState, run
+    from selgrasp.pipeline import RobotState, run
 
     observation, q = _example_observation()
-    no_plane = PipelineConfig(support=SupportConfig(estimate=False))  # the scene cloud alone decides
+    # the scene cloud alone decides; the sampler's grasps, not refined against the scene: some collide
+    no_plane = PipelineConfig(grasp_generator="antipodal", support=SupportConfig(estimate=False))
     result = run(observation, no_plane, RobotState(joints=q))
     c, g, gripper = result.config.collision, result.grasps, selgrasp.load_gripper()
-    hit = np.zeros(len(g.poses), bool)  # every candidate, backed off along its approach (+z)
+    hit = np.zeros(len(g.poses), bool)  # every generated candidate, backed off along its approach (+z)
     for back in np.linspace(0.0, result.config.robot.pregrasp_distance, c.approach_checks + 1):
-        poses = g.poses.copy()
+        poses = np.where(g.valid[:, None, None], g.poses, np.eye(4))  # an invalid slot's pose may be NaN
         poses[:, :3, 3] -= back * g.poses[:, :3, 2]
         hit |= selgrasp.check_collisions(poses, result.scene_points, gripper, g.widths, c.margin, c.backend)
     kept = result.stage_masks["orientation"]
@@ -209,7 +210,7 @@ def test_stage_11_keeps_the_orientation_survivors_whose_approach_is_free():
 def test_the_survivors_are_ranked_by_the_generators_priority():
     from selgrasp.config import PipelineConfig
     from selgrasp.models import make_generator
-    from selgrasp.pipeline.pipeline import run
+    from selgrasp.pipeline import run
 
     observation, _ = _example_observation()
     config = PipelineConfig(grasp_generator="antipodal", support=SupportConfig(estimate=False))  # no plane: the
@@ -229,7 +230,7 @@ def test_two_generators_combined_try_the_first_ones_grasps_first():
     from selgrasp.config import PipelineConfig
     from selgrasp.models import make_generator
     from selgrasp.models.combined import CombinedGenerator
-    from selgrasp.pipeline.pipeline import FIRST_ALONE, run
+    from selgrasp.pipeline.runner import FIRST_ALONE, run
 
     observation, _ = _example_observation()
     base = PipelineConfig()  # the table estimated: the learned generator has its up-normal
@@ -265,7 +266,7 @@ def test_the_timings_account_for_the_whole_run():
     import time
 
     from selgrasp.config import PipelineConfig
-    from selgrasp.pipeline.pipeline import BETWEEN_STAGES, RobotState, run
+    from selgrasp.pipeline.runner import BETWEEN_STAGES, RobotState, run
 
     observation, q = _example_observation()
     start = time.perf_counter()
@@ -280,7 +281,8 @@ def test_an_arm_that_must_stay_high_is_checked_at_stage_12_s_poses_and_all_along
     import dataclasses
 
     from selgrasp.config import PipelineConfig
-    from selgrasp.pipeline.pipeline import MOTION_ATTEMPTS, MotionInputs, RobotState, plan_motion, run
+    from selgrasp.pipeline.motion import MOTION_ATTEMPTS, MotionInputs, plan_motion
+    from selgrasp.pipeline.runner import RobotState, run
 
     observation, q = _example_observation()
     config = PipelineConfig()
@@ -311,7 +313,7 @@ def test_an_arm_that_must_stay_high_is_checked_at_stage_12_s_poses_and_all_along
 
 def test_the_arm_keeps_clear_of_known_obstacles_on_its_way():
     from selgrasp.config import PipelineConfig
-    from selgrasp.pipeline.pipeline import RobotState, run
+    from selgrasp.pipeline import RobotState, run
     from selgrasp.robot import ur5
     from selgrasp.robot.arm_clearance import ArmClearance
 
@@ -337,7 +339,7 @@ def test_the_arm_keeps_clear_of_known_obstacles_on_its_way():
 def test_the_jax_backend_runs_with_a_support_plane_and_agrees_with_the_default():
     # the JAX backend returns read-only host arrays; the plane's verdicts are or-ed into stage 11's
     from selgrasp.config import CollisionConfig, PipelineConfig
-    from selgrasp.pipeline.pipeline import RobotState, run
+    from selgrasp.pipeline import RobotState, run
 
     observation, q = _example_observation()
     counts = {}
@@ -353,7 +355,7 @@ def test_the_hand_closes_on_the_target_above_the_plane_and_closed_fully_it_ranks
     # the fully closed fingertips
     from selgrasp.config import CollisionConfig, PipelineConfig
     from selgrasp.kernels.plane import plane_clearance
-    from selgrasp.pipeline.pipeline import RobotState, run
+    from selgrasp.pipeline import RobotState, run
 
     observation, q = _example_observation()
     config = PipelineConfig(grasp_generator="antipodal")  # told the base's +z either way: the same candidates
@@ -382,7 +384,7 @@ def test_the_hand_closes_on_the_target_above_the_plane_and_closed_fully_it_ranks
 
 
 def test_every_rejection_has_a_reason_and_the_cli_prints_them(tmp_path, capsys):
-    from selgrasp.pipeline.pipeline import run
+    from selgrasp.pipeline import run
 
     obs = selgrasp.load_observation(EXAMPLE / "rgb.png", EXAMPLE / "depth.png", EXAMPLE / "intrinsics.json",
                                     1000.0, EXAMPLE / "mask.png")

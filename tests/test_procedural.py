@@ -94,7 +94,6 @@ def test_printer_grasp_data_comes_from_the_front_and_screens_what_the_arm_cannot
     import selgrasp
     from selgrasp.sim.cell import build_cell
     from selgrasp.sim.grasp_data import FRONT_ELEVATION, REASONS, GraspDataConfig, _ArmReach, make_grasp_data
-    from selgrasp.sim.trials import TrialConfig
 
     make_grasp_data(tmp_path, 1, seed=2001, config=GraspDataConfig(views=2, grasps=24, printer=True))
     data = np.load(tmp_path / "object_002001.npz")
@@ -104,7 +103,7 @@ def test_printer_grasp_data_comes_from_the_front_and_screens_what_the_arm_cannot
     low, high = FRONT_ELEVATION
     assert np.all(axes[:, 0] > 0.5) and np.all((elevation > low - 1) & (elevation < high + 1))
     # what was labelled unreachable is so by the arm's check, what was tried is reachable, and some held
-    reach = _ArmReach(build_cell(["vase"], seed=0), selgrasp.load_gripper(), TrialConfig().pregrasp_distance)
+    reach = _ArmReach(build_cell(["vase"], seed=0), selgrasp.load_gripper())
     unreachable = data["reason"] == REASONS.index("unreachable")
     assert unreachable.any() and data["screened"][unreachable].all() and data["success"].any()
     assert not reach(data["T_world_grasp"][unreachable].astype(np.float64)).any()

@@ -31,7 +31,7 @@ def test_derivatives_match_finite_differences():
 def test_plan_respects_limits_and_samples_at_the_rate():
     waypoints = np.array([[0, 0, 0, 0, 0, 0], [1.2, -0.4, 0.3, 0, 2.0, -1], [1.3, -0.4, 0.3, 0, 2.0, -1.0]])
     v_max, a_max = np.pi, 2.0
-    tr = quintic.plan(waypoints, v_max, a_max, rate_hz=125.0)
+    tr = quintic.trajectory(waypoints, v_max, a_max, rate_hz=125.0)
     assert np.abs(tr.qd).max() <= v_max * (1 + 1e-9) and np.abs(tr.qdd).max() <= a_max * (1 + 1e-9)
     assert np.isclose(np.abs(tr.qdd).max(), a_max, rtol=0.02) or np.isclose(np.abs(tr.qd).max(), v_max, rtol=0.02)
     assert np.all(np.diff(tr.t) <= 1 / 125 + 1e-12) and np.all(np.diff(tr.t) > 0)
@@ -47,6 +47,6 @@ def test_plan_respects_limits_and_samples_at_the_rate():
 
 def test_bad_inputs():
     with pytest.raises(ValueError, match="waypoints"):
-        quintic.plan(np.zeros((1, 6)), 1.0, 1.0)
+        quintic.trajectory(np.zeros((1, 6)), 1.0, 1.0)
     with pytest.raises(ValueError, match="duration"):
         quintic.quintic_coefficients(0, 0, 0, 1, 0, 0, 0.0)

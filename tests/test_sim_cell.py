@@ -176,3 +176,22 @@ def test_only_the_arm_cell_runs_the_noslip_solver():
 
     assert build_cell(["vase"], arm_gripper=selgrasp.load_gripper()).model.opt.noslip_iterations == NOSLIP_ITERATIONS
     assert build_cell(["vase"], free_gripper=selgrasp.load_gripper()).model.opt.noslip_iterations == 0
+
+
+def test_the_one_quaternion_helper_is_mujocos_bit_for_bit():
+    """``transforms.quaternion_wxyz`` (NumPy, batched) gives ``mju_mat2Quat``'s numbers: random rotations,
+    their float32 roundings (normalised) and the half turns of each branch."""
+    from scipy.spatial.transform import Rotation
+
+    from selgrasp.transforms import quaternion_wxyz
+
+    rotations = Rotation.random(2000, random_state=4).as_matrix()
+    rotations = np.concatenate([rotations, rotations.astype(np.float32).astype(np.float64),
+                                np.stack([np.eye(3), np.diag([1.0, -1, -1]), np.diag([-1.0, 1, -1]),
+                                          np.diag([-1.0, -1, 1])])])
+    want = np.zeros((len(rotations), 4))
+    for R, q in zip(rotations, want, strict=True):
+        mujoco.mju_mat2Quat(q, R.reshape(-1))
+    got = quaternion_wxyz(rotations.reshape(-1, 2, 3, 3)).reshape(-1, 4)  # any leading shape
+    np.testing.assert_array_equal(got, want)
+    assert len(np.unique(np.argmax(np.abs(want), axis=1))) == 4  # every branch taken

@@ -11,7 +11,7 @@ pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
 from PIL import Image  # noqa: E402
 
 from selgrasp.cli import main  # noqa: E402
-from selgrasp.sim.demo import OUTCOMES  # noqa: E402
+from selgrasp.sim.outcomes import DEMO_OUTCOMES as OUTCOMES  # noqa: E402
 
 
 def test_demo_writes_its_report(tmp_path):
@@ -94,7 +94,7 @@ def test_a_trial_whose_object_is_never_found_keeps_the_record_shape(monkeypatch)
 
 
 def test_a_cell_trial_counts_a_turn_or_shift_in_the_hand_as_a_slip():
-    from selgrasp.sim.demo import verdict
+    from selgrasp.sim.outcomes import verdict
 
     assert verdict(True, 0.01, np.radians(5), True) == "held"
     assert verdict(True, 0.01, np.radians(20), True) == "slipped"

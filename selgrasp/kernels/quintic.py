@@ -66,7 +66,7 @@ def rest_to_rest_duration(dq, v_max, a_max, min_duration: float = 0.1) -> float:
     return float(max(min_duration, by_velocity.max(), by_acceleration.max()))
 
 
-def plan(waypoints, v_max, a_max, rate_hz: float = 125.0) -> Trajectory:
+def trajectory(waypoints, v_max, a_max, rate_hz: float = 125.0) -> Trajectory:
     """Rest-to-rest quintic segments through ``waypoints (K, J)`` (rad), each as short as the limits
     allow, sampled at ``rate_hz`` (the UR CB3 controller streams at 125 Hz)."""
     W = np.asarray(waypoints, dtype=np.float64)

@@ -1,11 +1,12 @@
-"""The paper's 13 stages on real RGB-D data: inputs, perception, generation, filters, robot.
+"""The paper's 13 stages on real RGB-D data: ``inputs``, ``perception`` (1, 4-8), ``filters`` (10-11),
+``motion`` (12-13), and ``runner`` (``run``: all of them in order, the ``PlanResult``).
 
 Attributes load on first use, so that reading and checking input files (``inputs``) imports no JAX."""
 
 import importlib
 
-_WHERE = {"load_observation": "inputs", "PlanResult": "pipeline", "RobotState": "pipeline",
-          "object_cloud": "pipeline", "run": "pipeline", "scene_cloud": "pipeline"}
+_WHERE = {"load_observation": "inputs", "PlanResult": "runner", "RobotState": "perception",
+          "object_cloud": "perception", "run": "runner", "scene_cloud": "perception"}
 __all__ = sorted(_WHERE)
 
 

@@ -15,16 +15,11 @@ import numpy as np
 from ..robot import ur5
 from ..robot.gripper import GripperModel
 from ..robot.mount import HandEyeMount
+from ..transforms import quaternion_wxyz
 from .gripper import add_hand
 
 SERVO_KP = 3000.0  # N m / rad
 SERVO_KV = 2 * np.sqrt(SERVO_KP)  # N m s / rad; command q + SERVO_KV / SERVO_KP * qd to follow without lag
-
-
-def _wxyz(R: np.ndarray) -> list[float]:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.asarray(R, np.float64).reshape(-1))
-    return q.tolist()
 
 
 def _link(k: int) -> np.ndarray:
@@ -38,14 +33,14 @@ def add_ur5(spec: mujoco.MjSpec, T_world_base: np.ndarray, gripper: GripperModel
     """Add the arm (bodies ``ur5_link1..6``, joints and position actuators ``ur5_q1..6``), the hand
     ``gripper`` on the flange and a body ``camera_mount`` at the mount's camera frame."""
     parent = spec.worldbody.add_body(name="ur5_base", pos=T_world_base[:3, 3].tolist(),
-                                     quat=_wxyz(T_world_base[:3, :3]))
+                                     quat=quaternion_wxyz(T_world_base[:3, :3]).tolist())
     housing = parent.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.075, 0.04], pos=[0, 0, 0.04],
                               rgba=[0.4, 0.45, 0.5, 1])
     housing.contype, housing.conaffinity = 2, 1  # like the links: not touching them
     place = np.eye(4)
     for k in range(6):
-        body = parent.add_body(name=f"ur5_link{k + 1}", pos=place[:3, 3].tolist(), quat=_wxyz(place[:3, :3]),
-                               gravcomp=1.0)
+        body = parent.add_body(name=f"ur5_link{k + 1}", pos=place[:3, 3].tolist(),
+                               quat=quaternion_wxyz(place[:3, :3]).tolist(), gravcomp=1.0)
         joint = body.add_joint(name=f"ur5_q{k + 1}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
                                range=list(ur5.JOINT_LIMITS[k]), damping=20.0, armature=0.1)
         joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
@@ -62,6 +57,8 @@ def add_ur5(spec: mujoco.MjSpec, T_world_base: np.ndarray, gripper: GripperModel
         actuator.ctrlrange = list(ur5.JOINT_LIMITS[k])
         parent, place = body, link
     T_link6_gripper = place @ mount.T_flange_gripper  # place = link 6's constant part: the flange
-    add_hand(spec, parent, gripper, "gripper", T_link6_gripper[:3, 3], _wxyz(T_link6_gripper[:3, :3]))
+    add_hand(spec, parent, gripper, "gripper", T_link6_gripper[:3, 3],
+             quaternion_wxyz(T_link6_gripper[:3, :3]).tolist())
     T_link6_camera = place @ mount.T_flange_camera
-    parent.add_body(name="camera_mount", pos=T_link6_camera[:3, 3].tolist(), quat=_wxyz(T_link6_camera[:3, :3]))
+    parent.add_body(name="camera_mount", pos=T_link6_camera[:3, 3].tolist(),
+                    quat=quaternion_wxyz(T_link6_camera[:3, :3]).tolist())

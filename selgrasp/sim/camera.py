@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 from scipy import ndimage
 
+from ..transforms import quaternion_wxyz
 from .cell import Cell
 
 D435_COLOUR = dict(width=640, height=480, fx=616.4, fy=616.2, cx=310.3, cy=236.6)
@@ -51,8 +52,7 @@ def _set_camera(cell: Cell, T_world_camera: np.ndarray, intr: Intrinsics) -> int
     m = cell.model
     cam = m.camera("sensor").id
     R = T_world_camera[:3, :3] @ OPTICAL_TO_MUJOCO
-    mujoco.mju_mat2Quat(quat := np.zeros(4), R.reshape(-1))
-    m.cam_pos[cam], m.cam_quat[cam] = T_world_camera[:3, 3], quat
+    m.cam_pos[cam], m.cam_quat[cam] = T_world_camera[:3, 3], quaternion_wxyz(R)
     m.cam_resolution[cam] = (intr.width, intr.height)
     m.cam_intrinsic[cam] = _intrinsic_lengths(intr)
     m.cam_sensorsize[cam] = (intr.width * 1e-3, intr.height * 1e-3)  # 1 mm "pixels": lengths = pixels / 1000

@@ -22,7 +22,7 @@ from scipy.spatial.transform import Rotation
 
 from ..robot.gripper import GripperModel
 from ..robot.mount import HandEyeMount
-from ..transforms import invert_rigid
+from ..transforms import invert_rigid, quaternion_wxyz
 from .arm import add_ur5
 from .gripper import add_free_gripper
 from .objects import SimObject, as_sim_object
@@ -35,7 +35,6 @@ LEAN_PARTS, LEAN_HULL = 3, 16  # convex parts per object and vertices per part i
 NOSLIP_ITERATIONS = 10
 NOSLIP_ARENA = 128 << 20  # bytes: the solver's dense matrix is (constraint rows)^2, over MuJoCo's default 14 MB
 # "Still held" (FACTS.md section 5): the object moved less than this in the hand since the fingers closed
-MAX_SLIP, MAX_TILT = 0.05, np.radians(15.0)  # m, rad
 
 
 @dataclasses.dataclass(frozen=True)
@@ -210,8 +209,7 @@ def build_cell(objects=("vase",), printer: PrinterConfig | None = None, seed: in
 def set_gripper_pose(cell: Cell, T_world_grasp: np.ndarray) -> None:
     """Teleport the free gripper (body and its mocap target) to ``T_world_grasp`` (grasp frame), at rest."""
     m, d = cell.model, cell.data
-    quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, np.asarray(T_world_grasp, np.float64)[:3, :3].reshape(-1))
+    quat = quaternion_wxyz(T_world_grasp[:3, :3])
     body = m.body("gripper")
     adr, dof = m.jnt_qposadr[body.jntadr[0]], m.jnt_dofadr[body.jntadr[0]]
     d.qpos[adr:adr + 3], d.qpos[adr + 3:adr + 7] = T_world_grasp[:3, 3], quat
@@ -230,7 +228,7 @@ def place_object(cell: Cell, index: int, xy, yaw: float, base: float | None = No
     low, high = v.min(axis=0), v.max(axis=0)
     base = cell.printer.bed_top if base is None else base
     d.qpos[adr:adr + 3] = (*(np.asarray(xy) - (low[:2] + high[:2]) / 2), base + 0.005 - low[2])
-    d.qpos[adr + 3:adr + 7] = np.roll(R.as_quat(), 1)  # xyzw -> wxyz
+    d.qpos[adr + 3:adr + 7] = quaternion_wxyz(R.as_matrix())
     d.qvel[m.jnt_dofadr[m.body_jntadr[cell.object_bodies[index]]]:][:6] = 0.0
     mujoco.mj_forward(m, d)
 
@@ -317,13 +315,8 @@ def object_in_hand(cell: Cell, index: int = 0) -> np.ndarray:
     return invert_rigid(T_hand) @ object_poses(cell)[index]
 
 
-def slipped(shift: float, turn: float, max_slip: float = MAX_SLIP, max_tilt: float = MAX_TILT) -> bool:
-    """Whether an object that moved ``shift`` m and turned ``turn`` rad in the hand since the fingers closed
-    (``in_hand_motion``) has slipped: past either limit (m, rad)."""
-    return shift > max_slip or turn > max_tilt
-
-
 def in_hand_motion(before: np.ndarray, after: np.ndarray) -> tuple[float, float]:
-    """How far an object moved in the hand between two ``object_in_hand`` poses: (shift m, turn rad)."""
-    turn = np.arccos(np.clip((np.trace(before[:3, :3].T @ after[:3, :3]) - 1) / 2, -1.0, 1.0))
-    return float(np.linalg.norm(after[:3, 3] - before[:3, 3])), float(turn)
+    """How far an object moved in the hand between two ``object_in_hand`` poses: (slip m, tilt rad), what
+    ``outcomes.verdict`` judges."""
+    tilt = np.arccos(np.clip((np.trace(before[:3, :3].T @ after[:3, :3]) - 1) / 2, -1.0, 1.0))
+    return float(np.linalg.norm(after[:3, 3] - before[:3, 3])), float(tilt)

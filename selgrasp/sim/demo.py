@@ -19,8 +19,8 @@
    along the approach; any contact of the arm or hand with the printer fails the trial), open to the grasp's
    width at the pre-grasp, close, lift ``LIFT_HEIGHT`` (clear of the bed) and retreat out of the printer;
    success = the object is out of the front, held by both pads, touching nothing but the robot, and moved
-   less than ``cell.MAX_SLIP`` / ``cell.MAX_TILT`` in the hand since the fingers closed (the field's "still
-   held", FACTS.md section 5). ``OUTCOMES`` lists the reasons.
+   less than ``outcomes.MAX_SLIP`` / ``MAX_TILT`` in the hand since the fingers closed (the field's "still
+   held", FACTS.md section 5). ``outcomes.DEMO_OUTCOMES`` lists the reasons.
 """
 
 from __future__ import annotations
@@ -34,7 +34,9 @@ import numpy as np
 
 from ..config import CollisionConfig, GraspNetConfig, PipelineConfig, RobotConfig
 from ..kernels import quintic
-from ..pipeline.pipeline import MotionInputs, PlanResult, RobotState, plan_motion
+from ..pipeline.motion import MotionInputs, plan_motion
+from ..pipeline.perception import RobotState
+from ..pipeline.runner import PlanResult
 from ..planner import Planner
 from ..robot import ur5
 from ..robot.grippers import load_gripper
@@ -54,13 +56,11 @@ from .cell import (
     object_poses,
     place_object,
     settle,
-    slipped,
 )
 from .objects import object_mesh
+from .outcomes import Outcome, verdict
 
 VARIANTS = ("full", "stages1-10", "stages1-6")
-OUTCOMES = ("held", "dropped", "slipped", "not lifted out", "robot hit the printer", "no grasp survived",
-            "no IK solution", "no safe path", "no retreat path", "object not found")
 SEGMENTATIONS = ("model", "truth")
 # Camera positions tried, relative to the object (world frame, m), until the arm reaches one clear of the
 # printer: in front of it, below the gantry, looking down at 27 deg, then 20 deg, then from either side.
@@ -80,6 +80,7 @@ LINK_HEIGHT = 0.08  # m: the arm's joints stay this high above the table (links 
 RESAMPLE = 2  # x stage 9's candidates on a view's second try (17 scenes where 1 000 learned candidates left
 # nothing to pick: 9 held with a second try of 2 000)
 VIEW_CLEARANCE = 0.02  # m, between the robot at the viewing pose and the printer (the arm sags when servoed)
+HOME = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])  # rad: the arm's joints at the start
 
 
 class NoViewingPose(RuntimeError):
@@ -209,6 +210,19 @@ class _ObjectMask:
             self.ms = 1000 * (time.perf_counter() - start)
 
 
+def viewing_poses(centre: np.ndarray, T_world_base: np.ndarray, mount: HandEyeMount):
+    """``(T_world_camera (4, 4), q_view (6,) rad)`` for each of ``VIEW_OFFSETS`` around ``centre`` (world
+    frame, m) that the arm reaches (IK nearest ``HOME``), in order; whether the arm is clear of the printer
+    there is the caller's to check."""
+    for offset in VIEW_OFFSETS:
+        T_world_camera = look_at(centre + offset, centre) @ UPSIDE_DOWN
+        T_base_flange = invert_rigid(T_world_base) @ T_world_camera @ invert_rigid(mount.T_flange_camera)
+        q_all, ok = ur5.ik(T_base_flange, q_near=HOME)
+        q_view, found, _ = map(np.asarray, ur5.closest(q_all, ok, HOME))
+        if found:
+            yield T_world_camera, q_view.astype(np.float64)
+
+
 def cell_config(generator: str, bed_in_base) -> PipelineConfig:
     """The printer cell's ``PipelineConfig``: stage 9's ``generator`` with the learned generator's printer
     weights (its own fine-tune, ``weights.BUNDLED``), the bed's plane ``(a, b, c, d)`` in the robot base frame
@@ -236,8 +250,7 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
     object_mask = _ObjectMask(name, segmentation or default_segmentation())
     gripper, mount, T_world_base = load_gripper(), HandEyeMount(), default_robot_base()
     cell = build_cell([name], seed=seed, arm_gripper=gripper, T_world_base=T_world_base, mount=mount)
-    home = np.array([0.0, -np.pi / 2, np.pi / 2, -np.pi / 2, -np.pi / 2, 0.0])
-    _set_arm(cell, home)
+    _set_arm(cell, HOME)
     if pose is not None:
         place_object(cell, 0, pose[:2], pose[2])
     settle(cell)
@@ -251,14 +264,7 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
     planner = Planner(config, warm=False)  # a trial plans a view or two: warming up would cost more
     frames, rng, plan, observation = [], np.random.default_rng(seed), None, None
     planning, views = 0.0, 0  # s of segmentation and pipeline; views the pipeline ran on
-    for offset in VIEW_OFFSETS:  # the next view when the pipeline finds nothing to pick from this one
-        T_world_camera = look_at(centre + offset, centre) @ UPSIDE_DOWN
-        T_base_flange = invert_rigid(T_world_base) @ T_world_camera @ invert_rigid(mount.T_flange_camera)
-        q_all, ok = ur5.ik(T_base_flange, q_near=home)
-        q_view, found, _ = map(np.asarray, ur5.closest(q_all, ok, home))
-        if not found:
-            continue
-        q_view = q_view.astype(np.float64)
+    for T_world_camera, q_view in viewing_poses(centre, T_world_base, mount):  # the next when nothing is picked
         _set_arm(cell, q_view)
         if not executor.clear_of_printer(VIEW_CLEARANCE):
             continue
@@ -285,21 +291,21 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
     if observation is None:
         raise NoViewingPose(f"no viewing pose for {name} (seed {seed}) is reachable clear of the printer")
     if plan is None:
-        return result(False, "object not found", None, None, observation, frames)
+        return result(False, Outcome.OBJECT_NOT_FOUND, None, None, observation, frames)
     if len(ranking) == 0:
-        return result(False, "no grasp survived", None, plan, observation, frames)
+        return result(False, Outcome.NO_GRASP_SURVIVED, None, plan, observation, frames)
     if variant == "full":
         chosen, trajectory, marks = plan.chosen, plan.trajectory, plan.trajectory_marks
     elif not np.isfinite(plan.ik_cost[ranking[0]]):  # the variant's grasp: the arm cannot reach it
-        return result(False, "no IK solution", None, plan, observation, frames)
+        return result(False, Outcome.NO_IK_SOLUTION, None, plan, observation, frames)
     else:  # its path is planned as stage 13 plans one, for that grasp alone and with no collision check
         motion = MotionInputs(config, gripper, mount, None, plan.grasps.poses, plan.joints_grasp,
                               plan.T_base_camera, q_view)
         chosen, trajectory, marks, _, plan.path_rejections = plan_motion(ranking[:1], motion)
     if chosen is None:
-        return result(False, "no safe path", None, plan, observation, frames)
+        return result(False, Outcome.NO_SAFE_PATH, None, plan, observation, frames)
     if not execute:
-        return result(False, "planned", chosen, plan, observation, frames)
+        return result(False, Outcome.PLANNED, chosen, plan, observation, frames)
     observer = look_at(centre + np.array([-0.65, -0.25, 0.30]), centre)  # outside the open front
     frames.append(("before", render(cell, observer).rgb))
     open_x = -cell.model.actuator_ctrlrange[executor.close][0]
@@ -309,18 +315,18 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
         return result(False, reason, chosen, plan, observation, frames)
 
     if not executor.follow(trajectory, 0.0, marks["pregrasp"], watch=True):
-        return fail("robot hit the printer")
+        return fail(Outcome.ROBOT_HIT_THE_PRINTER)
     width = float(plan.grasps.widths[chosen])  # lined up: open to it (the 2F-140's pads move as they close)
     cell.data.ctrl[executor.close] = float(np.clip(width / 2 - open_x, -open_x, 0.0))
     executor.wait(0.3)
     if not executor.follow(trajectory, marks["pregrasp"], marks["grasp"], watch=True):
-        return fail("robot hit the printer")
+        return fail(Outcome.ROBOT_HIT_THE_PRINTER)
     frames.append(("grasp", render(cell, observer).rgb))
     cell.data.ctrl[executor.close] = -open_x
     executor.wait(0.6)
     in_hand = object_in_hand(cell)
     if not executor.follow(trajectory, marks["grasp"], marks["lift"], watch=True):
-        return fail("robot hit the printer")
+        return fail(Outcome.ROBOT_HIT_THE_PRINTER)
     frames.append(("lifted", render(cell, observer).rgb))
     T_lifted = np.asarray(ur5.fk(trajectory.q[-1]), np.float64)
     out = level_out((plan.T_base_camera @ plan.grasps.poses[chosen])[:3, 2])  # out of the front
@@ -330,26 +336,18 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
         if (waypoints := linear_waypoints(trajectory.q[-1], T_out)) is not None:
             break
     if waypoints is None:
-        return fail("no retreat path")  # held, no straight line out of the front (records before b5fd3f1
+        return fail(Outcome.NO_RETREAT_PATH)  # held, no straight line out of the front (records before b5fd3f1
         # said "no safe path" here too; theirs have an executed grasp)
     r = config.robot
-    retreat = quintic.plan(waypoints, r.max_velocity, r.max_acceleration, r.rate_hz)
+    retreat = quintic.trajectory(waypoints, r.max_velocity, r.max_acceleration, r.rate_hz)
     if not executor.follow(retreat, 0.0, float(retreat.t[-1]), watch=True):
-        return fail("robot hit the printer")
+        return fail(Outcome.ROBOT_HIT_THE_PRINTER)
     executor.wait(0.5)
     frames.append(("out", render(cell, observer).rgb))
     held = all(executor.touching([pad], executor.object_geoms) for pad in executor.pads)
     outside = float(cell.data.xipos[cell.object_bodies[0], 0]) < -cell.printer.frame[0] / 2
     carried = outside and not executor.touching(executor.object_geoms, executor.printer_geoms)
     reason = verdict(held, *in_hand_motion(in_hand, object_in_hand(cell)), carried)
-    return result(reason == "held", reason, chosen, plan, observation, frames)
+    return result(reason == Outcome.HELD, reason, chosen, plan, observation, frames)
 
 
-def verdict(held: bool, shift: float, turn: float, carried: bool) -> str:
-    """A cell trial's outcome once the arm is out: ``held`` by both pads, moved ``shift`` m and ``turn`` rad in
-    the hand since the fingers closed, ``carried`` out of the front touching nothing but the robot."""
-    if not held:
-        return "dropped"
-    if slipped(shift, turn):
-        return "slipped"
-    return "held" if carried else "not lifted out"

@@ -43,18 +43,17 @@ from ..kernels.plane import plane_clearance
 from ..models.antipodal import AntipodalGenerator
 from ..models.graspnet.model import SCENE_RADIUS
 from ..pipeline import object_cloud
-from ..robot import ur5
-from ..robot.arm_clearance import ArmClearance
+from ..pipeline.motion import entry_offsets, reachability
 from ..robot.grippers import load_gripper
 from ..robot.mount import HandEyeMount
-from ..robot.paths import level_out
 from ..run_folders import locking
-from ..transforms import invert_rigid, transform_points
+from ..transforms import invert_rigid
 from ..types import Observation
 from .camera import DepthNoise, orbit, render
 from .cell import SHELF, TABLETOP, TOTE, build_cell, default_robot_base, frame_points, object_poses, settle
-from .demo import ENTRY_DISTANCE
+from .demo import cell_config, viewing_poses
 from .objects import SimObject
+from .outcomes import TRIAL_OUTCOMES, Outcome
 from .pool import process_pool
 from .procedural import ALL_KINDS, random_object
 from .trials import TrialConfig, TrialRunner
@@ -69,12 +68,11 @@ FRONT_AZIMUTH, FRONT_ELEVATION, FRONT_DESCENT, PRINTER_LIFT = 35.0, (15.0, 40.0)
 # A shelf (``GraspDataConfig.shelf``, ``cell.SHELF``): seen and grasped from its open front as the printer is, but
 # from lower (SHELF_ELEVATION deg above level: under its board), with no arm; trials lift PRINTER_LIFT m
 SHELF_ELEVATION = (5.0, 25.0)
-ARM_MARGIN, HAND_STEPS = 0.005, 3  # m; hand poses checked between the entry and the pre-grasp
+HAND_STEPS = 3  # hand poses checked between the entry and the pre-grasp
 LIFT_GAP, MAX_LIFT = 0.003, 0.02  # m: grasps into the bed are moved back along the approach (see _Labeller)
 TABLE_DISTANCE = (0.35, 1.0)  # m: cameras over a cluttered table, a wrist's or a fixed one's
 SCENE_POINTS = 1024  # scene points kept per view, within graspnet's SCENE_RADIUS of the target's centroid
-REASONS = ("held", "collision at pre-grasp", "hit the printer", "nothing grasped", "dropped", "slipped",
-           "unreachable")
+REASONS = TRIAL_OUTCOMES  # the shards' reason: an index into this
 
 
 @dataclasses.dataclass(frozen=True)
@@ -227,7 +225,7 @@ def label_object(obj: SimObject, seed: int, config: GraspDataConfig | None = Non
     antipodal = (np.concatenate([c[0] for c in candidates]), np.concatenate([c[1] for c in candidates]))
     front = cfg.printer or cfg.shelf  # seen, grasped and lifted as in the printer
     runner = TrialRunner(cell, config=TrialConfig(lift_height=PRINTER_LIFT) if front else None)
-    reach = _ArmReach(cell, gripper, runner.config.pregrasp_distance) if cfg.printer else None
+    reach = _ArmReach(cell, gripper) if cfg.printer else None
     labeller = _Labeller(runner, gripper, cell.printer.bed_top, reach)
     pad_depth = float(np.asarray(gripper.finger_offset(np.array([gripper.max_width])))[0, 2])
     n_perturbed = int(round(cfg.perturbed * cfg.grasps))
@@ -263,33 +261,33 @@ def _scene_near(rng, rgbd, centre: np.ndarray) -> np.ndarray:
 
 
 class _ArmReach:
-    """In the printer: can the demo's UR5 (``sim.demo``: its base, the default hand-eye mount) take the open
-    hand to a grasp as the demo does? IK at the entry (``demo.ENTRY_DISTANCE`` out from the pre-grasp, level,
-    towards the front), the pre-grasp and the grasp with the arm ``ARM_MARGIN`` clear of the printer's frame
-    (its CAD points), and the hand clear of them at the entry, the pre-grasp and ``HAND_STEPS`` poses on the
-    straight line between."""
+    """In the printer: can the demo's UR5 (``sim.demo``: its base, the default hand-eye mount, its cell
+    configuration) take the open hand to a grasp as the demo does? The planner's own test
+    (``pipeline.motion.reachability``: IK at the entry, pre-grasp, grasp and lift on the branch the path keeps,
+    from the demo's first view of the bed's centre; the arm ``collision.arm_margin`` clear of the printer's
+    frame, its CAD points, and above ``robot.min_link_height``), and the hand clear of the frame at the entry,
+    the pre-grasp and ``HAND_STEPS`` poses on the straight line between."""
 
-    def __init__(self, cell, gripper, pregrasp_distance: float):
-        self.gripper, self.pregrasp, self.entry = gripper, pregrasp_distance, ENTRY_DISTANCE
+    def __init__(self, cell, gripper):
+        self.gripper, self.mount, T_world_base = gripper, HandEyeMount(), default_robot_base()
         self.frame = frame_points(cell).astype(np.float32)
-        self.T_base_world = invert_rigid(default_robot_base())
-        self.arm = ArmClearance(transform_points(self.T_base_world, self.frame), ARM_MARGIN)
-        self.gripper_to_flange = invert_rigid(HandEyeMount().T_flange_gripper)
+        self.T_base_world = invert_rigid(T_world_base)
+        bed_in_base = (0.0, 0.0, 1.0, -cell.printer.bed_top + float(T_world_base[2, 3]))
+        self.config = cell_config("antipodal", bed_in_base)
+        _, self.q_view = next(viewing_poses(np.array([0.0, 0.0, cell.printer.bed_top]), T_world_base, self.mount))
 
     def __call__(self, T_world_grasp: np.ndarray) -> np.ndarray:
         """``(G,)`` bool for ``T_world_grasp (G, 4, 4)``."""
+        r = self.config.robot
+        reach = reachability(T_world_grasp, self.T_base_world, self.q_view, self.mount, self.config, self.frame,
+                             np.ones(len(T_world_grasp), bool))
         pre = T_world_grasp.copy()
-        pre[:, :3, 3] -= self.pregrasp * T_world_grasp[:, :3, 2]
-        entry = pre.copy()
-        entry[:, :3, 3] += self.entry * level_out(T_world_grasp[:, :3, 2])
-        ok = np.ones(len(T_world_grasp), bool)
-        for T in (entry, pre, T_world_grasp):
-            T_base_flange = (self.T_base_world @ T @ self.gripper_to_flange).astype(np.float32)
-            q, found = (np.asarray(a) for a in ur5.ik(T_base_flange, joint_limits=ur5.JOINT_LIMITS))
-            ok &= (found & self.arm.clear(q)).any(axis=1)
+        pre[:, :3, 3] -= r.pregrasp_distance * T_world_grasp[:, :3, 2]
+        entry = pre.copy()  # the offsets are in the base frame
+        entry[:, :3, 3] += entry_offsets(self.T_base_world, T_world_grasp, r.entry_distance) @ self.T_base_world[:3, :3]
         path = np.concatenate([entry + s * (pre - entry) for s in np.linspace(0.0, 1.0, HAND_STEPS + 2)])  # same R
         hit = np.asarray(check_collisions(path.astype(np.float32), self.frame, self.gripper, None, 0.0))
-        return ok & ~hit.reshape(HAND_STEPS + 2, -1).any(axis=0)
+        return reach.reachable() & ~hit.reshape(HAND_STEPS + 2, -1).any(axis=0)
 
 
 class _Labeller:
@@ -330,7 +328,8 @@ class _Labeller:
         for k in tried:
             self._append(poses[k], widths[k], source, False, self.runner.run(poses[k], widths[k]).reason)
         for k in screened:
-            self._append(poses[k], widths[k], source, True, "unreachable" if unreachable[k] else "hit the printer")
+            self._append(poses[k], widths[k], source, True,
+                         Outcome.UNREACHABLE if unreachable[k] else Outcome.HIT_THE_PRINTER)
         self.trials += len(tried)
 
     def _append(self, pose, width, source, screened, reason) -> None:
@@ -341,7 +340,7 @@ class _Labeller:
         self.reason.append(REASONS.index(reason))
 
     def held(self) -> np.ndarray:
-        return np.flatnonzero(np.array(self.reason) == REASONS.index("held"))
+        return np.flatnonzero(np.array(self.reason) == REASONS.index(Outcome.HELD))
 
     def tried(self) -> np.ndarray:
         return np.flatnonzero(~np.array(self.screened, bool))
@@ -350,7 +349,8 @@ class _Labeller:
         reason = np.array(self.reason, np.int8)
         return dict(T_world_grasp=np.stack(self.poses).astype(np.float32),
                     widths=np.array(self.widths, np.float32), source=np.array(self.source, np.int8),
-                    screened=np.array(self.screened, bool), success=reason == REASONS.index("held"), reason=reason)
+                    screened=np.array(self.screened, bool), success=reason == REASONS.index(Outcome.HELD),
+                    reason=reason)
 
 
 class Unseen(RuntimeError):

@@ -24,10 +24,11 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import mjx
-from scipy.spatial.transform import Rotation
 
+from ..transforms import quaternion_wxyz
 from .cell import Cell
 from .gripper import finger_joints
+from .outcomes import Outcome
 from .trials import TrialConfig, TrialResult, _geoms_of, verdict
 
 CHECK_EVERY = 10  # steps between contact checks while approaching, as TrialRunner
@@ -172,7 +173,7 @@ class MjxTrials:
         poses, widths = np.asarray(poses, np.float64), np.asarray(widths, np.float64)
         if poses.ndim != 3 or poses.shape[1:] != (4, 4) or widths.shape != poses.shape[:1]:
             raise ValueError(f"poses, widths: expected (B, 4, 4) and (B,), got {poses.shape} and {widths.shape}")
-        quats = np.roll(Rotation.from_matrix(poses[:, :3, :3]).as_quat(), 1, axis=1)  # xyzw -> wxyz
+        quats = quaternion_wxyz(poses[:, :3, :3])
         openings = np.clip(widths / 2 - self.open_x, -self.open_x, 0.0)
         self.compile()
         results = []
@@ -188,10 +189,10 @@ class MjxTrials:
 
 def _outcome(cfg: TrialConfig, blocked, hit, grasped, held, slip, tilt) -> TrialResult:
     if blocked:
-        return TrialResult(False, "collision at pre-grasp")
+        return TrialResult(False, Outcome.COLLISION_AT_PREGRASP)
     if hit:
-        return TrialResult(False, "hit the printer")
+        return TrialResult(False, Outcome.HIT_THE_PRINTER)
     if not grasped:
-        return TrialResult(False, "nothing grasped")
+        return TrialResult(False, Outcome.NOTHING_GRASPED)
     return verdict(cfg, bool(held), float(slip), float(tilt))
 

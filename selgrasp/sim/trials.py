@@ -4,8 +4,9 @@ Free-floating (FACTS.md section 5 protocol):
 One trial, from the settled scene: the hand appears at the pre-grasp (``pregrasp_distance`` back along the
 approach) opened to the grasp's width; it approaches along +z, closes with the force-limited actuator, lifts
 ``lift_height`` straight up and shakes. Success: the object still touches both pads and moved less than
-``max_slip`` m and ``max_tilt`` rad relative to the hand since the fingers closed. Failure reasons:
-"collision at pre-grasp", "hit the printer", "nothing grasped", "dropped", "slipped".
+``max_slip`` m and ``max_tilt`` rad relative to the hand since the fingers closed (``outcomes.verdict``).
+Failure reasons (``outcomes.Outcome``): collision at pre-grasp, hit the printer, nothing grasped, dropped,
+slipped.
 """
 
 from __future__ import annotations
@@ -18,8 +19,6 @@ import numpy as np
 
 from ..robot.grippers import load_gripper
 from .cell import (
-    MAX_SLIP,
-    MAX_TILT,
     Cell,
     build_cell,
     in_hand_motion,
@@ -28,10 +27,11 @@ from .cell import (
     place_object,
     set_gripper_pose,
     settle,
-    slipped,
 )
 from .demo import NoViewingPose, default_segmentation, run_demo
 from .gripper import set_finger_opening
+from .outcomes import MAX_SLIP, MAX_TILT, Outcome
+from .outcomes import verdict as outcome_of
 from .pool import process_pool
 
 
@@ -54,7 +54,7 @@ class TrialConfig:
 @dataclasses.dataclass(frozen=True)
 class TrialResult:
     success: bool
-    reason: str
+    reason: Outcome
     slip: float | None = None  # m, object displacement relative to the hand by the end (None: not lifted)
     tilt: float | None = None  # rad
 
@@ -62,11 +62,8 @@ class TrialResult:
 def verdict(cfg: TrialConfig, held: bool, slip: float, tilt: float) -> TrialResult:
     """The end of a trial that lifted and shook: both pads still on the object (``held``), and how far it
     moved in the hand (``slip`` m, ``tilt`` rad) against the config's limits."""
-    if not held:
-        return TrialResult(False, "dropped", slip, tilt)
-    if slipped(slip, tilt, cfg.max_slip, cfg.max_tilt):
-        return TrialResult(False, "slipped", slip, tilt)
-    return TrialResult(True, "held", slip, tilt)
+    reason = outcome_of(held, slip, tilt, max_slip=cfg.max_slip, max_tilt=cfg.max_tilt)
+    return TrialResult(reason == Outcome.HELD, reason, slip, tilt)
 
 
 def _geoms_of(model, body_ids) -> np.ndarray:
@@ -142,14 +139,14 @@ class TrialRunner:
         d.ctrl[self.actuator] = opening
         mujoco.mj_forward(m, d)
         if self._touching(self.gripper_geoms, np.concatenate([self.printer_geoms, self.object_geoms])):
-            return TrialResult(False, "collision at pre-grasp")
+            return TrialResult(False, Outcome.COLLISION_AT_PREGRASP)
         if not self._move(pre[:3, 3], T[:3, 3], cfg.approach_time, watch_printer=True):
-            return TrialResult(False, "hit the printer")
+            return TrialResult(False, Outcome.HIT_THE_PRINTER)
         d.ctrl[self.actuator] = -self.open_x
         for _ in range(int(round(cfg.close_time / m.opt.timestep))):
             mujoco.mj_step(m, d)
         if not all(self._touching([pad], self.object_geoms) for pad in self.pad_geoms):
-            return TrialResult(False, "nothing grasped")
+            return TrialResult(False, Outcome.NOTHING_GRASPED)
         before = object_in_hand(self.cell, self.object)
         top = T[:3, 3] + [0.0, 0.0, cfg.lift_height]
         self._move(T[:3, 3], top, cfg.lift_time)
@@ -248,7 +245,7 @@ def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "gr
     the printer, stage 9 by ``generator``, the mask by ``segmentation``, "model" or "truth", default
     ``demo.default_segmentation()``; ``pose``: the object's (x, y, yaw) instead of the seed's; ``overrides``:
     ``PipelineConfig`` fields over the demo's config) as a record: object, seed, variant, generator,
-    segmentation, pose and overrides (when given), success, reason (``demo.OUTCOMES`` or
+    segmentation, pose and overrides (when given), success, reason (``outcomes.DEMO_OUTCOMES`` or
     "no viewing pose"), planning_s (segmentation and pipeline over the views tried, s), views,
     the executed grasp (``T_base_grasp`` 4x4 m, width m, score; None when none was executed), the funnel
     counts, the stage timings (ms) and stage 13's ``path_rejections`` ({reason: grasps}; empty when it did not
@@ -259,7 +256,7 @@ def cell_trial(name: str, seed: int, variant: str = "full", generator: str = "gr
         result = run_demo(name, seed=seed, variant=variant, generator=generator, segmentation=segmentation,
                           pose=pose, overrides=overrides)
     except NoViewingPose:
-        return _failed(trial, "no viewing pose")
+        return _failed(trial, Outcome.NO_VIEWING_POSE)
     trial.update(planning_s=round(result.planning_s, 3), views=result.views)
     timings = {"segmentation": round(result.segmentation_ms, 2)}
     if result.plan is None:
