@@ -335,11 +335,11 @@ def main() -> None:
                         help="'fixed_cube,finger_cube,bucket_fraction' for the Warp kernel (bench_warp_variants)")
     args = parser.parse_args()
     if args.warp_tuning:
-        from selgrasp.kernels import _collision_warp
+        from selgrasp.kernels import _collision_warp_gripper as tuned
 
         fixed, finger, fraction = (float(c) for c in args.warp_tuning.split(","))
-        _collision_warp.SPHERE_CUBES = dict.fromkeys(_collision_warp.SPHERE_CUBES, (fixed, finger))
-        _collision_warp.BUCKET_FRACTION = dict.fromkeys(_collision_warp.BUCKET_FRACTION, fraction)
+        tuned.SPHERE_CUBES = dict.fromkeys(tuned.SPHERE_CUBES, (fixed, finger))
+        tuned.BUCKET_FRACTION = dict.fromkeys(tuned.BUCKET_FRACTION, fraction)
         print(f"Warp tuning: sphere cubes {(fixed, finger)} m, bucket side {fraction} x the largest radius")
     gripper = oracle = selgrasp.load_gripper()
     if args.one_mesh:

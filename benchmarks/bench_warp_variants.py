@@ -27,7 +27,8 @@ from selgrasp.backend import (
     package_versions,  # noqa: E402
     warp_device,  # noqa: E402
 )
-from selgrasp.kernels._collision_warp import WarpGripper, collide  # noqa: E402
+from selgrasp.kernels._collision_warp import collide  # noqa: E402
+from selgrasp.kernels._collision_warp_gripper import WarpGripper  # noqa: E402
 
 CUBES = [(0.05, 0.025), (0.035, 0.02), (0.025, 0.015)]
 BUCKET_FRACTIONS = [1.0, 0.5, 0.33]  # bucket side / largest sphere radius; the others only with the default cubes

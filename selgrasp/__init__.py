@@ -20,6 +20,7 @@ _WHERE = {  # public name -> "module" (the same name there), "module:name", or "
     "gripper_grids": "kernels.collision",
     "jax_warp_kernels": "kernels.collision",
     "penetration_cost": "kernels.collision",
+    "PointCloud": "kernels.point_cloud",
     "warp_gripper": "kernels.collision",
     "PlanResult": "pipeline",
     "RobotState": "pipeline",

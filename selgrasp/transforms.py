@@ -91,12 +91,22 @@ def project_points(K, p_camera) -> np.ndarray:
     return np.stack([K[0, 0] * p[..., 0] / z + K[0, 2], K[1, 1] * p[..., 1] / z + K[1, 2]], axis=-1)
 
 
-def check_poses_and_points(poses, points) -> tuple[np.ndarray, np.ndarray]:
-    """``poses (G, 4, 4)`` rigid and ``points (N, 3)`` (N may be 0), both finite and within
-    ``COORDINATE_LIMIT``; returned as float64, errors naming the argument and the index."""
+def check_points(points, name: str = "points") -> np.ndarray:
+    """``points (N, 3)`` (N may be 0), finite and within ``COORDINATE_LIMIT``, as float64; errors name
+    ``name`` and the index."""
+    return check_coordinates(as_float_array(points, name, (-1, 3), allow_empty=True), name)
+
+
+def check_grasp_poses(poses) -> np.ndarray:
+    """``poses (G, 4, 4)`` rigid, their translations within ``COORDINATE_LIMIT``, as float64."""
     poses = check_rigid_poses(poses, "poses")
     check_coordinates(poses[:, :3, 3], "poses' translations")
-    return poses, check_coordinates(as_float_array(points, "points", (-1, 3), allow_empty=True), "points")
+    return poses
+
+
+def check_poses_and_points(poses, points) -> tuple[np.ndarray, np.ndarray]:
+    """``check_grasp_poses(poses)`` and ``check_points(points)``."""
+    return check_grasp_poses(poses), check_points(points)
 
 
 def quaternion_wxyz(R) -> np.ndarray:

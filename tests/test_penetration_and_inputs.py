@@ -161,6 +161,39 @@ def test_the_kernels_take_the_gripper_or_its_sdf():
                                   selgrasp.penetration_cost(poses, PTS, gripper, None, 0.01, "numpy"))
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_prepared_cloud_gives_the_arrays_verdicts_and_is_prepared_once(case, backend):
+    gripper, poses, points, widths = case
+    cloud = selgrasp.PointCloud(points)
+    for _ in range(2):  # the second check uses the first's device copies
+        np.testing.assert_array_equal(selgrasp.check_collisions(poses, cloud, gripper, widths, 0.005, backend),
+                                      selgrasp.check_collisions(poses, points, gripper, widths, 0.005, backend))
+    cost = selgrasp.penetration_cost(poses, cloud, gripper, widths, 0.01, backend)
+    np.testing.assert_allclose(cost, selgrasp.penetration_cost(poses, points, gripper, widths, 0.01, backend),
+                               rtol=1e-6)
+    assert np.asarray(cost).max() > 0
+    if backend == "jax":
+        first = cloud.jax_arrays()[0]
+        selgrasp.check_collisions(poses[:2], cloud, gripper, widths[:2], backend="jax")
+        assert cloud.jax_arrays()[0] is first and len(cloud.jax_arrays()[1]) >= len(points)
+    if backend == "warp":
+        assert len(cloud._warp) >= 1  # the buckets (or tiles) it was walked in, kept for the next check
+
+
+def test_a_prepared_cloud_checks_its_points_once():
+    with pytest.raises(ValueError, match="points: expected shape"):
+        selgrasp.PointCloud(np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="points: must be finite"):
+        selgrasp.PointCloud(_with(np.nan, (1, 2), PTS))
+    cloud = selgrasp.PointCloud(PTS)
+    with pytest.raises(TypeError, match="already a PointCloud"):
+        selgrasp.PointCloud(cloud)
+    with pytest.raises(ValueError, match="read-only"):
+        cloud.points[0, 0] = 1.0  # its device copies would no longer be its points
+    empty = selgrasp.PointCloud(np.zeros((0, 3)))
+    assert len(cloud) == 4 and selgrasp.check_collisions(EYE2, empty, selgrasp.load_gripper()).tolist() == [False] * 2
+
+
 def test_bad_input_to_penetration_cost_and_loaders():
     gripper = selgrasp.load_gripper()
     with pytest.raises(ValueError, match="poses: must be finite"):

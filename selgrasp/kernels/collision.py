@@ -28,9 +28,10 @@ import numpy as np
 
 from ..backend import resolve_backend, warp_device, warp_installed
 from ..shapes import pad_rows, padded_size
-from ..transforms import as_float_array, check_poses_and_points
+from ..transforms import as_float_array, check_grasp_poses
 from ..types import WIDTH_ROUNDING, GripperSDF
 from . import _collision_jax, _collision_numpy
+from .point_cloud import PointCloud, as_point_cloud
 
 
 def gripper_sdf(gripper) -> GripperSDF:
@@ -47,8 +48,9 @@ def gripper_sdf(gripper) -> GripperSDF:
 
 
 def _check_inputs(poses, points, sdf: GripperSDF, widths, margin):
-    """Validate the public arguments; return float64 ``poses (G,4,4)``, ``widths (G,)``, ``points (N,3)``."""
-    poses, points = check_poses_and_points(poses, points)
+    """Validate the public arguments; return float64 ``poses (G,4,4)``, ``widths (G,)``, the points as a
+    ``PointCloud`` (validated when made) and the margin."""
+    poses, points = check_grasp_poses(poses), as_point_cloud(points)
     max_width, band = float(sdf.max_width), float(sdf.band)
     if widths is None:
         widths = np.full(len(poses), max_width)
@@ -130,7 +132,7 @@ def _tiled_mask(grids, poses, widths, points, valid, margin):
 
 @_cached_by_identity
 def _warp_gripper(sdf: GripperSDF, device: str):
-    from ._collision_warp import WarpGripper
+    from ._collision_warp_gripper import WarpGripper
 
     return WarpGripper(sdf, device)
 
@@ -153,7 +155,8 @@ def check_collisions(poses, points, gripper, widths=None, margin: float = 0.0,
 
     poses:   ``(G, 4, 4)`` ``T_world_grasp`` (grasp frame: origin at the gripper base, +z approach,
              +x closing), rigid, metres
-    points:  ``(N, 3)`` scene points in the world frame, metres (N = 0: nothing collides)
+    points:  ``(N, 3)`` scene points in the world frame, metres (N = 0: nothing collides), or a
+             ``PointCloud`` of them (made once for many checks: validated once, its device copies kept)
     gripper: a ``GripperModel`` (``selgrasp.load_gripper()``) or its ``GripperSDF`` (``gripper.sdf()``)
     widths:  ``(G,)`` openings in [0, gripper.max_width] m; default: fully open
     margin:  clearance in [0, gripper.band] m; a point closer than this to the gripper counts as a hit
@@ -162,20 +165,21 @@ def check_collisions(poses, points, gripper, widths=None, margin: float = 0.0,
     Returns ``(G,)`` bool, True = some point is inside the gripper (or within ``margin`` of it).
     """
     sdf = gripper_sdf(gripper)
-    poses, widths, points, margin = _check_inputs(poses, points, sdf, widths, margin)
-    if len(poses) == 0 or len(points) == 0:
+    poses, widths, cloud, margin = _check_inputs(poses, points, sdf, widths, margin)
+    if len(poses) == 0 or len(cloud) == 0:
         return np.zeros(len(poses), dtype=bool)
     backend = resolve_backend(backend)
     if backend == "numpy":
-        return _collision_numpy.collision_mask(sdf, poses, widths, points, margin)
+        return _collision_numpy.collision_mask(sdf, poses, widths, cloud.points, margin)
     if backend == "warp":
-        return _warp_gripper(sdf, warp_device()).collision_mask(poses, widths, points, margin)
+        warp = _warp_gripper(sdf, warp_device())
+        return warp.collision_mask(poses, widths, cloud.warp_scene(warp, warp.mask_scene), margin)
     # padded (masked out) to a bucket of sizes, the grasps in calls of at most GRASPS_PER_CALL: a planner's
     # varying grasps and clouds compile one kernel per point bucket (and a few for the fewest grasps)
-    G, N = len(poses), len(points)
-    N_pad = padded_size(N, per_octave=2)
+    G = len(poses)
+    points, point_valid = cloud.jax_arrays()
+    N_pad = len(point_valid)
     poses, widths = poses.astype(np.float32), widths.astype(np.float32)
-    points, point_valid = jnp.asarray(pad_rows(points.astype(np.float32), N_pad, 0.0)), np.arange(N_pad) < N
     grids, hits = _kernel_grids(sdf), []
     if _warp_in_jax():  # every grasp in one call: the tiles are built once
         G_pad = padded_size(G, per_octave=2)
@@ -204,12 +208,15 @@ def penetration_cost(poses, points, gripper, widths=None, margin: float = 0.0,
     """
     backend, sdf = resolve_backend(backend), gripper_sdf(gripper)
     if backend != "jax":
-        poses, widths, points, margin = _check_inputs(poses, points, sdf, widths, margin)
-        if len(poses) == 0 or len(points) == 0:
+        poses, widths, cloud, margin = _check_inputs(poses, points, sdf, widths, margin)
+        if len(poses) == 0 or len(cloud) == 0:
             return np.zeros(len(poses))
         if backend == "numpy":
-            return _collision_numpy.penetration_cost(sdf, poses, widths, points, margin)
-        return _warp_gripper(sdf, warp_device()).penetration_cost(poses, widths, points, margin)
+            return _collision_numpy.penetration_cost(sdf, poses, widths, cloud.points, margin)
+        warp = _warp_gripper(sdf, warp_device())
+        return warp.penetration_cost(poses, widths, cloud.warp_scene(warp, "buckets"), margin)
+    if isinstance(points, PointCloud):
+        points = points.points
     if widths is None:
         widths = jnp.full(jnp.shape(poses)[:1], sdf.max_width, jnp.float32)
     if not any(isinstance(a, jax.core.Tracer) for a in (poses, points, widths, margin)):

@@ -81,7 +81,7 @@ def collision_stage(stage: Callable, grasps: Grasps, keep, seen: Perception,
     every_path, every_width = _approach_corridor(grasps.poses, grasps.widths, c.approach_checks,
                                                  config.robot.pregrasp_distance)
     on_kept = (np.arange(c.approach_checks + 1)[:, None] * G + kept).ravel()  # the survivors' rows, same order
-    hit = np.asarray(stage("11 collision check", check_collisions, every_path[on_kept], seen.scene_points, gripper,
+    hit = np.asarray(stage("11 collision check", check_collisions, every_path[on_kept], seen.scene, gripper,
                            every_width[on_kept], c.margin, c.backend)).reshape(c.approach_checks + 1, len(kept))
     clear = {name: np.ones(G, bool) for name in ("scene points inside the hand at the grasp",
                                                   "scene points inside the hand on the approach")}

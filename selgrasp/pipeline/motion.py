@@ -15,6 +15,7 @@ import numpy as np
 from ..config import PipelineConfig
 from ..kernels import quintic
 from ..kernels.collision import check_collisions
+from ..kernels.point_cloud import PointCloud
 from ..robot import ur5
 from ..robot.arm_clearance import ArmClearance
 from ..robot.gripper import GripperModel
@@ -27,15 +28,15 @@ MOTION_ATTEMPTS = 20  # stage 13 plans paths for at most this many survivors, be
 
 @dataclasses.dataclass(frozen=True)
 class MotionInputs:
-    """What stage 13 needs (``plan_motion``); camera frame unless named: scene_points (K, 3) the downsampled
-    scene and known obstacles (None: the path is not checked), poses_camera (G, 4, 4), joints_grasp
-    (G, 3, 6) rad, T_base_camera (4, 4), q_current (6,) rad; arm: the arm's links against the scene (None:
-    not checked)."""
+    """What stage 13 needs (``plan_motion``); camera frame unless named: scene, the downsampled scene and
+    known obstacles, (K, 3) points or their ``PointCloud`` (None: the path is not checked), poses_camera
+    (G, 4, 4), joints_grasp (G, 3, 6) rad, T_base_camera (4, 4), q_current (6,) rad; arm: the arm's links
+    against the scene (None: not checked)."""
 
     config: PipelineConfig
     gripper: GripperModel
     mount: HandEyeMount
-    scene_points: np.ndarray
+    scene: PointCloud | np.ndarray | None
     poses_camera: np.ndarray
     joints_grasp: np.ndarray
     T_base_camera: np.ndarray
@@ -117,7 +118,7 @@ def plan_motion(ranking, motion: MotionInputs):
     hand can move there and up in straight lines (``robot.paths``; the first move in joint space where its
     line would cross a singularity) without touching the scene: current joints -> entry (``robot.
     entry_distance`` m out from the pre-grasp, level, away from the approach; only when > 0) -> pre-grasp ->
-    grasp -> lift; the open hand is checked against ``motion.scene_points`` (unless None) at
+    grasp -> lift; the open hand is checked against ``motion.scene`` (unless None) at
     every waypoint up to the pre-grasp, with ``collision.path_margin`` (stage 11 checked the rest), the arm's
     links (``motion.arm``, unless None) at every waypoint after the first, and the arm's joints above
     ``robot.min_link_height`` at every waypoint. Returns
@@ -157,11 +158,11 @@ def plan_motion(ranking, motion: MotionInputs):
         if m.arm is not None and not m.arm.clear_at(origins[1:]).all():
             rejections["arm meets the scene"] += 1
             continue
-        if m.scene_points is not None:
+        if m.scene is not None:
             to_pregrasp = waypoints[1: ends["pregrasp"] + 1]
             hand = camera_base @ np.asarray(ur5.fk(to_pregrasp), np.float64) @ m.mount.T_flange_gripper
             c = m.config.collision
-            if np.any(check_collisions(hand.astype(np.float32), m.scene_points, m.gripper, None, c.path_margin,
+            if np.any(check_collisions(hand.astype(np.float32), m.scene, m.gripper, None, c.path_margin,
                                        c.backend)):
                 rejections["hand meets the scene"] += 1
                 continue

@@ -17,6 +17,7 @@ from ..config import PipelineConfig
 from ..kernels.backproject import backproject, random_subset
 from ..kernels.normals import contour_normals, estimate_normals
 from ..kernels.outliers import statistical_inliers
+from ..kernels.point_cloud import PointCloud
 from ..kernels.sdf_grid import grid_box, gripper_distance
 from ..kernels.voxel import MAX_CELLS, voxel_downsample
 from ..robot import ur5
@@ -41,9 +42,10 @@ class Perception(NamedTuple):
 
     q_current (6,) rad and T_base_camera (4, 4): the arm now (None without a robot pose); gripper, mount;
     points (N, 3), inliers (N,) bool, normals (N, 3): the target's cloud as the generator takes it;
-    object_points (N_f, 3): its inliers; scene_points (K, 3): the downsampled scene and the known obstacles;
-    obstacles (M, 3) or None: the known obstacles alone; support: the support plane; up (3,) or None: stage
-    9's up-normal; plane_margin: the clearance the hand keeps from the plane, m; counts: the points per stage.
+    object_points (N_f, 3): its inliers; scene_points (K, 3): the downsampled scene and the known obstacles,
+    and ``scene``, the same as the ``PointCloud`` stages 11 and 13 check against (made once); obstacles
+    (M, 3) or None: the known obstacles alone; support: the support plane; up (3,) or None: stage 9's
+    up-normal; plane_margin: the clearance the hand keeps from the plane, m; counts: the points per stage.
     """
 
     q_current: np.ndarray | None
@@ -55,6 +57,7 @@ class Perception(NamedTuple):
     normals: jax.Array
     object_points: np.ndarray
     scene_points: np.ndarray
+    scene: PointCloud
     obstacles: np.ndarray | None
     support: SupportPlane
     up: np.ndarray | None
@@ -88,7 +91,8 @@ def perceive(stage: Callable, observation: Observation, config: PipelineConfig, 
     counts = {"object_points": int(np.sum(valid)), "object_points_filtered": int(np.sum(inliers)),
               "scene_points": int(np.sum(scene_valid)), "scene_points_downsampled": len(scene_points)}
     return Perception(q_current, T_base_camera, gripper, mount, points, inliers, normals, object_points, scene_points,
-                      obstacles, support, _support_normal(support.plane, T_base_camera), plane_margin, counts)
+                      PointCloud(scene_points), obstacles, support, _support_normal(support.plane, T_base_camera),
+                      plane_margin, counts)
 
 
 def _object_key(config: PipelineConfig):

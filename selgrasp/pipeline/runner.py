@@ -213,7 +213,7 @@ def _plan_with(stage: _Stages, generator, seen: Perception, config: PipelineConf
 def _stage13(stage: _Stages, ranking, grasps: Grasps, seen: Perception, config: PipelineConfig, reach: Reach):
     """Stage 13 over the ``ranking``: (chosen or None, trajectory, marks, path rejections); the chosen grasp's
     joints in ``reach.joints`` become those its trajectory reaches."""
-    motion = MotionInputs(config, seen.gripper, seen.mount, seen.scene_points, grasps.poses, reach.joints,
+    motion = MotionInputs(config, seen.gripper, seen.mount, seen.scene, grasps.poses, reach.joints,
                           seen.T_base_camera, seen.q_current, reach.arm)
     chosen, trajectory, marks, joints, path_rejections = stage("13 quintic trajectory", plan_motion, ranking, motion)
     if chosen is not None:
