@@ -3,8 +3,8 @@
     python benchmarks/bench_cell.py [--seeds 3] [--variants full] [--generators graspnet] [--workers 2] [--out DIR]
 
 For each of the six objects and seeds 0..N-1 (the object's place and yaw on the bed come from the seed), one
-``selgrasp.sim.trials.cell_trial`` per variant and stage-9 generator (the demo: render, plan, execute). Prints
-per-object success and the outcome counts; writes cell-<device>.json (every trial's record) and .md.
+``selgrasp.experiments.cell_trials.cell_trial`` per variant and stage-9 generator (the demo: render, plan,
+execute). Prints per-object success and the outcome counts; writes cell-<device>.json (every trial's record) and .md.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bench_collision import device_label  # noqa: E402
 
 from selgrasp.backend import package_versions  # noqa: E402
-from selgrasp.sim.demo import VARIANTS  # noqa: E402
+from selgrasp.experiments.cell_trials import CellJob, run_cell_trials  # noqa: E402
+from selgrasp.experiments.demo import VARIANTS  # noqa: E402
 from selgrasp.sim.objects import OBJECTS  # noqa: E402
-from selgrasp.sim.trials import CellJob, run_cell_trials  # noqa: E402
 
 
 def main() -> None:

@@ -27,12 +27,12 @@ from bench_collision import device_label  # noqa: E402
 
 from selgrasp.backend import package_versions, resolve_backend  # noqa: E402
 from selgrasp.config import PipelineConfig  # noqa: E402
+from selgrasp.experiments.demo import resampled, run_demo  # noqa: E402
 from selgrasp.kernels.collision import GRASPS_PER_CALL, check_collisions  # noqa: E402
 from selgrasp.pipeline import RobotState, run  # noqa: E402
 from selgrasp.pipeline.runner import BETWEEN_STAGES  # noqa: E402
 from selgrasp.robot.grippers import load_gripper  # noqa: E402
 from selgrasp.shapes import padded_size  # noqa: E402
-from selgrasp.sim.demo import resampled, run_demo  # noqa: E402
 from selgrasp.sim.objects import OBJECTS  # noqa: E402
 
 GROUPS = {"segmentation": ("segmentation",), "perception (1-8)": ("1 ", "4-5", "6 ", "7 ", "8 "),

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from selgrasp.config import yaml_mapping
-from selgrasp.sim.demo import run_demo
+from selgrasp.experiments.demo import run_demo
 from selgrasp.sim.objects import OBJECTS
 
 

@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from selgrasp.sim.ablation import run_records
-from selgrasp.sim.eval_generator import wilson
+from selgrasp.experiments.ablation import run_records
+from selgrasp.experiments.cell_trials import CellJob
+from selgrasp.experiments.eval_generator import wilson
 from selgrasp.sim.objects import OBJECTS
-from selgrasp.sim.trials import CellJob
 
 # (x, y, yaw) on the bed (world m, rad): its centre; and 4 cm towards the back and the left, turned a quarter
 POSES = {"centre": (0.0, 0.0, 0.0), "back-left": (0.04, 0.04, float(np.pi / 2))}

@@ -23,10 +23,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bench_collision import device_label  # noqa: E402
 
 from selgrasp.backend import package_versions  # noqa: E402
+from selgrasp.experiments.demo import VIEW_OFFSETS  # noqa: E402
 from selgrasp.models.segmentation import GeometricSegmenter, select_instance  # noqa: E402
 from selgrasp.sim.camera import look_at, render  # noqa: E402
 from selgrasp.sim.cell import build_cell, object_poses, settle  # noqa: E402
-from selgrasp.sim.demo import VIEW_OFFSETS  # noqa: E402
 from selgrasp.sim.objects import OBJECTS, object_mesh  # noqa: E402
 
 

@@ -33,8 +33,8 @@ from bench_repeatability import figure as repeatability_figure  # noqa: E402
 from bench_repeatability import summarise as summarise_repeatability  # noqa: E402
 
 from selgrasp.config import NAMED_GENERATORS  # noqa: E402
-from selgrasp.sim.ablation import ablation_figure, record_key, summarise  # noqa: E402
-from selgrasp.sim.demo import VARIANTS  # noqa: E402
+from selgrasp.experiments.ablation import ablation_figure, record_key, summarise  # noqa: E402
+from selgrasp.experiments.demo import VARIANTS  # noqa: E402
 from selgrasp.sim.objects import OBJECTS  # noqa: E402
 
 PAPER_TABLE_I = {"stages1-6": 0.07, "stages1-10": 0.15, "full": 0.62}  # FACTS.md: real robot, 6 objects x 20

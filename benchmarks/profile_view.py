@@ -20,7 +20,7 @@ import jax
 
 import selgrasp.sim  # noqa: F401  (before mujoco's GL setup)
 from selgrasp.backend import resolve_backend
-from selgrasp.sim.demo import run_demo
+from selgrasp.experiments.demo import run_demo
 
 
 def main() -> None:

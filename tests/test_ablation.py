@@ -8,8 +8,8 @@ import pytest
 pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
 
 from selgrasp.cli import main  # noqa: E402
-from selgrasp.sim import ablation, trials  # noqa: E402
-from selgrasp.sim.ablation import run_ablation, summarise  # noqa: E402
+from selgrasp.experiments import ablation, cell_trials  # noqa: E402
+from selgrasp.experiments.ablation import run_ablation, summarise  # noqa: E402
 
 
 def _record(obj, seed, variant, generator="graspnet", success=False, reason="no grasp survived",
@@ -43,8 +43,8 @@ def test_ablation_writes_the_documented_json_and_resumes(tmp_path, monkeypatch):
         return _record(name, seed, variant, generator, success, "held" if success else "no grasp survived",
                        segmentation)
 
-    monkeypatch.setattr(trials, "cell_trial", fake_trial)
-    monkeypatch.setattr(trials, "_warm_up", lambda: None)
+    monkeypatch.setattr(cell_trials, "cell_trial", fake_trial)
+    monkeypatch.setattr(cell_trials, "_warm_up", lambda: None)
     monkeypatch.setattr(ablation, "default_segmentation", lambda: "model")  # what it is with the torch extra
     out = tmp_path / "ablation"
     assert main(["ablation", "--objects", "vase,nozzle", "--trials", "2", "--out", str(out)]) == 0
@@ -75,8 +75,8 @@ def test_ablation_config_overrides_reach_every_trial_and_guard_the_resume(tmp_pa
         seen.append(overrides)
         return _record(name, seed, variant, generator, True, "held", segmentation, overrides)
 
-    monkeypatch.setattr(trials, "cell_trial", fake_trial)
-    monkeypatch.setattr(trials, "_warm_up", lambda: None)
+    monkeypatch.setattr(cell_trials, "cell_trial", fake_trial)
+    monkeypatch.setattr(cell_trials, "_warm_up", lambda: None)
     (tmp_path / "wide.yaml").write_text("generator:\n  max_approach_spread: 3.1416\n")
     out = tmp_path / "wide"
     assert main(["ablation", "--objects", "vase", "--trials", "2", "--variants", "full", "--config",
@@ -111,8 +111,8 @@ def test_a_trial_that_raises_is_a_failed_record_not_the_end_of_the_run(tmp_path,
             raise ValueError("T_base_grasp: not a rigid pose")
         return _record(name, seed, variant, generator, True, "held", segmentation)
 
-    monkeypatch.setattr(trials, "cell_trial", fake_trial)
-    monkeypatch.setattr(trials, "_warm_up", lambda: None)
+    monkeypatch.setattr(cell_trials, "cell_trial", fake_trial)
+    monkeypatch.setattr(cell_trials, "_warm_up", lambda: None)
     summary = run_ablation(["vase"], 2, tmp_path, variants=("full",))["graspnet"]["full"]
     assert summary["overall"] == 0.5 and summary["reasons"] == {"held": 1, "error": 1}
     broken = [json.loads(line) for line in (tmp_path / "records.jsonl").read_text().splitlines()][1]

@@ -53,7 +53,7 @@ def test_help_and_argument_errors_load_no_heavy_module():
 def test_progress_is_a_bar_on_a_terminal_and_lines_elsewhere(monkeypatch, capsys):
     import io
 
-    from selgrasp.cli import _progress
+    from selgrasp.cli._common import progress_bar as _progress
 
     advance = _progress(20, "step")  # pytest's stderr is no terminal: a line per call
     advance("first")

@@ -141,7 +141,7 @@ def test_an_output_folder_is_replaced_whole_or_not_at_all(tmp_path):
 
 
 def test_a_locked_run_folder_refuses_a_second_run_and_frees_itself_when_its_holder_dies(tmp_path):
-    from selgrasp.sim.ablation import run_ablation
+    from selgrasp.experiments.ablation import run_ablation
 
     holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from selgrasp.run_folders import locked\n"
                                f"with locked({str(tmp_path)!r}, 'ablation'):\n    print('held', flush=True); "
@@ -163,7 +163,7 @@ def test_a_locked_run_folder_refuses_a_second_run_and_frees_itself_when_its_hold
 
 
 def test_damaged_and_repeated_records_are_set_aside_named_and_run_again(tmp_path, caplog):
-    from selgrasp.sim.ablation import _unique, _whole_record
+    from selgrasp.experiments.ablation import _unique, _whole_record
 
     log = tmp_path / "records.jsonl"
     good = {"object": "part1", "seed": 0, "variant": "full", "generator": "antipodal", "success": True,
@@ -292,7 +292,7 @@ def test_penetration_cost_checks_shapes_under_jit_too():
 
 FAKE_ABLATION = """
 import sys, time
-from selgrasp.sim import ablation, trials
+from selgrasp.experiments import ablation, cell_trials
 
 def fake_trial(name, seed, variant, generator, segmentation, pose=None, overrides=None):
     time.sleep(float(sys.argv[2]))
@@ -300,7 +300,7 @@ def fake_trial(name, seed, variant, generator, segmentation, pose=None, override
     return dict(object=name, seed=seed, variant=variant, generator=generator, segmentation=segmentation,
                 success=held, reason="held" if held else "no grasp survived")
 
-trials.cell_trial, trials._warm_up, ablation.default_segmentation = fake_trial, lambda: None, lambda: "model"
+cell_trials.cell_trial, cell_trials._warm_up, ablation.default_segmentation = fake_trial, lambda: None, lambda: "model"
 print(ablation.run_ablation(["vase", "nozzle"], 4, sys.argv[1], variants=("full", "stages1-6")))
 """
 

@@ -9,6 +9,7 @@ import pytest
 torch = pytest.importorskip("torch", reason="needs torch (the 'torch' extra)")
 pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra) to render the dataset")
 
+from selgrasp.experiments.dataset import write_dataset  # noqa: E402
 from selgrasp.models.segmentation.maskrcnn import (  # noqa: E402
     CLASSES,
     CocoFolder,
@@ -20,7 +21,6 @@ from selgrasp.models.segmentation.maskrcnn import (  # noqa: E402
     train_segmenter,
 )
 from selgrasp.sim.camera import Intrinsics  # noqa: E402
-from selgrasp.sim.dataset import write_dataset  # noqa: E402
 
 
 @pytest.fixture(scope="module")

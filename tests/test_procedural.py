@@ -56,9 +56,9 @@ def test_a_procedural_object_settles_on_the_bed():
 def test_grasp_data_shard_shapes_and_labels(tmp_path):
     pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
     import selgrasp
+    from selgrasp.experiments.grasp_data import POINTS, REASONS, GraspDataConfig, make_grasp_data
     from selgrasp.kernels.plane import plane_collisions
     from selgrasp.sim.cell import PrinterConfig
-    from selgrasp.sim.grasp_data import POINTS, REASONS, GraspDataConfig, make_grasp_data
     from selgrasp.sim.trials import TrialConfig
 
     with pytest.raises(ValueError, match="depth_noise"):
@@ -92,8 +92,8 @@ def test_grasp_data_shard_shapes_and_labels(tmp_path):
 def test_printer_grasp_data_comes_from_the_front_and_screens_what_the_arm_cannot_reach(tmp_path):
     pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
     import selgrasp
+    from selgrasp.experiments.grasp_data import FRONT_ELEVATION, REASONS, GraspDataConfig, _ArmReach, make_grasp_data
     from selgrasp.sim.cell import build_cell
-    from selgrasp.sim.grasp_data import FRONT_ELEVATION, REASONS, GraspDataConfig, _ArmReach, make_grasp_data
 
     make_grasp_data(tmp_path, 1, seed=2001, config=GraspDataConfig(views=2, grasps=24, printer=True))
     data = np.load(tmp_path / "object_002001.npz")
@@ -117,9 +117,9 @@ def test_printer_grasp_data_comes_from_the_front_and_screens_what_the_arm_cannot
 
 def test_cluttered_grasp_data_keeps_the_scene_around_the_target(tmp_path):
     pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    from selgrasp.experiments.grasp_data import SCENE_POINTS, GraspDataConfig, make_grasp_data
     from selgrasp.models.graspnet.model import SCENE_RADIUS
     from selgrasp.sim.cell import TABLETOP
-    from selgrasp.sim.grasp_data import SCENE_POINTS, GraspDataConfig, make_grasp_data
 
     with pytest.raises(ValueError, match="clutter"):
         GraspDataConfig(clutter=(3, 2))
@@ -143,7 +143,7 @@ def test_cluttered_grasp_data_keeps_the_scene_around_the_target(tmp_path):
 
 
 def test_an_object_no_camera_sees_is_noted_not_fatal(tmp_path, monkeypatch):
-    from selgrasp.sim import grasp_data
+    from selgrasp.experiments import grasp_data
 
     def hidden(seed, config=None):
         raise grasp_data.Unseen(f"seed {seed}: the object was seen from none of 12 camera poses")
@@ -160,8 +160,8 @@ def test_grasp_data_in_a_tote_sees_and_meets_its_walls(tmp_path):
     """--bin: the target and its neighbours settle inside the tote's walls, the views look over them and the
     scene points around the target hold the walls."""
     pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    from selgrasp.experiments.grasp_data import GraspDataConfig, make_grasp_data
     from selgrasp.sim.cell import TOTE, build_cell, object_poses, settle
-    from selgrasp.sim.grasp_data import GraspDataConfig, make_grasp_data
 
     with pytest.raises(ValueError, match="one of printer, bin and shelf"):
         GraspDataConfig(bin=True, printer=True)
@@ -187,8 +187,8 @@ def test_grasp_data_on_a_shelf_is_seen_and_grasped_from_its_open_front(tmp_path)
     """--shelf: the objects settle on the compartment's floor under its board, the views look in from the open
     front (-x) below the board, and the random grasps come in through the front."""
     pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    from selgrasp.experiments.grasp_data import GraspDataConfig, make_grasp_data
     from selgrasp.sim.cell import SHELF, build_cell, object_poses, settle
-    from selgrasp.sim.grasp_data import GraspDataConfig, make_grasp_data
 
     with pytest.raises(ValueError, match="one of printer, bin and shelf"):
         GraspDataConfig(shelf=True, bin=True)

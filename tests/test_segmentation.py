@@ -89,9 +89,9 @@ def test_selection_by_pixel_nearest_and_bad_inputs():
 
 def test_a_rendered_printer_scene_gives_the_object():
     pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
+    from selgrasp.experiments.demo import VIEW_OFFSETS
     from selgrasp.sim.camera import look_at, render
     from selgrasp.sim.cell import build_cell, object_poses, settle
-    from selgrasp.sim.demo import VIEW_OFFSETS
     from selgrasp.sim.objects import object_mesh
 
     cell = build_cell(["gearbox"], seed=1)

@@ -87,7 +87,24 @@ def test_the_server_plans_refuses_bad_requests_queues_and_stops(server, tmp_path
     health = client.health()
     assert health["status"] == "ok" and health["warmup_s"] > 0 and health["image_size"] == [640, 480]
     assert client.config()["gripper"] == "robotiq_2f140"
+    chosen = _plans_alike_from_json_multipart_and_arrays(client)
+    _refuses_bad_requests(client, tmp_path)
+    _queues_one_and_refuses_the_rest(client)
+    _the_plan_command_plans_on_it(client, tmp_path, chosen)
+    assert client.health()["served"] >= 15  # it kept serving through every bad request
+    process.send_signal(signal.SIGINT)
+    assert process.wait(timeout=30) == 0
 
+
+def _example_arrays() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The example scene's rgb, depth (m) and mask as arrays."""
+    mask = np.asarray(Image.open(EXAMPLE / "mask.png")) > 0
+    depth = np.asarray(Image.open(EXAMPLE / "depth.png")).astype(np.float32) / 1000
+    return np.asarray(Image.open(EXAMPLE / "rgb.png").convert("RGB")), depth, mask
+
+
+def _plans_alike_from_json_multipart_and_arrays(client) -> int:
+    """The example planned as JSON (the client), multipart and arrays: the same grasp; its index."""
     plan = _plan(client)  # JSON, images base64 (the client)
     assert plan["chosen"] is not None and plan["trajectory"] is not None
     chosen = plan["chosen"]["index"]
@@ -103,13 +120,15 @@ def test_the_server_plans_refuses_bad_requests_queues_and_stops(server, tmp_path
     status, multipart = _post(client.url + "/plan", body, kind)
     assert status == 200 and multipart["chosen"]["index"] == chosen  # the same plan, the same seed
 
-    mask = np.asarray(Image.open(EXAMPLE / "mask.png")) > 0  # arrays instead of files
-    depth = np.asarray(Image.open(EXAMPLE / "depth.png")).astype(np.float32) / 1000
-    rgb = np.asarray(Image.open(EXAMPLE / "rgb.png").convert("RGB"))
+    rgb, depth, mask = _example_arrays()  # arrays instead of files
     arrays = client.plan(rgb, depth, json.loads((EXAMPLE / "intrinsics.json").read_text()), 1.0, mask=mask,
                          joints=JOINTS)
     assert arrays["chosen"]["index"] == chosen
+    return chosen
 
+
+def _refuses_bad_requests(client, tmp_path) -> None:
+    """A plan past its time limit is a 504; bad fields, files and bodies are 400s naming what is wrong."""
     with pytest.raises(ServerError) as cut:
         _plan(client, time_limit_s=1e-6)
     assert cut.value.status == 504 and "time limit" in cut.value.message
@@ -137,8 +156,11 @@ def test_the_server_plans_refuses_bad_requests_queues_and_stops(server, tmp_path
     status, answer = _post(client.url + "/plan", json.dumps(small).encode(), "application/json")
     assert status == 400 and "depth_scale: required" in answer["error"]
 
+
+def _queues_one_and_refuses_the_rest(client) -> None:
     # concurrent clients: a plan that compiles a new image size keeps the device busy; of three more sent
     # meanwhile one waits (--queue 1) and two are refused with a 429; the waiting one then gets its plan
+    rgb, depth, mask = _example_arrays()
     half = {"rgb": rgb[::2, ::2], "depth": depth[::2, ::2], "mask": mask[::2, ::2]}
     K = np.asarray(json.loads((EXAMPLE / "intrinsics.json").read_text())["K"]) * [[0.5], [0.5], [1]]
     answers, threads = [], []
@@ -164,6 +186,8 @@ def test_the_server_plans_refuses_bad_requests_queues_and_stops(server, tmp_path
     assert len(answers) == 4 and len(refused) == 2 and all(a.status == 429 for a in refused), answers
     assert all(a["chosen"] is not None for a in answers if isinstance(a, dict))
 
+
+def _the_plan_command_plans_on_it(client, tmp_path, chosen: int) -> None:
     # selgrasp plan --server writes grasps.npz, summary.json and trajectory.csv as a local plan would
     out = tmp_path / "plan"
     run = subprocess.run([sys.executable, "-m", "selgrasp.cli", "plan", "--server", client.url, "--rgb",
@@ -181,7 +205,3 @@ def test_the_server_plans_refuses_bad_requests_queues_and_stops(server, tmp_path
     by_env = subprocess.run(command, capture_output=True, text=True, timeout=300,
                             env=dict(os.environ, SELGRASP_SERVER=client.url))
     assert by_env.returncode == 0 and f"planned by {client.url}" in by_env.stderr, by_env.stderr
-
-    assert client.health()["served"] >= 15  # it kept serving through every bad request
-    process.send_signal(signal.SIGINT)
-    assert process.wait(timeout=30) == 0

@@ -9,9 +9,9 @@ pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
 
 from PIL import Image  # noqa: E402
 
+from selgrasp.experiments.dataset import write_dataset  # noqa: E402
 from selgrasp.models.segmentation.coco import decode_rle, rle  # noqa: E402
 from selgrasp.sim.camera import Intrinsics  # noqa: E402
-from selgrasp.sim.dataset import write_dataset  # noqa: E402
 
 
 def test_rle_round_trip():
@@ -60,7 +60,7 @@ def test_workers_give_the_same_dataset_and_a_test_set_is_all_val(tmp_path):
 
 
 def test_cameras_look_at_the_object_from_the_front_upright_and_upside_down():
-    from selgrasp.sim.dataset import _camera_pose
+    from selgrasp.experiments.dataset import _camera_pose
 
     rng, centre = np.random.default_rng(0), np.array([0.1, 0.0, 0.2])
     poses = np.stack([_camera_pose(centre, rng) for _ in range(400)])

@@ -29,8 +29,8 @@ def test_demo_writes_its_report(tmp_path):
 
 def test_the_printer_cell_runs_the_printer_weights_and_a_table_the_default_ones():
     from selgrasp.config import PipelineConfig
+    from selgrasp.experiments.demo import cell_config
     from selgrasp.models.graspnet import bundled_weights, load_weights
-    from selgrasp.sim.demo import cell_config
 
     config = cell_config("graspnet+antipodal", (0.0, 0.0, 1.0, -0.1))
     assert config.graspnet.weights == "printer" and PipelineConfig().graspnet.weights is None
@@ -42,8 +42,8 @@ def test_the_printer_cell_runs_the_printer_weights_and_a_table_the_default_ones(
 
 
 def test_a_full_cell_trial_is_a_record():
-    from selgrasp.sim.demo import RESAMPLE
-    from selgrasp.sim.trials import cell_trial
+    from selgrasp.experiments.cell_trials import cell_trial
+    from selgrasp.experiments.demo import RESAMPLE
 
     overrides = {"graspnet": {"num_candidates": 600}}  # over the demo's config (its bed plane, margins) only
     record = cell_trial("gearbox", 0, "full", pose=(0.02, -0.03, 0.5), overrides=overrides)  # placed there
@@ -62,8 +62,8 @@ def test_a_full_cell_trial_is_a_record():
 
 def test_demo_with_the_segmenter_reports_an_object_it_cannot_find(tmp_path, monkeypatch):
     pytest.importorskip("torchvision", reason="needs torchvision (the 'torch' extra)")
+    from selgrasp.experiments.demo import default_segmentation
     from selgrasp.models.segmentation import maskrcnn
-    from selgrasp.sim.demo import default_segmentation
 
     weights = tmp_path / "segmenter.pt"
     maskrcnn.save_weights(maskrcnn.build_model(), weights, {})  # untrained: finds nothing scoring >= 0.5
@@ -82,8 +82,8 @@ def test_demo_with_the_segmenter_reports_an_object_it_cannot_find(tmp_path, monk
 
 
 def test_a_trial_whose_object_is_never_found_keeps_the_record_shape(monkeypatch):
-    from selgrasp.sim import trials
-    from selgrasp.sim.demo import DemoResult
+    from selgrasp.experiments import cell_trials as trials
+    from selgrasp.experiments.demo import DemoResult
 
     found_nothing = DemoResult("vase", "full", False, "object not found", None, None, None, [], "model", 12.5, 0.4, 0)
     monkeypatch.setattr(trials, "run_demo", lambda *a, **k: found_nothing)
@@ -105,7 +105,7 @@ def test_a_cell_trial_counts_a_turn_or_shift_in_the_hand_as_a_slip():
 
 def test_a_views_second_try_draws_other_and_more_candidates():
     from selgrasp.config import PipelineConfig
-    from selgrasp.sim.demo import RESAMPLE, resampled
+    from selgrasp.experiments.demo import RESAMPLE, resampled
 
     config = PipelineConfig(seed=4)
     again = resampled(config)
@@ -117,7 +117,7 @@ def test_a_views_second_try_draws_other_and_more_candidates():
 
 def test_the_ablation_variants_try_their_best_grasp_even_one_the_arm_cannot_reach(monkeypatch):
     """Stages 1-6 and 1-10 have no stage 13 to pass over an unreachable grasp: theirs fails as "no IK solution"."""
-    from selgrasp.sim import demo
+    from selgrasp.experiments import demo
 
     real, tops = demo.Planner.plan, []
 

@@ -1,4 +1,5 @@
-"""Grasp generators (and, later, segmenters). A generator is anything matching ``GraspGenerator``."""
+"""Grasp generators (``antipodal``, ``graspnet``, two of them ``combined``; anything matching ``GraspGenerator``)
+and segmenters (``segmentation``: the geometric one and Mask R-CNN)."""
 
 import dataclasses
 

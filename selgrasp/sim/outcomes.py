@@ -32,6 +32,7 @@ class Outcome(enum.StrEnum):
     OBJECT_NOT_FOUND = "object not found"
     NO_VIEWING_POSE = "no viewing pose"
     PLANNED = "planned"  # run_demo(execute=False): planned, not executed
+    ERROR = "error"  # a trial that raised (its record says the exception)
 
 
 # the reasons a demo run (a cell trial) can give, and those of a grasp trial in the order grasp_data's shards

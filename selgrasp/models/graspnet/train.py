@@ -1,4 +1,4 @@
-"""Training on the shards of ``selgrasp make-grasp-data`` (``selgrasp.sim.grasp_data``): arrays only.
+"""Training on the shards of ``selgrasp make-grasp-data`` (``selgrasp.experiments.grasp_data``): arrays only.
 
 Each step draws ``clouds`` observations; for each, ``positives`` of its object's held grasps train the VAE
 (symmetric control-point loss of the reconstruction + ``kl_weight`` x KL divergence) and ``evaluated`` of

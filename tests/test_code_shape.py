@@ -1,13 +1,18 @@
-"""Imports between selgrasp's packages go one way (issue 43): the kernels know no robot, model, pipeline or
-simulator; models and the pipeline know no simulator. Parsed from the sources, nothing imported."""
+"""Imports between selgrasp's packages go one way (issue 43, docs/ARCHITECTURE.md): kernels <- robot <- models
+<- pipeline <- experiments, and sim (the simulator) beside the pipeline, used only by experiments (and the CLI).
+Parsed from the sources, nothing imported."""
 
 import ast
 from pathlib import Path
 
+import pytest
+
 import selgrasp
 
 ROOT = Path(selgrasp.__file__).parent
-FORBIDDEN = {"kernels": {"robot", "models", "pipeline", "sim"}, "models": {"sim"}, "pipeline": {"sim"}}
+FORBIDDEN = {"kernels": {"robot", "models", "pipeline", "sim", "experiments"},
+             "robot": {"models", "pipeline", "sim", "experiments"}, "models": {"pipeline", "sim", "experiments"},
+             "pipeline": {"sim", "experiments"}, "sim": {"models", "pipeline", "planner", "experiments"}}
 
 
 def _imported_packages(path: Path) -> set[str]:
@@ -79,3 +84,44 @@ def test_no_import_circle_between_packages():
     assert {"kernels", "robot", "pipeline", "sim"} <= graph.keys() and "kernels" in graph["robot"]
     assert _a_circle(graph) == [], f"import circle: {' -> '.join(_a_circle(graph))}"
     assert _a_circle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
+
+
+MAX_FILE_LINES, MAX_FUNCTION_LINES = 500, 80  # what a reader can hold (issue 43)
+
+
+def _too_long(folder: Path) -> list[str]:
+    """The files over ``MAX_FILE_LINES`` lines and the functions over ``MAX_FUNCTION_LINES`` under ``folder``."""
+    found = []
+    for path in sorted(folder.rglob("*.py")):
+        source = path.read_text()
+        if source.count("\n") > MAX_FILE_LINES:
+            found.append(f"{path.relative_to(folder.parent)}: {source.count(chr(10))} lines")
+        for node in ast.walk(ast.parse(source)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                if (length := node.end_lineno - node.lineno + 1) > MAX_FUNCTION_LINES:
+                    found.append(f"{path.relative_to(folder.parent)}: {node.name}, {length} lines")
+    return found
+
+
+def test_no_file_or_function_too_long_to_read():
+    for folder in (ROOT, ROOT.parent / "benchmarks", ROOT.parent / "tests"):
+        if folder.is_dir():  # benchmarks and tests sit beside the package in a checkout
+            assert _too_long(folder) == [], f"too long to read in {folder.name}: {_too_long(folder)}"
+
+
+def test_the_length_check_finds_a_long_function(tmp_path):
+    (tmp_path / "long.py").write_text("def f():\n" + "    x = 1\n" * MAX_FUNCTION_LINES)
+    assert _too_long(tmp_path) == [f"{tmp_path.name}/long.py: f, {MAX_FUNCTION_LINES + 1} lines"]
+
+
+def test_the_architecture_page_states_the_rules_this_test_checks():
+    """docs/ARCHITECTURE.md's table: each package's "never" column is FORBIDDEN's entry for it."""
+    page = ROOT.parent / "docs" / "ARCHITECTURE.md"
+    if not page.is_file():
+        pytest.skip("needs docs/ARCHITECTURE.md beside the package (a checkout, not an installed copy)")
+    stated = {}
+    for row in page.read_text().splitlines():
+        cells = [c.strip() for c in row.strip().strip("|").split("|")]
+        if len(cells) == 4 and cells[0].startswith("`") and cells[0].endswith("/`"):
+            stated[cells[0].strip("`/")] = {n.strip() for n in cells[3].split(",") if n.strip()}
+    assert {name: stated.get(name) for name in FORBIDDEN} == FORBIDDEN

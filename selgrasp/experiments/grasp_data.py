@@ -47,16 +47,16 @@ from ..pipeline.motion import entry_offsets, reachability
 from ..robot.grippers import load_gripper
 from ..robot.mount import HandEyeMount
 from ..run_folders import locking
+from ..sim.camera import DepthNoise, orbit, render
+from ..sim.cell import SHELF, TABLETOP, TOTE, build_cell, default_robot_base, frame_points, object_poses, settle
+from ..sim.objects import SimObject
+from ..sim.outcomes import TRIAL_OUTCOMES, Outcome
+from ..sim.pool import process_pool
+from ..sim.procedural import ALL_KINDS, random_object
+from ..sim.trials import TrialConfig, TrialRunner
 from ..transforms import invert_rigid
 from ..types import Observation
-from .camera import DepthNoise, orbit, render
-from .cell import SHELF, TABLETOP, TOTE, build_cell, default_robot_base, frame_points, object_poses, settle
 from .demo import cell_config, viewing_poses
-from .objects import SimObject
-from .outcomes import TRIAL_OUTCOMES, Outcome
-from .pool import process_pool
-from .procedural import ALL_KINDS, random_object
-from .trials import TrialConfig, TrialRunner
 
 POINTS = 1024
 # PRINTER_DATA (``GraspDataConfig.printer``): the object on the bed inside the printer's frame and enclosure, as in
@@ -261,7 +261,7 @@ def _scene_near(rng, rgbd, centre: np.ndarray) -> np.ndarray:
 
 
 class _ArmReach:
-    """In the printer: can the demo's UR5 (``sim.demo``: its base, the default hand-eye mount, its cell
+    """In the printer: can the demo's UR5 (``demo``: its base, the default hand-eye mount, its cell
     configuration) take the open hand to a grasp as the demo does? The planner's own test
     (``pipeline.motion.reachability``: IK at the entry, pre-grasp, grasp and lift on the branch the path keeps,
     from the demo's first view of the bed's centre; the arm ``collision.arm_margin`` clear of the printer's

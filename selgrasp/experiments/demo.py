@@ -42,11 +42,9 @@ from ..robot import ur5
 from ..robot.grippers import load_gripper
 from ..robot.mount import HandEyeMount
 from ..robot.paths import level_out, linear_waypoints
-from ..transforms import invert_rigid, transform_points
-from ..types import Observation
-from .arm import SERVO_KP, SERVO_KV
-from .camera import look_at, render
-from .cell import (
+from ..sim.arm import SERVO_KP, SERVO_KV
+from ..sim.camera import look_at, render
+from ..sim.cell import (
     Cell,
     build_cell,
     default_robot_base,
@@ -57,8 +55,10 @@ from .cell import (
     place_object,
     settle,
 )
-from .objects import object_mesh
-from .outcomes import Outcome, verdict
+from ..sim.objects import object_mesh
+from ..sim.outcomes import Outcome, verdict
+from ..transforms import invert_rigid, transform_points
+from ..types import Observation
 
 VARIANTS = ("full", "stages1-10", "stages1-6")
 SEGMENTATIONS = ("model", "truth")
@@ -306,13 +306,22 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
         return result(False, Outcome.NO_SAFE_PATH, None, plan, observation, frames)
     if not execute:
         return result(False, Outcome.PLANNED, chosen, plan, observation, frames)
+    reason = _execute(cell, executor, plan, chosen, trajectory, marks, centre, config, frames)
+    return result(reason == Outcome.HELD, reason, chosen, plan, observation, frames)
+
+
+def _execute(cell: Cell, executor: _Executor, plan: PlanResult, chosen: int, trajectory: quintic.Trajectory,
+             marks: dict, centre: np.ndarray, config: PipelineConfig, frames: list) -> Outcome:
+    """Step 5 of the module docstring for grasp ``chosen`` of ``plan``: follow ``trajectory`` (its ``marks``:
+    the time each pose is reached, s) opening to the grasp's width at the pre-grasp, close, lift, retreat out
+    of the front; the outcome. The side view of each step (around ``centre``, world m) goes to ``frames``."""
     observer = look_at(centre + np.array([-0.65, -0.25, 0.30]), centre)  # outside the open front
     frames.append(("before", render(cell, observer).rgb))
     open_x = -cell.model.actuator_ctrlrange[executor.close][0]
 
-    def fail(reason):
+    def fail(reason: Outcome) -> Outcome:
         frames.append((reason.replace(" ", "_"), render(cell, observer).rgb))
-        return result(False, reason, chosen, plan, observation, frames)
+        return reason
 
     if not executor.follow(trajectory, 0.0, marks["pregrasp"], watch=True):
         return fail(Outcome.ROBOT_HIT_THE_PRINTER)
@@ -347,7 +356,4 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
     held = all(executor.touching([pad], executor.object_geoms) for pad in executor.pads)
     outside = float(cell.data.xipos[cell.object_bodies[0], 0]) < -cell.printer.frame[0] / 2
     carried = outside and not executor.touching(executor.object_geoms, executor.printer_geoms)
-    reason = verdict(held, *in_hand_motion(in_hand, object_in_hand(cell)), carried)
-    return result(reason == Outcome.HELD, reason, chosen, plan, observation, frames)
-
-
+    return verdict(held, *in_hand_motion(in_hand, object_in_hand(cell)), carried)

@@ -1,7 +1,7 @@
 """The paper's ablation (Table I, Fig. 9) in the simulated cell: ``selgrasp ablation``.
 
 For each object and seed 0..trials-1 (the object's place and yaw on the bed come from the seed, the same for
-every variant and generator), one ``trials.cell_trial`` per variant (``demo.VARIANTS``: stages 1-6, best
+every variant and generator), one ``cell_trials.cell_trial`` per variant (``demo.VARIANTS``: stages 1-6, best
 score; stages 1-10, plus the score and orientation filters; full, plus the collision checks) and generator.
 Records go to ``out/records.jsonl`` as they finish, so a rerun skips the finished trials. The summary,
 ``out/ablation.json``, is shaped ``{variant: {"overall": rate, "per_object": {object: rate}, "trials": n}}``
@@ -21,10 +21,10 @@ import numpy as np
 
 from ..config import COMBINED_GENERATORS, NAMED_GENERATORS, PipelineConfig
 from ..run_folders import RecordWriter, locking, read_records
+from ..sim.objects import OBJECTS
+from .cell_trials import CellJob, run_cell_trials, trial_fields
 from .demo import VARIANTS, default_segmentation
 from .eval_generator import wilson
-from .objects import OBJECTS
-from .trials import CellJob, run_cell_trials, trial_fields
 
 
 def record_key(record: dict) -> tuple:
@@ -41,7 +41,7 @@ def _made_with(segmentation, overrides) -> dict:
 
 
 def run_records(jobs, log, workers: int = 1, progress=None) -> list[dict]:
-    """The records of the cell-trial ``jobs`` (``trials.CellJob`` or tuples of its fields; a job without
+    """The records of the cell-trial ``jobs`` (``cell_trials.CellJob`` or tuples of its fields; a job without
     a segmentation gets ``demo.default_segmentation()``, decided once here), those already in the JSON-lines
     file ``log`` read from it, the rest run by ``workers`` processes and appended to it as each finishes (so a
     rerun resumes; one whose records were made with another segmentation or other config overrides is

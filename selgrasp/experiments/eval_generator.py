@@ -47,13 +47,13 @@ from ..models.antipodal import AntipodalGenerator
 from ..models.protocol import scene_arguments
 from ..pipeline import object_cloud, scene_cloud
 from ..robot.grippers import load_gripper
+from ..sim.camera import orbit, render
+from ..sim.cell import SHELF, TABLETOP, TOTE, build_cell, frame_points, object_poses, settle
+from ..sim.pool import process_pool
+from ..sim.procedural import KINDS, TABLE_KINDS, random_object
+from ..sim.trials import TrialConfig, TrialRunner
 from ..types import Observation
-from .camera import orbit, render
-from .cell import SHELF, TABLETOP, TOTE, build_cell, frame_points, object_poses, settle
 from .grasp_data import GraspDataConfig, label_object, view_pose
-from .pool import process_pool
-from .procedural import KINDS, TABLE_KINDS, random_object
-from .trials import TrialConfig, TrialRunner
 
 GENERATORS = ("graspnet", "graspnet_refined", "antipodal")
 EVAL_KINDS = KINDS + TABLE_KINDS  # the procedural ones
@@ -274,7 +274,7 @@ def held_out_meshes(count: int, seed: int) -> dict:
     """``{name: SimObject}``: ``count`` of the mesh library's held-out objects (``mesh_library``: never in
     ``make-grasp-data --kinds mesh``), every tenth of them in turn, 4-12 cm, drawn from seeds ``seed``..,
     named ``mesh_<index>``."""
-    from .mesh_library import library_indices, library_object
+    from ..sim.mesh_library import library_indices, library_object
 
     held = library_indices(held_out=True)
     if not 0 < count <= len(held):

@@ -18,10 +18,10 @@ from PIL import Image
 
 from ..models.segmentation.coco import rle
 from ..run_folders import locking
-from .camera import Intrinsics, look_at, render
-from .cell import build_cell, object_poses, settle
-from .objects import OBJECTS, object_mesh
-from .pool import process_pool
+from ..sim.camera import Intrinsics, look_at, render
+from ..sim.cell import build_cell, object_poses, settle
+from ..sim.objects import OBJECTS, object_mesh
+from ..sim.pool import process_pool
 
 CATEGORIES = [{"id": k + 1, "name": name} for k, name in enumerate(OBJECTS)]
 RECOLOURED = ("bed", "wall_back", "wall_left", "wall_right", "wall_top", "table")
