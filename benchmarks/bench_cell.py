@@ -12,13 +12,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 import time
 from collections import Counter
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
-from bench_collision import device_label  # noqa: E402
+from _common import device_label  # noqa: E402
 
 from selgrasp.backend import package_versions  # noqa: E402
 from selgrasp.experiments.cell_trials import CellJob, run_cell_trials  # noqa: E402

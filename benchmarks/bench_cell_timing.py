@@ -16,14 +16,11 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).parent))
-from bench_collision import device_label  # noqa: E402
+from _common import device_label  # noqa: E402
 
 from selgrasp.backend import package_versions, resolve_backend  # noqa: E402
 from selgrasp.config import PipelineConfig  # noqa: E402

@@ -20,17 +20,13 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import os
-import platform
 import statistics
-import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-sys.path.insert(0, str(Path(__file__).parent))
 import baselines  # noqa: E402
+import numpy as np
+from _common import device_label, warp_cuda  # noqa: E402
 from printer_scene import aimed_grasps, scene_points  # noqa: E402
 
 import selgrasp  # noqa: E402
@@ -38,33 +34,6 @@ from selgrasp.backend import package_versions  # noqa: E402
 
 TOLERANCE = 0.0015
 CHECK_GRASPS, CHECK_PAIRS = 2000, 2e7  # verdicts checked per row: at most this many grasps / grasp x point pairs
-
-
-def warp_cuda() -> bool:
-    if "warp" not in selgrasp.available_backends():
-        return False
-    from selgrasp.backend import warp_device
-
-    return warp_device().startswith("cuda")
-
-
-def device_label() -> tuple[str, str]:
-    """(name, file label) of the GPU Warp or JAX runs on, else of the CPU."""
-    import jax
-
-    name = None
-    if warp_cuda():
-        import warp as wp
-
-        name = wp.get_device("cuda:0").name
-    elif jax.default_backend() == "gpu":
-        name = jax.devices()[0].device_kind
-    if name:
-        return name, "".join(c if c.isalnum() else "-" for c in name.lower()).strip("-")
-    model = next((line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name")),
-                 platform.processor())
-    cores = len(os.sched_getaffinity(0))
-    return f"{model}, {cores} cores", f"cpu-{cores}core"
 
 
 def _rss_mb(field: str) -> float:

@@ -13,15 +13,12 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import sys
 import time
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
-
-sys.path.insert(0, str(Path(__file__).parent))
-from bench_collision import device_label  # noqa: E402
+from _common import device_label  # noqa: E402
 from printer_scene import aimed_grasps, scene_points  # noqa: E402
 
 import selgrasp  # noqa: E402

@@ -11,16 +11,13 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 import time
 from importlib import resources
 from pathlib import Path
 
 import jax
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).parent))
-from bench_collision import device_label  # noqa: E402
+from _common import device_label  # noqa: E402
 
 import selgrasp  # noqa: E402
 from selgrasp.backend import package_versions  # noqa: E402

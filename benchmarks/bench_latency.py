@@ -160,8 +160,7 @@ def main() -> None:
         for w, h in SIZES:
             rows[f"{w}x{h}"]["warm_in_process_s"] = warm_in_process((w, h), tmp)
 
-    sys.path.insert(0, str(Path(__file__).parent))
-    from bench_collision import device_label
+    from _common import device_label
 
     from selgrasp.backend import package_versions
 

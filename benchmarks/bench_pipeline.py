@@ -13,16 +13,13 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).parent))
-from bench_collision import device_label  # noqa: E402
+from _common import device_label  # noqa: E402
 
 from selgrasp.backend import package_versions  # noqa: E402
 from selgrasp.config import CollisionConfig, PipelineConfig  # noqa: E402

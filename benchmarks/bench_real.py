@@ -40,9 +40,7 @@ from scipy import ndimage
 
 ROOT = Path(__file__).resolve().parents[1]
 MASKS = ROOT / "benchmarks" / "real_tabletop" / "masks"
-sys.path.insert(0, str(MASKS.parent))
-
-import make_masks  # noqa: E402
+from real_tabletop import make_masks  # noqa: E402  (benchmarks/ is first on sys.path)
 
 from selgrasp.backend import package_versions  # noqa: E402
 from selgrasp.config import PipelineConfig  # noqa: E402

@@ -12,15 +12,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from _common import device_label  # noqa: E402
 from scipy import ndimage
-
-sys.path.insert(0, str(Path(__file__).parent))
-from bench_collision import device_label  # noqa: E402
 
 from selgrasp.backend import package_versions  # noqa: E402
 from selgrasp.experiments.demo import VIEW_OFFSETS  # noqa: E402

@@ -18,15 +18,12 @@ import argparse
 import json
 import os
 import platform
-import sys
 import time
 from collections import Counter
 from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).parent))
-from bench_collision import device_label  # noqa: E402
+from _common import device_label  # noqa: E402
 
 import selgrasp  # noqa: E402
 from selgrasp.backend import package_versions  # noqa: E402

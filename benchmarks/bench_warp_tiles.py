@@ -12,15 +12,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
+import naive_warp  # noqa: E402
 import numpy as np
 import warp as wp
-
-sys.path.insert(0, str(Path(__file__).parent))
-import naive_warp  # noqa: E402
-from bench_collision import device_label  # noqa: E402
+from _common import device_label  # noqa: E402
 from bench_warp_variants import median_ms  # noqa: E402
 from printer_scene import aimed_grasps, scene_points  # noqa: E402
 

@@ -2,14 +2,13 @@
 
     python benchmarks/make_reproduction.py [--results benchmarks/results] [--out docs]
 
-Reads (what is missing is reported as missing, never invented):
+Reads (what is missing is reported as missing, never invented; each records.jsonl may be kept gzipped, as
+records.jsonl.gz, the way the repository keeps them):
   results/ablation/records.jsonl         `selgrasp ablation --out results/ablation` (Table I, Fig. 9, Fig. 11)
   results/ablation-*/records.jsonl       the same trials on another machine or with other versions (its
                                          folder's README.md says what differed)
   results/every-side/records.jsonl       the ablation with benchmarks/configs/approach-every-side.yaml
   results/orientation-filter-*.json      benchmarks/bench_orientation_filter.py (what stage 10 removes)
-  results/previous/*/records.jsonl       earlier runs of the ablation or repeatability (an older setup: its
-                                         folder's README.md says what differed)
   results/repeatability/records.jsonl    benchmarks/bench_repeatability.py (Fig. 12)
   results/cell-timing-*.json             benchmarks/bench_cell_timing.py, one per device (Fig. 10)
   results/collision-*.json               benchmarks/bench_collision.py, one per device (Fig. 7)
@@ -19,15 +18,13 @@ Writes docs/REPRODUCTION.md and docs/figures/{ablation,budget,collision,repeatab
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import math
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).parent))
 from bench_repeatability import POSES  # noqa: E402
 from bench_repeatability import figure as repeatability_figure  # noqa: E402
 from bench_repeatability import summarise as summarise_repeatability  # noqa: E402
@@ -43,10 +40,13 @@ BUDGETS_S = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 10.0)
 
 
 def _records(path: Path) -> list[dict]:
-    """The JSON lines of ``path``; records before b5fd3f1 said "no safe path" also for a held object with no
-    straight retreat out of the printer (those have an executed grasp): named "no retreat path" here, as the
-    demo now does."""
-    records = [json.loads(line) for line in path.read_text().splitlines() if line] if path.is_file() else []
+    """The JSON lines of ``path`` (or of ``path``.gz, where only that is there); records before b5fd3f1 said
+    "no safe path" also for a held object with no straight retreat out of the printer (those have an executed
+    grasp): named "no retreat path" here, as the demo now does."""
+    packed = path.with_name(path.name + ".gz")
+    text = path.read_text() if path.is_file() else gzip.decompress(packed.read_bytes()).decode() if packed.is_file() \
+        else ""
+    records = [json.loads(line) for line in text.splitlines() if line]
     return [dict(r, reason="no retreat path") if r["reason"] == "no safe path" and r.get("grasp") else r
             for r in records]
 
@@ -150,7 +150,7 @@ def other_runs(results: Path) -> list[str]:
     differed in their README.md): how much a machine or a version changes."""
     main = {record_key(r): r for r in _records(results / "ablation" / "records.jsonl")}
     lines = []
-    for path in sorted(results.glob("ablation-*/records.jsonl")):
+    for path in sorted({p.parent / "records.jsonl" for p in results.glob("ablation-*/records.jsonl*")}):
         note = _note(path)
         for (g, v), group in _groups(_records(path)).items():
             mine = [r for r in group if record_key(r) in main]
@@ -158,17 +158,6 @@ def other_runs(results: Path) -> list[str]:
             lines.append(f"- `{path.parent.name}`{note} {g} {v}, {len(group)} trials: "
                          f"{_pct(np.mean([r['success'] for r in group]))} "
                          f"(the same trial's outcome differs from the table's in {changed} of {len(mine)})")
-    return lines
-
-
-def previous_runs(results: Path) -> list[str]:
-    """Earlier runs kept for comparison (``results/previous/*/records.jsonl``, what differed in their
-    README.md): the success rate per generator and variant."""
-    lines = []
-    for path in sorted(results.glob("previous/*/records.jsonl")):
-        lines.append(f"- `{path.parent.name}`{_note(path)} "
-                     + "; ".join(f"{g} {v} {_pct(np.mean([r['success'] for r in group]))} ({len(group)} trials)"
-                                 for (g, v), group in _groups(_records(path)).items()))
     return lines
 
 
@@ -296,7 +285,6 @@ def main() -> None:
         every_side="\n".join(every_side(every)), every_side_trials=len(every),
         filter_reach="\n".join(filter_reach(results)),
         other_runs="\n".join(other_runs(results)) or "none",
-        previous_runs="\n".join(previous_runs(results)) or "none",
         collision="\n".join(collision_figure(results, figures)),
         timing="\n".join(timing_tables(results)), budget="\n".join(budget_curve(ablation, figures)),
         repeatability="\n".join(repeatability(_records(results / "repeatability" / "records.jsonl"), figures)))

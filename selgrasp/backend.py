@@ -3,7 +3,7 @@
 ``backend`` is ``"auto" | "jax" | "warp" | "numpy"``, resolved once, outside any jit:
 the argument, else the ``SELGRASP_BACKEND`` environment variable, else auto. Auto picks Warp when
 warp-lang is installed (its culled, early-exit kernel is the fastest path on CUDA *and* on the CPU,
-see benchmarks/RESULTS.md), else JAX. NumPy (the float64 oracle) is never picked automatically.
+see benchmarks/pages/collision.md), else JAX. NumPy (the float64 oracle) is never picked automatically.
 """
 
 from __future__ import annotations

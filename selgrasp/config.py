@@ -181,7 +181,7 @@ class PipelineConfig:
     give no plan, ``models.combined``) or "auto": "graspnet+antipodal" where the normal is given (a
     ``collision.plane`` or a robot pose: the printer cell, where the learned generator was measured better),
     "antipodal+graspnet" where only an estimated support plane gives it (real tables: the sampler alone picks
-    67 of the 70 objects of the real development frames, the pair 68), else "antipodal" (benchmarks/RESULTS.md,
+    67 of the 70 objects of the real development frames, the pair 68), else "antipodal" (benchmarks/pages/generator.md,
     issue 39)."""
 
     gripper: str = "robotiq_2f140"

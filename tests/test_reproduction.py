@@ -1,5 +1,6 @@
 """benchmarks/make_reproduction.py: docs/REPRODUCTION.md from records, and what is missing said to be missing."""
 
+import gzip
 import json
 import sys
 from pathlib import Path
@@ -15,8 +16,13 @@ from bench_repeatability import POSES  # noqa: E402
 
 
 def _write(path: Path, records) -> None:
+    """JSON lines at ``path``, gzipped when its name ends in .gz (as the repository keeps its records)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("".join(json.dumps(r) + "\n" for r in records))
+    text = "".join(json.dumps(r) + "\n" for r in records)
+    if path.suffix == ".gz":
+        path.write_bytes(gzip.compress(text.encode()))
+    else:
+        path.write_text(text)
 
 
 def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
@@ -31,13 +37,10 @@ def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
     _write(results / "repeatability" / "records.jsonl",
            [dict(trial, seed=s, variant="full", pose=pose, success=s < 2, reason="held" if s < 2 else "dropped")
             for s in range(3)])
-    _write(results / "previous" / "old-weights" / "records.jsonl", [dict(trial, seed=0, variant="full", success=False,
-                                                                         reason="no grasp survived")])
-    (results / "previous" / "old-weights" / "README.md").write_text("the first weights.")
     _write(results / "ablation-other-cpu" / "records.jsonl",  # the table's vase seed 0 full trial, now dropped
            [dict(trial, seed=0, variant="full", success=False, reason="dropped")])
     (results / "ablation-other-cpu" / "README.md").write_text("another CPU.")
-    _write(results / "every-side" / "records.jsonl",
+    _write(results / "every-side" / "records.jsonl.gz",
            [dict(trial, generator="antipodal", seed=s, variant=v, success=v != "stages1-6",
                  reason="robot hit the printer" if v == "stages1-6" else "held", grasp=None, counts={})
             for s in range(2) for v in ("stages1-6", "stages1-10")])
@@ -59,7 +62,6 @@ def test_the_report_is_made_from_the_records(tmp_path, monkeypatch):
     assert "| antipodal | stages1-6 | 0 % (0-66 %, 2) | robot hit the printer 2 |" in text  # every-side run
     assert "| antipodal | stages1-10 | 100 % (34-100 %, 2) | held 2 |" in text
     assert "- `antipodal` (2 views): kept 5 (5 reachable), rejected 1,200 (3 reachable)" in text
-    assert "- `old-weights`: the first weights. graspnet full 0 % (1 trials)" in text
     assert ("- `ablation-other-cpu`: another CPU. graspnet full, 1 trials: 0 % (the same trial's outcome differs "
             "from the table's in 1 of 1)") in text
     for name in ("ablation", "budget", "repeatability"):

@@ -32,7 +32,7 @@ def _cpu_pool() -> ThreadPoolExecutor:
 
 # cube sides (fixed parts, finger) of the covering spheres per device kind, metres, and the bucket side as
 # a fraction of the largest sphere radius: larger spheres mean fewer walks, smaller ones fewer wasted point
-# tests (measured: benchmarks/RESULTS.md)
+# tests (measured: benchmarks/pages/collision.md)
 SPHERE_CUBES = {"cpu": (0.05, 0.025), "cuda": (0.05, 0.025)}
 BUCKET_FRACTION = {"cpu": 1.0, "cuda": 0.5}  # best of bench_warp_variants (H100, 2026-12-13)
 
@@ -117,7 +117,7 @@ class WarpGripper:
     @property
     def mask_scene(self) -> str:
         """The scene kind ``collision_mask`` takes: the tiles on CUDA (1.7-3x faster there,
-        benchmarks/RESULTS.md), the bucket walks on the CPU."""
+        benchmarks/pages/collision.md), the bucket walks on the CPU."""
         return "tiles" if self.device.startswith("cuda") else "buckets"
 
     def _run(self, kernel, poses, widths, buckets: SceneBuckets, margin, out_dtype) -> np.ndarray:

@@ -22,7 +22,7 @@ import warp as wp
 
 from ._collision_warp import finger_origin, grid_value, gripper_distance, to_grasp
 
-# The defaults are the layout measured fastest on an H100 (benchmarks/RESULTS.md: one pass, tiles of 8, 1.39 ms
+# The defaults are the layout measured fastest on an H100 (benchmarks/pages/collision.md: one pass, tiles of 8, 1.39 ms
 # at 10k x 10k); benchmarks/bench_warp_tiles.py times groups and the pair list against it.
 TILE = 8  # points per tile
 GROUP = 1  # tiles per group

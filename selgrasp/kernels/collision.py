@@ -21,6 +21,7 @@
 from __future__ import annotations
 
 import functools
+import threading
 
 import jax
 import jax.numpy as jnp
@@ -67,18 +68,21 @@ def _check_inputs(poses, points, sdf: GripperSDF, widths, margin):
 
 def _cached_by_identity(make):
     """``make(sdf, *rest)`` cached on the identity of ``sdf`` (a ``GripperSDF`` holds arrays: no hash) and the
-    hashable ``rest``; eight entries, each holding its ``sdf`` so that its id stays its own."""
+    hashable ``rest``; eight entries, each holding its ``sdf`` so that its id stays its own; one thread at a
+    time makes an entry."""
     cache: dict = {}
+    lock = threading.Lock()
 
     @functools.wraps(make)
     def cached(gripper, *rest):
         sdf = gripper_sdf(gripper)
         key = (id(sdf), *rest)
-        if key not in cache:
-            if len(cache) >= 8:
-                cache.pop(next(iter(cache)))
-            cache[key] = (sdf, make(sdf, *rest))
-        return cache[key][1]
+        with lock:
+            if key not in cache:
+                if len(cache) >= 8:
+                    cache.pop(next(iter(cache)))
+                cache[key] = (sdf, make(sdf, *rest))
+            return cache[key][1]
 
     cached.cache_clear = cache.clear
     return cached
@@ -118,7 +122,7 @@ def collision_mask(grids, poses, widths, points, valid=None, margin: float = 0.0
 def _warp_in_jax() -> bool:
     """Whether the JAX backend's check runs on Warp's tiles (``_collision_warp_tiles.jax_collision_mask``):
     when JAX's default device is a GPU that Warp sees too (there 8x faster than the pure-JAX kernel,
-    benchmarks/RESULTS.md). The pure-JAX kernels stay for the CPU and for every gradient."""
+    benchmarks/pages/collision.md). The pure-JAX kernels stay for the CPU and for every gradient."""
     return jax.default_backend() == "gpu" and warp_installed() and warp_device().startswith("cuda")
 
 

@@ -34,7 +34,6 @@ LEAN_PARTS, LEAN_HULL = 3, 16  # convex parts per object and vertices per part i
 # only: the free-floating trials (2 s of lift and shake, the training data's labels) ran 3.4x slower with it
 NOSLIP_ITERATIONS = 10
 NOSLIP_ARENA = 128 << 20  # bytes: the solver's dense matrix is (constraint rows)^2, over MuJoCo's default 14 MB
-# "Still held" (FACTS.md section 5): the object moved less than this in the hand since the fingers closed
 
 
 @dataclasses.dataclass(frozen=True)

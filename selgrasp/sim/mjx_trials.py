@@ -29,7 +29,7 @@ from ..transforms import quaternion_wxyz
 from .cell import Cell
 from .gripper import finger_joints
 from .outcomes import Outcome
-from .trials import TrialConfig, TrialResult, _geoms_of, verdict
+from .trials import TrialConfig, TrialResult, _geoms_of, trial_result
 
 CHECK_EVERY = 10  # steps between contact checks while approaching, as TrialRunner
 
@@ -194,5 +194,5 @@ def _outcome(cfg: TrialConfig, blocked, hit, grasped, held, slip, tilt) -> Trial
         return TrialResult(False, Outcome.HIT_THE_PRINTER)
     if not grasped:
         return TrialResult(False, Outcome.NOTHING_GRASPED)
-    return verdict(cfg, bool(held), float(slip), float(tilt))
+    return trial_result(cfg, bool(held), float(slip), float(tilt))
 

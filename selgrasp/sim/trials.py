@@ -29,8 +29,7 @@ from .cell import (
     settle,
 )
 from .gripper import set_finger_opening
-from .outcomes import MAX_SLIP, MAX_TILT, Outcome
-from .outcomes import verdict as outcome_of
+from .outcomes import MAX_SLIP, MAX_TILT, Outcome, verdict
 from .pool import process_pool
 
 
@@ -58,10 +57,10 @@ class TrialResult:
     tilt: float | None = None  # rad
 
 
-def verdict(cfg: TrialConfig, held: bool, slip: float, tilt: float) -> TrialResult:
+def trial_result(cfg: TrialConfig, held: bool, slip: float, tilt: float) -> TrialResult:
     """The end of a trial that lifted and shook: both pads still on the object (``held``), and how far it
     moved in the hand (``slip`` m, ``tilt`` rad) against the config's limits."""
-    reason = outcome_of(held, slip, tilt, max_slip=cfg.max_slip, max_tilt=cfg.max_tilt)
+    reason = verdict(held, slip, tilt, max_slip=cfg.max_slip, max_tilt=cfg.max_tilt)
     return TrialResult(reason == Outcome.HELD, reason, slip, tilt)
 
 
@@ -159,7 +158,7 @@ class TrialRunner:
             self._move(right, top, quarter)
         slip, tilt = in_hand_motion(before, object_in_hand(self.cell, self.object))
         held = all(self._touching([pad], self.object_geoms) for pad in self.pad_geoms)
-        return verdict(cfg, held, slip, tilt)
+        return trial_result(cfg, held, slip, tilt)
 
 
 def topdown_grasp(cell: Cell, gripper, index: int = 0, yaw: float = 0.0, offset: float = 0.0,
