@@ -27,7 +27,7 @@ stamp=$(stamp_for "$extras")
 
 # Room .venv takes, in MB (measured 2026-12-20, x86_64, Python 3.11): the core, then each extra. torch is
 # the CUDA build (its nvidia libraries and triton included): the only torch with a working torchvision here.
-declare -A venv_mb=([core]=1850 [warp]=410 [sim]=130 [dev]=50 [bench]=10 [meshes]=290 [torch]=5450)
+declare -A venv_mb=([core]=1850 [warp]=410 [sim]=130 [dev]=50 [bench]=10 [meshes]=290 [ray]=260 [torch]=5450)
 # Succeeds when selgrasp[$1] is installed or the disk under .venv has room for it (what .venv holds already
 # counted, 1 GB spare); else says how much is missing. Also used by test.sh.
 room_for() {

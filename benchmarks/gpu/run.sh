@@ -49,6 +49,8 @@
 #   collision    the GPU tests, the tiles' layouts (bench_warp_tiles.py) and bench_collision.py's GPU rows (Warp
 #                assembled; carry .gpu/tm for trimesh)
 #   pipeline     the GPU tests of the pipeline's kernels and bench_pipeline.py on .gpu/extra/scenes (carried)
+#   scale        benchmarks/bench_scale.py --skip-data: check_collisions over 1..every GPU (SIZES, default
+#                100000x100000; with Warp assembled, Warp per GPU, else JAX's shard_map), to $OUT/scale-*.json
 #   latency      benchmarks/bench_latency.py on the GPU (carry .gpu/ml, .gpu/serve, .gpu/cache; Warp where assembled,
 #                else the JAX backend) to $OUT
 set -uo pipefail
@@ -182,6 +184,8 @@ case "${1:-mjx}" in
     python3 -m pytest -q -p no:cacheprovider -n 4 tests/test_gpu.py tests/test_ur5.py tests/test_filters.py \
       tests/test_antipodal.py tests/test_quintic.py tests/test_interop.py tests/test_collision_backends.py 2>&1 | tail -3
     python3 benchmarks/bench_pipeline.py --scenes .gpu/extra/scenes --backends auto,jax --out "$OUT" 2>&1 | grep -v "^Warp 1" ;;
+  scale)  # on a multi-GPU kind (nvidia-h100-x4 ...): the collision check over 1..every GPU at 100k x 100k
+    python3 benchmarks/bench_scale.py --skip-data --sizes "${SIZES:-100000x100000}" --out "$OUT" 2>&1 | grep -v "^Warp 1" ;;
   latency) python3 benchmarks/bench_latency.py --keep-grids --out "$OUT" 2>&1 | grep -v Warning | tail -16 ;;
   evaluate) evaluate ;;
   stash) mkdir -p .gpu/stash && cp .gpu/warp1/* .gpu/stash/ && ls -la .gpu/stash ;;

@@ -40,6 +40,12 @@ def _add_demo(add_command) -> None:
     demo.set_defaults(run=_demo)
 
 
+def _add_ray(parser) -> None:
+    parser.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
+                        help="run the jobs as tasks of a Ray cluster (the ray extra): alone, a local one of --workers "
+                        "CPUs; with an address (auto, host:port), that cluster (records written here as results come)")
+
+
 def _add_ablation(add_command) -> None:
     ablation = add_command("ablation", help="the paper's ablation (Table I) in the simulated cell (resumable)")
     ablation.add_argument("--objects", default="all", help="all, or comma-separated names")
@@ -48,7 +54,8 @@ def _add_ablation(add_command) -> None:
     ablation.add_argument("--variants", default="stages1-6,stages1-10,full", help="comma-separated")
     ablation.add_argument("--generators", default="graspnet", help="comma-separated, of antipodal, graspnet, "
                           "graspnet+antipodal, antipodal+graspnet")
-    ablation.add_argument("--workers", type=int, default=1, help="processes")
+    ablation.add_argument("--workers", type=int, default=1, help="processes (with --ray local: the cluster's CPUs)")
+    _add_ray(ablation)
     ablation.add_argument("--config", help="YAML of PipelineConfig fields set over the cell's config in every "
                           "trial (say generator: {max_approach_spread: 3.1416}); kept in the records")
     ablation.add_argument("--out", required=True, help="output folder (records.jsonl there is resumed)")
@@ -89,7 +96,8 @@ def _add_grasp_data(add_command) -> None:
                             "(default: those of the shipped weights' data; 'all' adds tubes, mugs, bowls, plates, "
                             "bananas), and 'mesh' for the objects of pybullet_data's mesh library (the 'meshes' "
                             "extra); e.g. all,mesh")
-    grasp_data.add_argument("--workers", type=int, default=1, help="processes")
+    grasp_data.add_argument("--workers", type=int, default=1, help="processes (with --ray local: the cluster's CPUs)")
+    _add_ray(grasp_data)
     grasp_data.set_defaults(run=_make_grasp_data)
 
 
@@ -174,7 +182,8 @@ def _ablation(args) -> int:
     show.count = 0
     try:
         overrides = yaml_mapping(args.config) if args.config else None
-        by_generator = run_ablation(objects, trials, args.out, generators, variants, args.workers, show, overrides)
+        by_generator = run_ablation(objects, trials, args.out, generators, variants, args.workers, show, overrides,
+                                    args.ray)
     except (ValueError, FileNotFoundError) as err:
         raise UsageError(str(err)) from None
     for generator, summary in by_generator.items():
@@ -211,7 +220,7 @@ def _make_grasp_data(args) -> int:
 
         library_root()  # the package is there, before any worker starts
     summary = make_grasp_data(args.out, args.objects, seed=args.seed, config=config, workers=args.workers,
-                              progress=progress_bar(None, "object"))  # shards already there are skipped
+                              progress=progress_bar(None, "object"), ray=args.ray)  # shards there are skipped
     print(f"{args.out}: {summary['objects']} objects, {summary['grasps']} grasps labelled "
           f"({summary['trials']} by trials), {summary['successes']} held; {summary['unseen']} hidden from every view")
     return 0

@@ -40,12 +40,13 @@ def _made_with(segmentation, overrides) -> dict:
     return {"segmentation": segmentation, "overrides": overrides or None}
 
 
-def run_records(jobs, log, workers: int = 1, progress=None) -> list[dict]:
+def run_records(jobs, log, workers: int = 1, progress=None, ray: str | None = None) -> list[dict]:
     """The records of the cell-trial ``jobs`` (``cell_trials.CellJob`` or tuples of its fields; a job without
     a segmentation gets ``demo.default_segmentation()``, decided once here), those already in the JSON-lines
-    file ``log`` read from it, the rest run by ``workers`` processes and appended to it as each finishes (so a
-    rerun resumes; one whose records were made with another segmentation or other config overrides is
-    refused); ``progress`` is called with each new record."""
+    file ``log`` read from it, the rest run by ``workers`` processes (or a Ray cluster's tasks: ``ray``, see
+    ``pool.job_runner``) and appended to it, by this process alone, as each finishes (so a rerun resumes; one
+    whose records were made with another segmentation or other config overrides is refused); ``progress`` is
+    called with each new record."""
     segmentation = default_segmentation()
     jobs = [CellJob(*job) for job in jobs]
     jobs = [job._replace(segmentation=job.segmentation or segmentation) for job in jobs]
@@ -60,7 +61,7 @@ def run_records(jobs, log, workers: int = 1, progress=None) -> list[dict]:
                          "remove those records or write to another folder")
     done = {record_key(r) for r in records}
     with RecordWriter(log) as writer:
-        for record in run_cell_trials([job for job in jobs if _job_key(job) not in done], workers):
+        for record in run_cell_trials([job for job in jobs if _job_key(job) not in done], workers, ray):
             writer.write(record)
             records.append(record)
             if progress:
@@ -104,13 +105,14 @@ def summarise(records: list[dict], variants=VARIANTS) -> dict:
 
 @locking("out", "ablation")
 def run_ablation(objects, trials, out, generators=("graspnet",), variants=("stages1-6", "stages1-10", "full"),
-                 workers: int = 1, progress=None, overrides: dict | None = None) -> dict:
+                 workers: int = 1, progress=None, overrides: dict | None = None, ray: str | None = None) -> dict:
     """Run (or finish) the ablation into ``out`` (see the module docstring); returns ``{generator: summary}``
     (the first generator's is ``out/ablation.json``). ``objects``: names from ``OBJECTS``; ``trials``: seeds per
     object (0..trials-1), or a list of the seeds; ``generators``: stage 9's names (``config.NAMED_GENERATORS``
     or ``COMBINED_GENERATORS``);
     ``progress``: called with each new record; ``overrides``: ``PipelineConfig`` fields over the demo's config
-    in every trial (``demo.run_demo``; kept in the records)."""
+    in every trial (``demo.run_demo``; kept in the records); ``ray``: run the trials on a Ray cluster ("local"
+    or an address; ``pool.job_runner``) instead of ``workers`` processes."""
     PipelineConfig.from_dict(overrides or {})  # unknown keys fail here, not in every trial
     seeds = list(range(trials)) if isinstance(trials, int) else [int(s) for s in trials]
     if not seeds or min(seeds) < 0:
@@ -125,7 +127,7 @@ def run_ablation(objects, trials, out, generators=("graspnet",), variants=("stag
     out.mkdir(parents=True, exist_ok=True)
     jobs = [CellJob(o, seed, v, g, overrides=overrides)
             for g in generators for v in variants for o in objects for seed in seeds]
-    records = run_records(jobs, out / "records.jsonl", workers, progress)
+    records = run_records(jobs, out / "records.jsonl", workers, progress, ray)
     by_generator = {g: summarise([r for r in records if r["generator"] == g], variants) for g in generators}
     (out / "ablation.json").write_text(json.dumps(by_generator[generators[0]], indent=1))
     (out / "by_generator.json").write_text(json.dumps(by_generator, indent=1))

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..sim.outcomes import Outcome
-from ..sim.pool import process_pool
+from ..sim.pool import job_runner
 from .demo import NoViewingPose, default_segmentation, run_demo
 
 
@@ -87,17 +87,13 @@ def _warm_up() -> None:
         run_demo("part3", seed=0, generator=generator, execute=False)
 
 
-def run_cell_trials(jobs, workers: int = 1):
+def run_cell_trials(jobs, workers: int = 1, ray: str | None = None):
     """Yield the records of ``cell_trial(*job)`` for every ``job`` (a ``CellJob`` or a tuple of its fields) of
-    ``jobs``, in order, run by ``workers`` processes (each builds its own cells and first runs ``_warm_up``); a
-    trial that raises yields a record with reason "error" and ``error`` (its exception) instead of ending the
-    run."""
+    ``jobs``, in order, run by ``workers`` processes or by a Ray cluster's tasks (``ray``: "local" or an
+    address, ``pool.job_runner``), each worker building its own cells and first running ``_warm_up``; a trial
+    that raises yields a record with reason "error" and ``error`` (its exception) instead of ending the run."""
     jobs = [CellJob(*j) for j in jobs]
     if not jobs:
         return
-    if workers <= 1:
-        _warm_up()
-        yield from map(_cell_trial, jobs)
-        return
-    with process_pool(min(workers, len(jobs)), _warm_up) as pool:
-        yield from pool.map(_cell_trial, jobs)
+    with job_runner(min(workers, len(jobs)), _warm_up, ray=ray) as run:
+        yield from run(_cell_trial, jobs)

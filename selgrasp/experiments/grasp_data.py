@@ -51,7 +51,7 @@ from ..sim.camera import DepthNoise, orbit, render
 from ..sim.cell import SHELF, TABLETOP, TOTE, build_cell, default_robot_base, frame_points, object_poses, settle
 from ..sim.objects import SimObject
 from ..sim.outcomes import TRIAL_OUTCOMES, Outcome
-from ..sim.pool import process_pool
+from ..sim.pool import job_runner
 from ..sim.procedural import ALL_KINDS, random_object
 from ..sim.trials import TrialConfig, TrialRunner
 from ..transforms import invert_rigid
@@ -357,24 +357,34 @@ class Unseen(RuntimeError):
     """The object could not be seen from any camera pose drawn (in clutter, its neighbours can hide it)."""
 
 
-def _write_shard(job) -> tuple[int, int, int]:
-    seed, out, config = job
+def _object_job(job) -> tuple[int, dict | str]:
+    """``(seed, the shard's arrays)``, or ``(seed, why it has none)`` for an object no camera sees."""
+    seed, config = job
     try:
-        data = make_object_data(seed, config)
-    except Unseen as err:  # no shard; the note keeps a resumed run from drawing it again
-        (Path(out) / f"object_{seed:06d}.unseen").write_text(f"{err}\n")
-        return seed, 0, 0
-    partial = Path(out) / f".object_{seed:06d}.{os.getpid()}.partial.npz"  # a killed run leaves no cut shard
+        return seed, make_object_data(seed, config)
+    except Unseen as err:
+        return seed, str(err)
+
+
+def _write_shard(out: Path, seed: int, data: dict | str) -> tuple[int, int]:
+    """Write what ``_object_job`` made (here, in the one process that writes: a worker run again after a
+    failure writes nothing twice); returns (held, labelled)."""
+    if isinstance(data, str):  # no shard; the note keeps a resumed run from drawing it again
+        (out / f"object_{seed:06d}.unseen").write_text(f"{data}\n")
+        return 0, 0
+    partial = out / f".object_{seed:06d}.{os.getpid()}.partial.npz"  # a killed run leaves no cut shard
     np.savez_compressed(partial, **data)
-    os.replace(partial, Path(out) / f"object_{seed:06d}.npz")
-    return seed, int(data["success"].sum()), len(data["success"])
+    os.replace(partial, out / f"object_{seed:06d}.npz")
+    return int(data["success"].sum()), len(data["success"])
 
 
 @locking("out", "make-grasp-data")
 def make_grasp_data(out, objects: int, seed: int = 0, config: GraspDataConfig | None = None, workers: int = 1,
-                    progress=None) -> dict:
+                    progress=None, ray: str | None = None) -> dict:
     """Write the shards of ``objects`` objects (seeds ``seed`` .. ``seed + objects - 1``) under ``out``, by
-    ``workers`` processes; shards already there are kept (a run can be resumed). An object no camera pose sees
+    ``workers`` processes, or by the tasks of a Ray cluster (``ray``: "local" or an address, ``pool.job_runner``;
+    the shards come back to this process, which writes them); shards already there are kept (a run can be
+    resumed). An object no camera pose sees
     (hidden by its neighbours) gets no shard but an ``object_<seed>.unseen`` note. Returns the summary also
     written to ``out/summary.json``: objects, grasps (labelled), trials (of them, the ones not screened),
     successes, unseen."""
@@ -383,18 +393,13 @@ def make_grasp_data(out, objects: int, seed: int = 0, config: GraspDataConfig | 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     config = config or GraspDataConfig()
-    jobs = [(s, str(out), config) for s in range(seed, seed + objects)
+    jobs = [(s, config) for s in range(seed, seed + objects)
             if not any((out / f"object_{s:06d}.{end}").exists() for end in ("npz", "unseen"))]
-    if workers <= 1:
-        done = map(_write_shard, jobs)
-    else:
-        pool = process_pool(workers)
-        done = pool.map(_write_shard, jobs)
-    for k, (s, good, total) in enumerate(done, start=1):
-        if progress:
-            progress(f"object {s}: {good}/{total} held ({k}/{len(jobs)})")
-    if workers > 1:
-        pool.shutdown()
+    with job_runner(workers, ray=ray) as run:
+        for k, (s, data) in enumerate(run(_object_job, jobs), start=1):
+            good, total = _write_shard(out, s, data)
+            if progress:
+                progress(f"object {s}: {good}/{total} held ({k}/{len(jobs)})")
     shards = [np.load(path) for path in sorted(out.glob("object_*.npz"))]
     counts = [(len(d["success"]), (~d["screened"]).sum(), d["success"].sum()) for d in shards]
     grasps, trials, successes = np.sum(counts, axis=0) if counts else (0, 0, 0)

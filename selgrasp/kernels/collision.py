@@ -31,7 +31,7 @@ from ..backend import resolve_backend, warp_device, warp_installed
 from ..shapes import pad_rows, padded_size
 from ..transforms import as_float_array, check_grasp_poses
 from ..types import WIDTH_ROUNDING, GripperSDF
-from . import _collision_jax, _collision_numpy
+from . import _collision_jax, _collision_numpy, _collision_sharded
 from .point_cloud import PointCloud, as_point_cloud
 
 
@@ -154,7 +154,7 @@ def _padded_grasps(n_grasps: int, n_points: int) -> int:
 
 
 def check_collisions(poses, points, gripper, widths=None, margin: float = 0.0,
-                     backend: str = "auto") -> np.ndarray:
+                     backend: str = "auto", devices=None) -> np.ndarray:
     """Which grasps collide with a point cloud.
 
     poses:   ``(G, 4, 4)`` ``T_world_grasp`` (grasp frame: origin at the gripper base, +z approach,
@@ -165,37 +165,58 @@ def check_collisions(poses, points, gripper, widths=None, margin: float = 0.0,
     widths:  ``(G,)`` openings in [0, gripper.max_width] m; default: fully open
     margin:  clearance in [0, gripper.band] m; a point closer than this to the gripper counts as a hit
     backend: ``"auto" | "jax" | "warp" | "numpy"`` (see ``selgrasp.backend``)
+    devices: None (one device: JAX's default, or Warp's first CUDA device, else the CPU), or the grasps split
+             evenly over several: "all" (every device JAX sees; with Warp, every CUDA device), a count, or
+             a list of JAX devices (``_collision_sharded``; the verdicts are the one-device ones). Not for
+             ``"numpy"``.
 
     Returns ``(G,)`` bool, True = some point is inside the gripper (or within ``margin`` of it).
     """
     sdf = gripper_sdf(gripper)
     poses, widths, cloud, margin = _check_inputs(poses, points, sdf, widths, margin)
+    backend = resolve_backend(backend)
+    if devices is not None and backend == "numpy":
+        raise ValueError("devices: the numpy backend runs on the host alone; use backend 'jax' or 'warp'")
     if len(poses) == 0 or len(cloud) == 0:
         return np.zeros(len(poses), dtype=bool)
-    backend = resolve_backend(backend)
     if backend == "numpy":
         return _collision_numpy.collision_mask(sdf, poses, widths, cloud.points, margin)
-    if backend == "warp":
+    if backend == "warp" and devices is None:
         warp = _warp_gripper(sdf, warp_device())
         return warp.collision_mask(poses, widths, cloud.warp_scene(warp, warp.mask_scene), margin)
+    if backend == "warp" or (devices is not None and _warp_in_jax()):  # several devices: a launch per GPU
+        names = _collision_sharded.warp_devices(devices)
+        return _collision_sharded.warp_mask([_warp_gripper(sdf, name) for name in names], cloud, poses, widths,
+                                            margin)
     # padded (masked out) to a bucket of sizes, the grasps in calls of at most GRASPS_PER_CALL: a planner's
     # varying grasps and clouds compile one kernel per point bucket (and a few for the fewest grasps)
-    G = len(poses)
-    points, point_valid = cloud.jax_arrays()
-    N_pad = len(point_valid)
+    G, grids = len(poses), _kernel_grids(sdf)
     poses, widths = poses.astype(np.float32), widths.astype(np.float32)
-    grids, hits = _kernel_grids(sdf), []
+    if devices is not None:
+        devices = _collision_sharded.jax_devices(devices)
+        on_each = _collision_sharded.replicated(devices)
+        points, point_valid = cloud.jax_arrays(on_each)
+        per_call = _padded_grasps(min(-(-G // len(devices)), GRASPS_PER_CALL), len(point_valid))
+        return _collision_sharded.jax_mask(_replicated_grids(sdf, on_each), poses, widths, points, point_valid,
+                                           margin, devices, per_call)
+    points, point_valid = cloud.jax_arrays()
     if _warp_in_jax():  # every grasp in one call: the tiles are built once
         G_pad = padded_size(G, per_octave=2)
         return np.asarray(_tiled_mask(grids, pad_rows(poses, G_pad, np.eye(4)), pad_rows(widths, G_pad, 0.0),
                                       points, point_valid, np.float32(margin)))[:G]
-    per_call = _padded_grasps(min(G, GRASPS_PER_CALL), N_pad)
+    per_call, hits = _padded_grasps(min(G, GRASPS_PER_CALL), len(point_valid)), []
     for start in range(0, G, per_call):  # dispatched one after the other, read back together
         rows = slice(start, start + per_call)
         hits.append(_collision_jax.collision_mask(
             grids, pad_rows(poses[rows], per_call, np.eye(4)), pad_rows(widths[rows], per_call, 0.0),
             points, margin, np.arange(per_call) < min(per_call, G - start), point_valid))
     return np.concatenate([np.asarray(hit) for hit in hits])[:G]
+
+
+@_cached_by_identity
+def _replicated_grids(sdf: GripperSDF, sharding) -> _collision_jax.KernelGrids:
+    """The kernel grids on every device of ``sharding`` (one copy per device, made once per device set)."""
+    return jax.device_put(_kernel_grids(sdf), sharding)
 
 
 def penetration_cost(poses, points, gripper, widths=None, margin: float = 0.0,

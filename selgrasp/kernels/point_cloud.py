@@ -8,6 +8,7 @@ batches of grasps against one cloud (stages 11 and 13) makes it once.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -28,7 +29,7 @@ class PointCloud:
             raise TypeError("points: already a PointCloud (pass it as it is)")
         self.points = check_points(points)
         self.points.flags.writeable = False  # the copies below are made from it once
-        self._jax = None
+        self._jax: dict = {}
         self._warp: dict = {}
 
     def __len__(self) -> int:
@@ -37,15 +38,17 @@ class PointCloud:
     def __repr__(self) -> str:
         return f"PointCloud({len(self)} points)"
 
-    def jax_arrays(self) -> tuple:
-        """``(points (N_pad, 3) float32 JAX array, valid (N_pad,) bool NumPy)``: padded with zeros to a bucket
-        of sizes (``shapes.padded_size``, two per octave) so that clouds of similar size share a compiled
-        kernel; made on the first call."""
-        if self._jax is None:
+    def jax_arrays(self, sharding=None) -> tuple:
+        """``(points (N_pad, 3) float32, valid (N_pad,) bool)`` JAX arrays: padded with zeros to a bucket of
+        sizes (``shapes.padded_size``, two per octave) so that clouds of similar size share a compiled kernel;
+        on JAX's default device, or as ``sharding`` places them (a ``jax.sharding.Sharding``: the devices of a
+        sharded check); made on the first call for each."""
+        if sharding not in self._jax:
             n_pad = padded_size(len(self), per_octave=2)
-            self._jax = (jnp.asarray(pad_rows(self.points.astype(np.float32), n_pad, 0.0)),
-                         np.arange(n_pad) < len(self))
-        return self._jax
+            arrays = pad_rows(self.points.astype(np.float32), n_pad, 0.0), np.arange(n_pad) < len(self)
+            self._jax[sharding] = tuple(jnp.asarray(a) if sharding is None else jax.device_put(a, sharding)
+                                        for a in arrays)
+        return self._jax[sharding]
 
     def warp_scene(self, warp_gripper, kind: str):
         """The points as ``warp_gripper`` (a ``_collision_warp_gripper.WarpGripper``) walks them, ``kind``
