@@ -1,5 +1,5 @@
-"""Scale-out: grasp-data throughput against workers (a process pool and a local Ray cluster, the same seeds), and
-the collision check's throughput against the devices it is split over.
+"""Scale-out: grasp-data and full-cell trial throughput against workers (a process pool and a local Ray cluster,
+the same seeds), and the collision check's throughput against the devices it is split over.
 
     python benchmarks/bench_scale.py [--objects 16] [--workers 1,2] [--sizes 100000x100000] [--out DIR]
 
@@ -65,6 +65,37 @@ def grasp_data_rows(objects: int, workers: list[int]) -> list[dict]:
     return rows
 
 
+def trial_rows(trials: int, workers: list[int]) -> list[dict]:
+    """Full-cell trials (the ablation's: graspnet, the full pipeline, the bar clamp and the gearbox, seeds 0..),
+    each worker warming up first (``cell_trials._warm_up``: compiles, ~30 s); trials per minute from the first
+    result to the last, and whether the records' outcomes are the first run's."""
+    from selgrasp.experiments.cell_trials import CellJob, run_cell_trials
+
+    jobs = [CellJob(name, seed) for seed in range(trials // 2) for name in ("bar_clamp", "gearbox")]
+    rows, first = [], None
+    for executor in ("pool", "ray"):
+        for w in workers:
+            start, arrived, reasons = time.perf_counter(), [], []
+            for record in run_cell_trials(jobs, w, "local" if executor == "ray" else None):
+                arrived.append(time.perf_counter())
+                reasons.append(record["reason"])
+            if executor == "ray":
+                import ray
+
+                ray.shutdown()
+            first = first or reasons
+            steady = 60 * (len(arrived) - 1) / (arrived[-1] - arrived[0])
+            rows.append(dict(job="cell trials", executor=executor, workers=w, trials=len(jobs),
+                             steady_per_minute=steady, seconds=time.perf_counter() - start,
+                             same_outcomes=reasons == first))
+            print(f"cell trials {executor:4s} workers={w}: {rows[-1]['seconds']:6.1f} s, {steady:5.2f} trials/min "
+                  f"after the first, outcomes as the first run's: {reasons == first}", flush=True)
+    base = {r["executor"]: r["steady_per_minute"] for r in rows if r["workers"] == workers[0]}
+    for r in rows:
+        r["steady_speed_up"] = r["steady_per_minute"] / base[r["executor"]]
+    return rows
+
+
 def collision_rows(sizes: list[tuple[int, int]]) -> list[dict]:
     gripper, rows = selgrasp.load_gripper(), []
     for G, N in sizes:
@@ -94,11 +125,15 @@ def main() -> None:
     parser.add_argument("--objects", type=int, default=16)
     parser.add_argument("--workers", default="1,2", help="comma-separated worker counts")
     parser.add_argument("--sizes", default="100000x100000", help="comma-separated GxN for the collision rows")
+    parser.add_argument("--trials", type=int, default=8, help="full-cell trials per run (0: none)")
     parser.add_argument("--skip-data", action="store_true", help="the collision rows alone")
     parser.add_argument("--out", default=str(Path(__file__).parent / "results"))
     args = parser.parse_args()
     name, label = device_label()
-    rows = [] if args.skip_data else grasp_data_rows(args.objects, [int(w) for w in args.workers.split(",")])
+    workers = [int(w) for w in args.workers.split(",")]
+    rows = [] if args.skip_data else grasp_data_rows(args.objects, workers)
+    if args.trials and not args.skip_data:
+        rows += trial_rows(args.trials, workers)
     rows += collision_rows([tuple(int(x) for x in s.split("x")) for s in args.sizes.split(",")])
     report = dict(device=name, jax_devices=[str(d) for d in jax.devices()], date=time.strftime("%Y-%m-%d %H:%M UTC",
                   time.gmtime()), versions=package_versions(), rows=rows)

@@ -1,6 +1,7 @@
 """Grasp data on a real local Ray cluster (the ray extra): the shards of a process pool's run of the same seeds,
 also when a worker is killed in the middle of a task (Ray runs it again; this process writes each shard once)."""
 
+import json
 import os
 import signal
 import threading
@@ -15,6 +16,9 @@ pytest.importorskip("mujoco", reason="needs mujoco (the 'sim' extra)")
 
 from selgrasp.experiments.grasp_data import GraspDataConfig, make_grasp_data  # noqa: E402
 
+# ray.init starts its daemons with subprocess (fork, then exec at once) after JAX has threads: JAX's warning
+# about fork does not apply there
+pytestmark = pytest.mark.filterwarnings("ignore:os.fork\\(\\) was called:RuntimeWarning")
 CONFIG = GraspDataConfig(views=2, grasps=12)
 SEEDS = (4100, 3)  # first seed, objects
 
@@ -86,3 +90,38 @@ def test_without_the_extra_the_error_names_it(monkeypatch):
     with pytest.raises(ImportError, match=r"ray: needs the ray extra \(pip install 'selgrasp\[ray\]'\)"):
         with job_runner(2, ray="local"):
             pass
+
+
+def test_a_ray_dataset_is_the_pools(tmp_path, local_cluster):
+    """make-dataset's images come back from the tasks and are written here: the same files and annotations."""
+    from selgrasp.experiments.dataset import write_dataset
+
+    paths = {executor: write_dataset(tmp_path / executor, per_object=1, seed=5, workers=2, ray=ray_arg)
+             for executor, ray_arg in (("pool", None), ("ray", "local"))}
+    images = {executor: {p.name: p.read_bytes() for p in (tmp_path / executor / "images").iterdir()}
+              for executor in paths}
+    assert images["ray"] == images["pool"] and len(images["pool"]) >= 4
+    for split in ("train", "val"):
+        ray_coco, pool_coco = (json.loads(paths[e][split].read_text()) for e in ("ray", "pool"))
+        assert ray_coco["annotations"] == pool_coco["annotations"] and ray_coco["images"] == pool_coco["images"]
+
+
+def test_a_batch_check_in_ray_tasks_is_one_process_check(tmp_path, local_cluster):
+    """``selgrasp check --ray`` (the grasps in tasks of a local cluster) and ``--workers 2`` (processes): the
+    verdicts of one process."""
+    from conftest import random_poses
+
+    from selgrasp.cli import main
+
+    rng = np.random.default_rng(3)
+    np.save(tmp_path / "poses.npy", random_poses(rng, 300, spread=0.25))
+    np.save(tmp_path / "points.npy", rng.uniform(-0.05, 0.05, (2000, 3)))
+    verdicts = {}
+    for name, extra in (("one", []), ("pool", ["--workers", "2"]), ("ray", ["--workers", "2", "--ray"])):
+        out = tmp_path / f"{name}.npy"
+        assert main(["check", "--poses", str(tmp_path / "poses.npy"), "--points", str(tmp_path / "points.npy"),
+                     "--backend", "jax", "--margin", "0.002", "--out", str(out), *extra]) == 0
+        verdicts[name] = np.load(out)
+    assert 0.05 < verdicts["one"].mean() < 0.95
+    np.testing.assert_array_equal(verdicts["pool"], verdicts["one"])
+    np.testing.assert_array_equal(verdicts["ray"], verdicts["one"])

@@ -69,7 +69,9 @@ def _add_dataset(add_command) -> None:
     dataset.add_argument("--seed", type=int, default=0)
     dataset.add_argument("--val-fraction", type=float, default=0.2,
                          help="share of images in val.json (1: a test set, all in val.json)")
-    dataset.add_argument("--workers", type=int, default=1, help="rendering processes")
+    dataset.add_argument("--workers", type=int, default=1,
+                         help="rendering processes (with --ray local: the cluster's CPUs)")
+    _add_ray(dataset)
     dataset.set_defaults(run=_make_dataset)
 
 
@@ -119,7 +121,8 @@ def _add_eval_generator(add_command) -> None:
     evaluation.add_argument("--seed", type=int, default=900_000, help="first scene seed")
     evaluation.add_argument("--tested", type=int, default=20, help="best grasps tried per scene and generator")
     evaluation.add_argument("--known-grasps", type=int, default=400, help="labelled to find the known-good ones")
-    evaluation.add_argument("--workers", type=int, default=1, help="processes")
+    evaluation.add_argument("--workers", type=int, default=1, help="processes (with --ray local: the cluster's CPUs)")
+    _add_ray(evaluation)
     evaluation.add_argument("--out", required=True, help="output folder")
     evaluation.set_defaults(run=_eval_generator)
 
@@ -156,7 +159,8 @@ def _make_dataset(args) -> int:
     from ..experiments.dataset import write_dataset
 
     paths = write_dataset(args.out, per_object=args.per_object, seed=args.seed, val_fraction=args.val_fraction,
-                          workers=args.workers, progress=progress_bar(args.per_object * len(OBJECT_NAMES), "image"))
+                          workers=args.workers, progress=progress_bar(args.per_object * len(OBJECT_NAMES), "image"),
+                          ray=args.ray)
     print(f"wrote {paths['train']} and {paths['val']} (COCO) and the images under {args.out}/images")
     return 0
 
@@ -265,7 +269,7 @@ def _eval_generator(args) -> int:
     config = EvalConfig(scenes=args.trials, seed=args.seed, tested=args.tested, known_grasps=args.known_grasps,
                         setting=args.setting, seat_depth=args.seat_depth)
     summary, scenes = evaluate_generators(objects, args.generators.split(","), config, args.weights, args.workers,
-                                          progress=progress_bar(1 + len(objects) * args.trials, "scene"))
+                                          progress=progress_bar(1 + len(objects) * args.trials, "scene"), ray=args.ray)
     with output.writing() as folder:
         (folder / "eval.json").write_text(json.dumps(summary, indent=1))
         (folder / "scenes.json").write_text(json.dumps(dict(config=dataclasses.asdict(config), scenes=scenes)))

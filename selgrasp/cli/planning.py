@@ -36,6 +36,10 @@ def _add_check(add_command) -> None:
     check.add_argument("--margin", type=float, default=0.0, help="clearance, metres")
     check.add_argument("--backend", default="auto", choices=["auto", "jax", "warp", "numpy"])
     check.add_argument("--out", default="collides.npy", help="output (G,) bool .npy")
+    check.add_argument("--workers", type=int, default=1, help="processes the grasps are split over (with --ray "
+                       "local: the cluster's CPUs)")
+    check.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS", help="split them over a Ray cluster's "
+                       "tasks (the ray extra): alone, a local one of --workers CPUs; with an address, that cluster")
     check.set_defaults(run=_check)
 
 
@@ -140,7 +144,13 @@ def _check(args) -> int:
         raise UsageError(f"--gripper: {err}") from None
     start = time.perf_counter()
     try:
-        collides = check_collisions(poses, points, gripper, widths, margin=args.margin, backend=args.backend)
+        if args.workers > 1 or args.ray:
+            from ..batch import check_in_tasks
+
+            collides = check_in_tasks(poses, points, args.gripper, widths, args.margin, args.backend, args.workers,
+                                      args.ray)
+        else:
+            collides = check_collisions(poses, points, gripper, widths, margin=args.margin, backend=args.backend)
     except (ValueError, TypeError) as err:
         raise UsageError(str(err)) from None
     ms = 1e3 * (time.perf_counter() - start)

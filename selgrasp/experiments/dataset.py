@@ -8,6 +8,7 @@ boxes, classes) from the segmentation render; a seeded 80/20 train/val split.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import time
@@ -21,7 +22,7 @@ from ..run_folders import locking
 from ..sim.camera import Intrinsics, look_at, render
 from ..sim.cell import build_cell, object_poses, settle
 from ..sim.objects import OBJECTS, object_mesh
-from ..sim.pool import process_pool
+from ..sim.pool import job_runner
 
 CATEGORIES = [{"id": k + 1, "name": name} for k, name in enumerate(OBJECTS)]
 RECOLOURED = ("bed", "wall_back", "wall_left", "wall_right", "wall_top", "table")
@@ -54,10 +55,10 @@ def _randomise_look(cell, rng: np.random.Generator) -> None:
         m.geom_rgba[geoms[0], :3] = rng.uniform(0.05, 1.0, 3)
 
 
-def _render_image(job) -> dict | None:
-    """One scene of the dataset: ``job = (out, seed, category, k, intrinsics)``; its image written, its
-    annotation returned (None when the object is seen by fewer than 50 pixels)."""
-    out, seed, category, k, intrinsics = job
+def _render_image(job) -> tuple[bytes, dict] | None:
+    """One scene of the dataset: ``job = (seed, category, k, intrinsics)``; its PNG and annotation (None when
+    the object is seen by fewer than 50 pixels), written by the caller (a Ray task's worker may be elsewhere)."""
+    seed, category, k, intrinsics = job
     name = OBJECTS[category - 1]
     rng = np.random.default_rng([seed, category, k])  # one stream per image: any order, any process
     cell = build_cell([name], seed=int(rng.integers(1 << 31)))
@@ -70,43 +71,40 @@ def _render_image(job) -> dict | None:
     mask = rgbd.segmentation == 0
     if mask.sum() < 50:
         return None
-    file_name = f"images/{name}_{k:04d}.png"
-    Image.fromarray(rgbd.rgb).save(Path(out) / file_name, optimize=True)  # 12 % smaller, to carry
+    png = io.BytesIO()
+    Image.fromarray(rgbd.rgb).save(png, format="png", optimize=True)  # 12 % smaller, to carry
     rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
     box = [int(cols[0]), int(rows[0]), int(cols[-1] - cols[0] + 1), int(rows[-1] - rows[0] + 1)]
-    return dict(file_name=file_name, width=mask.shape[1], height=mask.shape[0], category_id=category, bbox=box,
-                area=int(mask.sum()), segmentation=rle(mask))
+    return png.getvalue(), dict(file_name=f"images/{name}_{k:04d}.png", width=mask.shape[1], height=mask.shape[0],
+                                category_id=category, bbox=box, area=int(mask.sum()), segmentation=rle(mask))
 
 
 @locking("out_dir", "make-dataset")
 def write_dataset(out_dir, per_object: int = 150, seed: int = 0, intrinsics: Intrinsics | None = None,
-                  val_fraction: float = 0.2, workers: int = 1, progress=None) -> dict[str, Path]:
+                  val_fraction: float = 0.2, workers: int = 1, progress=None,
+                  ray: str | None = None) -> dict[str, Path]:
     """Render ``per_object`` images of each of the six objects (one object per scene, as the paper pasted
-    one object per image) with ``workers`` processes; returns the paths of train.json and val.json (COCO).
+    one object per image) with ``workers`` processes or a Ray cluster's tasks (``ray``, ``pool.job_runner``;
+    the images come back here and are written here); returns the paths of train.json and val.json (COCO).
     ``val_fraction`` in [0, 1]: 1 makes a test set (every image in val.json). The same seed gives the same
     images whatever ``workers``."""
     if not 0.0 <= val_fraction <= 1.0:
         raise ValueError(f"val_fraction: expected a fraction in [0, 1], got {val_fraction}")
     out = Path(out_dir)
     (out / "images").mkdir(parents=True, exist_ok=True)
-    jobs = [(str(out), seed, category, k, intrinsics) for category in range(1, len(OBJECTS) + 1)
-            for k in range(per_object)]
-    if workers <= 1:
-        found = map(_render_image, jobs)
-    else:
-        pool = process_pool(workers)
-        found = pool.map(_render_image, jobs, chunksize=4)
+    jobs = [(seed, category, k, intrinsics) for category in range(1, len(OBJECTS) + 1) for k in range(per_object)]
     images, annotations = [], []
-    for (_, _, category, k, _), annotation in zip(jobs, found, strict=True):
-        if progress:
-            progress(f"{OBJECTS[category - 1]} {k + 1}/{per_object}")
-        if annotation is None:
-            continue
-        image_id = len(images) + 1
-        images.append({"id": image_id, **{key: annotation.pop(key) for key in ("file_name", "width", "height")}})
-        annotations.append({"id": image_id, "image_id": image_id, **annotation, "iscrowd": 0})
-    if workers > 1:
-        pool.shutdown()
+    with job_runner(workers, ray=ray) as run:
+        for (_, category, k, _), found in zip(jobs, run(_render_image, jobs), strict=True):
+            if progress:
+                progress(f"{OBJECTS[category - 1]} {k + 1}/{per_object}")
+            if found is None:
+                continue
+            png, annotation = found
+            (out / annotation["file_name"]).write_bytes(png)
+            image_id = len(images) + 1
+            images.append({"id": image_id, **{key: annotation.pop(key) for key in ("file_name", "width", "height")}})
+            annotations.append({"id": image_id, "image_id": image_id, **annotation, "iscrowd": 0})
     order = np.random.default_rng(seed).permutation(len(images))
     n_val = int(round(val_fraction * len(images)))
     info = {"description": "selgrasp make-dataset", "date_created": time.strftime("%Y-%m-%d"), "seed": seed,

@@ -49,7 +49,7 @@ from ..pipeline import object_cloud, scene_cloud
 from ..robot.grippers import load_gripper
 from ..sim.camera import orbit, render
 from ..sim.cell import SHELF, TABLETOP, TOTE, build_cell, frame_points, object_poses, settle
-from ..sim.pool import process_pool
+from ..sim.pool import job_runner
 from ..sim.procedural import KINDS, TABLE_KINDS, random_object
 from ..sim.trials import TrialConfig, TrialRunner
 from ..types import Observation
@@ -286,29 +286,25 @@ def held_out_meshes(count: int, seed: int) -> dict:
 
 
 def evaluate_generators(objects: dict, names=GENERATORS, config: EvalConfig | None = None, weights=None,
-                        workers: int = 1, progress=None) -> tuple[dict, dict]:
+                        workers: int = 1, progress=None, ray: str | None = None) -> tuple[dict, dict]:
     """Every generator of ``names`` on every ``SimObject`` of ``objects`` ({name: object}: ``load_object`` of
-    a mesh, ``held_out_objects``) (see the module docstring). Returns ``(summary, scenes)``: {generator:
+    a mesh, ``held_out_objects``) (see the module docstring), on ``workers`` processes or a Ray cluster's tasks
+    (``ray``, ``pool.job_runner``). Returns ``(summary, scenes)``: {generator:
     {object name: metrics}} and {object name: [per-scene records]}."""
     config = config or EvalConfig()
     stems, objects = list(objects), list(objects.values())
-    pool = None
-    if workers > 1:
-        pool = process_pool(workers)
-    run = pool.map if pool else map
-    known = list(run(_known_job, [(obj, config.seed - 1 - k, config) for k, obj in enumerate(objects)]))
-    if progress:
-        progress("known-good grasps: " + ", ".join(f"{s} {len(v)}" for s, v in zip(stems, known, strict=True)))
-    jobs = [(stem, obj, config.seed + s, good, tuple(names), config, weights)
-            for stem, obj, good in zip(stems, objects, known, strict=True) for s in range(config.scenes)]
     scenes: dict = {}
-    for k, (stem, records) in enumerate(run(_scene_job, jobs), start=1):
-        scenes.setdefault(stem, []).append(records)
+    with job_runner(workers, ray=ray) as run:
+        known = list(run(_known_job, [(obj, config.seed - 1 - k, config) for k, obj in enumerate(objects)]))
         if progress:
-            progress(f"{stem} scene {len(scenes[stem])}/{config.scenes} ({k}/{len(jobs)}): "
-                     + ", ".join(f"{n} {sum(r['held'][:1])}/{len(r['held'][:1])}" for n, r in records.items()))
-    if pool:
-        pool.shutdown()
+            progress("known-good grasps: " + ", ".join(f"{s} {len(v)}" for s, v in zip(stems, known, strict=True)))
+        jobs = [(stem, obj, config.seed + s, good, tuple(names), config, weights)
+                for stem, obj, good in zip(stems, objects, known, strict=True) for s in range(config.scenes)]
+        for k, (stem, records) in enumerate(run(_scene_job, jobs), start=1):
+            scenes.setdefault(stem, []).append(records)
+            if progress:
+                progress(f"{stem} scene {len(scenes[stem])}/{config.scenes} ({k}/{len(jobs)}): "
+                         + ", ".join(f"{n} {sum(r['held'][:1])}/{len(r['held'][:1])}" for n, r in records.items()))
     return summarise(scenes), scenes
 
 

@@ -204,10 +204,12 @@ def _plan_with(stage: _Stages, generator, seen: Perception, config: PipelineConf
             rejections["13 path"][f"not tried (beyond the best {MOTION_ATTEMPTS})"] = len(ranking) - MOTION_ATTEMPTS
     counts = {**seen.counts, "candidates": len(grasps.valid)}
     counts.update({f"grasps_{name}": int(m.sum()) for name, m in masks.items()})
-    return PlanResult(config, grasps, masks, filtered.approach, filtered.rotation, counts, stage.finish(),
-                      seen.object_points, seen.scene_points, ranking, chosen, seen.T_base_camera, seen.q_current,
-                      None if reach is None else reach.joints, None if reach is None else reach.cost, trajectory,
-                      marks, path_rejections, seen.support, rejections)
+    result = PlanResult(config, grasps, masks, filtered.approach, filtered.rotation, counts, stage.timings_ms,
+                        seen.object_points, seen.scene_points, ranking, chosen, seen.T_base_camera, seen.q_current,
+                        None if reach is None else reach.joints, None if reach is None else reach.cost, trajectory,
+                        marks, path_rejections, seen.support, rejections)
+    stage.finish()  # last: the result's timings, the same dict, then hold all of run()'s time but its return
+    return result
 
 
 def _stage13(stage: _Stages, ranking, grasps: Grasps, seen: Perception, config: PipelineConfig, reach: Reach):
