@@ -1,6 +1,6 @@
 """The collision check over several devices (``check_collisions(..., devices=...)``): the verdicts of one device,
-on four CPU devices that XLA makes for a child process (``--xla_force_host_platform_device_count=4``: this
-process's JAX is already started with one)."""
+the grasps split, or the points past a device's share, on four CPU devices that XLA makes for a child process
+(``--xla_force_host_platform_device_count=4``: this process's JAX is already started with one)."""
 
 import json
 import os
@@ -30,6 +30,11 @@ out = {"devices": len(jax.devices()), "colliding": float(one.mean())}
 for name, devices in [("all", "all"), ("two", 2), ("list", jax.devices()[1:4])]:
     out[name] = bool(np.array_equal(selgrasp.check_collisions(poses, cloud, gripper, widths, 0.003, "jax",
                                                               devices=devices), one))
+from selgrasp.kernels import _collision_sharded
+_collision_sharded.POINTS_PER_DEVICE = 1000  # this cloud now counts as too large: the points are split instead
+out["points_split"] = bool(np.array_equal(selgrasp.check_collisions(poses, points, gripper, widths, 0.003, "jax",
+                                                                    devices="all"), one))
+_collision_sharded.POINTS_PER_DEVICE = 1 << 23
 out["few"] = bool(np.array_equal(selgrasp.check_collisions(poses[:3], points, gripper, widths[:3], 0.003, "jax",
                                                            devices="all"), one[:3]))  # fewer grasps than devices
 if "warp" in selgrasp.available_backends():
@@ -46,7 +51,7 @@ def test_four_devices_give_the_verdicts_of_one():
     assert run.returncode == 0, run.stderr[-3000:]
     out = json.loads(run.stdout.strip().splitlines()[-1])
     assert out["devices"] == 4 and 0.1 < out["colliding"] < 0.9  # a mix, so that equal verdicts say something
-    assert out["all"] and out["two"] and out["list"] and out["few"]
+    assert out["all"] and out["two"] and out["list"] and out["few"] and out["points_split"]
     assert out.get("warp", True)
 
 

@@ -1,5 +1,7 @@
 """The collision check over several devices (``check_collisions(..., devices=...)``): the grasps split evenly,
-every device checking its share against the whole cloud (replicated; the verdict of a grasp needs every point).
+every device checking its share against the whole cloud (replicated); past ``POINTS_PER_DEVICE`` points (a cloud
+too large to copy to each device) the cloud is split instead, every device checking every grasp against its
+share of the points, and a grasp collides where any share says so.
 
 JAX: ``jax.shard_map`` over a one-axis mesh of the devices, each device running the single-device kernel on
 ``per_call`` grasps of a call of ``len(devices) * per_call``, so a device's compiled shape is the one-device
@@ -72,6 +74,42 @@ def _sharded_kernel(devices: tuple, margin: float):
 
     return jax.jit(jax.shard_map(local, mesh=mesh, in_specs=(whole, split, split, split, whole, whole),
                                  out_specs=split, check_vma=False))
+
+
+POINTS_PER_DEVICE = 1 << 23  # past this many cloud points per device, the points are split instead of the grasps
+
+
+@functools.lru_cache(maxsize=16)
+def _points_split_kernel(devices: tuple, margin: float):
+    """The single-device kernel with the cloud split over ``devices`` and every grasp on each: ``(n, G)``
+    hits, one row per device's share of the points (a grasp collides where any row says so)."""
+    mesh = mesh_of(list(devices))
+    split, whole = PartitionSpec("grasps"), PartitionSpec()
+
+    def local(grids, poses, widths, grasp_valid, points, point_valid):
+        hit = _collision_jax.collision_mask(grids, poses, widths, points, margin, grasp_valid, point_valid)
+        return hit[None]
+
+    return jax.jit(jax.shard_map(local, mesh=mesh, in_specs=(whole, whole, whole, whole, split, split),
+                                 out_specs=split, check_vma=False))
+
+
+def jax_mask_split_points(grids, poses, widths, points, point_valid, margin: float, devices: list,
+                          per_call: int) -> np.ndarray:
+    """``(G,)`` bool with the cloud split over ``devices`` (for a cloud too large to copy whole to each):
+    ``points (N_pad, 3)`` and ``point_valid`` padded to a multiple of ``len(devices)`` and sharded along
+    their first axis; the grasps in calls of ``per_call``, each on every device."""
+    kernel, G, hits = _points_split_kernel(tuple(devices), float(margin)), len(poses), []
+    for start in range(0, G, per_call):
+        rows = slice(start, start + per_call)
+        hits.append(kernel(grids, pad_rows(poses[rows], per_call, np.eye(4)), pad_rows(widths[rows], per_call, 0.0),
+                           np.arange(per_call) < G - start, points, point_valid))
+    return np.concatenate([np.asarray(hit).any(axis=0) for hit in hits])[:G]
+
+
+def points_split(devices: list) -> NamedSharding:
+    """The sharding that splits an array's first axis over ``devices`` (a large cloud)."""
+    return NamedSharding(mesh_of(devices), PartitionSpec("grasps"))
 
 
 def jax_mask(grids, poses, widths, points, point_valid, margin: float, devices: list, per_call: int) -> np.ndarray:

@@ -38,17 +38,18 @@ class PointCloud:
     def __repr__(self) -> str:
         return f"PointCloud({len(self)} points)"
 
-    def jax_arrays(self, sharding=None) -> tuple:
+    def jax_arrays(self, sharding=None, parts: int = 1) -> tuple:
         """``(points (N_pad, 3) float32, valid (N_pad,) bool)`` JAX arrays: padded with zeros to a bucket of
-        sizes (``shapes.padded_size``, two per octave) so that clouds of similar size share a compiled kernel;
-        on JAX's default device, or as ``sharding`` places them (a ``jax.sharding.Sharding``: the devices of a
-        sharded check); made on the first call for each."""
-        if sharding not in self._jax:
-            n_pad = padded_size(len(self), per_octave=2)
+        sizes (``shapes.padded_size``, two per octave; then to a multiple of ``parts``) so that clouds of similar
+        size share a compiled kernel; on JAX's default device, or as ``sharding`` places them (a
+        ``jax.sharding.Sharding``: the devices of a sharded check, ``parts`` the shares it splits them in);
+        made on the first call for each."""
+        if (sharding, parts) not in self._jax:
+            n_pad = -(-padded_size(len(self), per_octave=2) // parts) * parts
             arrays = pad_rows(self.points.astype(np.float32), n_pad, 0.0), np.arange(n_pad) < len(self)
-            self._jax[sharding] = tuple(jnp.asarray(a) if sharding is None else jax.device_put(a, sharding)
-                                        for a in arrays)
-        return self._jax[sharding]
+            self._jax[sharding, parts] = tuple(jnp.asarray(a) if sharding is None else jax.device_put(a, sharding)
+                                               for a in arrays)
+        return self._jax[sharding, parts]
 
     def warp_scene(self, warp_gripper, kind: str):
         """The points as ``warp_gripper`` (a ``_collision_warp_gripper.WarpGripper``) walks them, ``kind``
