@@ -38,7 +38,7 @@ def package_versions() -> dict:
     import platform
 
     versions = {"python": platform.python_version()}
-    for package in ("selgrasp", "jax", "jaxlib", "warp-lang", "numpy", "open3d", "trimesh", "mujoco"):
+    for package in ("selgrasp", "jax", "jaxlib", "warp-lang", "numpy", "open3d", "trimesh", "mujoco", "ray"):
         try:
             versions[package] = md.version(package)
         except md.PackageNotFoundError:
