@@ -53,8 +53,8 @@ def warp_devices(devices) -> list[str]:
 
 
 def mesh_of(devices: list) -> Mesh:
-    """A one-axis ("grasps") mesh of ``devices``."""
-    return Mesh(np.array(devices), ("grasps",))
+    """A one-axis ("devices") mesh of ``devices``."""
+    return Mesh(np.array(devices), ("devices",))
 
 
 def replicated(devices: list) -> NamedSharding:
@@ -62,67 +62,45 @@ def replicated(devices: list) -> NamedSharding:
     return NamedSharding(mesh_of(devices), PartitionSpec())
 
 
-@functools.lru_cache(maxsize=16)
-def _sharded_kernel(devices: tuple, margin: float):
-    """The single-device kernel mapped over ``devices``: grasps, widths and their validity split, the grids,
-    points and point validity replicated; jitted once per device set and margin."""
-    mesh = mesh_of(list(devices))
-    split, whole = PartitionSpec("grasps"), PartitionSpec()
-
-    def local(grids, poses, widths, grasp_valid, points, point_valid):
-        return _collision_jax.collision_mask(grids, poses, widths, points, margin, grasp_valid, point_valid)
-
-    return jax.jit(jax.shard_map(local, mesh=mesh, in_specs=(whole, split, split, split, whole, whole),
-                                 out_specs=split, check_vma=False))
+def points_split(devices: list) -> NamedSharding:
+    """The sharding that splits an array's first axis over ``devices`` (a large cloud)."""
+    return NamedSharding(mesh_of(devices), PartitionSpec("devices"))
 
 
 POINTS_PER_DEVICE = 1 << 23  # past this many cloud points per device, the points are split instead of the grasps
 
 
 @functools.lru_cache(maxsize=16)
-def _points_split_kernel(devices: tuple, margin: float):
-    """The single-device kernel with the cloud split over ``devices`` and every grasp on each: ``(n, G)``
-    hits, one row per device's share of the points (a grasp collides where any row says so)."""
-    mesh = mesh_of(list(devices))
-    split, whole = PartitionSpec("grasps"), PartitionSpec()
+def _sharded_kernel(devices: tuple, margin: float, split_points: bool):
+    """The single-device kernel mapped over ``devices``, jitted once per device set, margin and split: the
+    grasps, widths and their validity split and the grids, points and point validity whole on each device;
+    or (``split_points``) the points split and every grasp on each device, the hits ``(n, G)``, a row per
+    device's share of the points."""
+    split, whole = PartitionSpec("devices"), PartitionSpec()
+    grasps, points = (whole, split) if split_points else (split, whole)
 
     def local(grids, poses, widths, grasp_valid, points, point_valid):
         hit = _collision_jax.collision_mask(grids, poses, widths, points, margin, grasp_valid, point_valid)
-        return hit[None]
+        return hit[None] if split_points else hit
 
-    return jax.jit(jax.shard_map(local, mesh=mesh, in_specs=(whole, whole, whole, whole, split, split),
+    return jax.jit(jax.shard_map(local, mesh=mesh_of(list(devices)), in_specs=(whole, *[grasps] * 3, points, points),
                                  out_specs=split, check_vma=False))
 
 
-def jax_mask_split_points(grids, poses, widths, points, point_valid, margin: float, devices: list,
-                          per_call: int) -> np.ndarray:
-    """``(G,)`` bool with the cloud split over ``devices`` (for a cloud too large to copy whole to each):
-    ``points (N_pad, 3)`` and ``point_valid`` padded to a multiple of ``len(devices)`` and sharded along
-    their first axis; the grasps in calls of ``per_call``, each on every device."""
-    kernel, G, hits = _points_split_kernel(tuple(devices), float(margin)), len(poses), []
-    for start in range(0, G, per_call):
-        rows = slice(start, start + per_call)
-        hits.append(kernel(grids, pad_rows(poses[rows], per_call, np.eye(4)), pad_rows(widths[rows], per_call, 0.0),
-                           np.arange(per_call) < G - start, points, point_valid))
-    return np.concatenate([np.asarray(hit).any(axis=0) for hit in hits])[:G]
-
-
-def points_split(devices: list) -> NamedSharding:
-    """The sharding that splits an array's first axis over ``devices`` (a large cloud)."""
-    return NamedSharding(mesh_of(devices), PartitionSpec("grasps"))
-
-
-def jax_mask(grids, poses, widths, points, point_valid, margin: float, devices: list, per_call: int) -> np.ndarray:
-    """``(G,)`` bool over ``devices``: calls of ``len(devices) * per_call`` grasps (the last padded, its pad
-    reported free), float32 ``poses (G, 4, 4)`` and ``widths (G,)``; ``grids``, ``points (N_pad, 3)`` and
-    ``point_valid`` as the one-device path pads them, already on every device (``replicated``)."""
-    kernel, G = _sharded_kernel(tuple(devices), float(margin)), len(poses)
-    step, hits = len(devices) * per_call, []
+def jax_mask(grids, poses, widths, points, point_valid, margin: float, devices: list, per_call: int,
+             split_points: bool = False) -> np.ndarray:
+    """``(G,)`` bool over ``devices``, float32 ``poses (G, 4, 4)`` and ``widths (G,)``; ``grids``, ``points
+    (N_pad, 3)`` and ``point_valid`` as the one-device path pads them, already placed (``replicated``; or, with
+    ``split_points``, ``points_split`` and padded to a multiple of ``len(devices)``). The grasps in calls of
+    ``len(devices) * per_call`` split over the devices, or of ``per_call`` each on every device with the points
+    split (a grasp collides where any share says so); the last call padded, its pad reported free."""
+    kernel, G = _sharded_kernel(tuple(devices), float(margin), split_points), len(poses)
+    step, hits = per_call if split_points else len(devices) * per_call, []
     for start in range(0, G, step):  # dispatched one after the other, read back together
         rows = slice(start, start + step)
         hits.append(kernel(grids, pad_rows(poses[rows], step, np.eye(4)), pad_rows(widths[rows], step, 0.0),
                            np.arange(step) < G - start, points, point_valid))
-    return np.concatenate([np.asarray(hit) for hit in hits])[:G]
+    return np.concatenate([np.asarray(hit).any(axis=0) if split_points else np.asarray(hit) for hit in hits])[:G]
 
 
 def warp_mask(warp_grippers: list, cloud, poses, widths, margin: float) -> np.ndarray:

@@ -199,8 +199,8 @@ def check_collisions(poses, points, gripper, widths=None, margin: float = 0.0,
         if len(cloud) > _collision_sharded.POINTS_PER_DEVICE and len(devices) > 1:  # too large to copy to each
             points, point_valid = cloud.jax_arrays(_collision_sharded.points_split(devices), len(devices))
             per_call = _padded_grasps(min(G, GRASPS_PER_CALL), len(point_valid) // len(devices))
-            return _collision_sharded.jax_mask_split_points(grids, poses, widths, points, point_valid, margin,
-                                                            devices, per_call)
+            return _collision_sharded.jax_mask(grids, poses, widths, points, point_valid, margin, devices, per_call,
+                                               split_points=True)
         points, point_valid = cloud.jax_arrays(on_each)
         per_call = _padded_grasps(min(-(-G // len(devices)), GRASPS_PER_CALL), len(point_valid))
         return _collision_sharded.jax_mask(grids, poses, widths, points, point_valid, margin, devices, per_call)
