@@ -223,13 +223,19 @@ def viewing_poses(centre: np.ndarray, T_world_base: np.ndarray, mount: HandEyeMo
             yield T_world_camera, q_view.astype(np.float64)
 
 
-def cell_config(generator: str, bed_in_base) -> PipelineConfig:
+def bed_in_base(cell: Cell, T_world_base: np.ndarray) -> tuple[float, float, float, float]:
+    """The printer bed's top as a plane (a, b, c, d), free space a x + b y + c z + d > 0, in the robot base's
+    frame (the base upright at ``T_world_base``), metres."""
+    return 0.0, 0.0, 1.0, -cell.printer.bed_top + float(T_world_base[2, 3])
+
+
+def cell_config(generator: str, bed_plane) -> PipelineConfig:
     """The printer cell's ``PipelineConfig``: stage 9's ``generator`` with the learned generator's printer
     weights (its own fine-tune, ``weights.BUNDLED``), the bed's plane ``(a, b, c, d)`` in the robot base frame
-    (m), the hand's margin and the arm's lift, entry and link clearance inside the printer."""
+    (m; ``bed_in_base``), the hand's margin and the arm's lift, entry and link clearance inside the printer."""
     return PipelineConfig(
         grasp_generator=generator, graspnet=GraspNetConfig(weights="printer"),
-        collision=CollisionConfig(plane=tuple(bed_in_base), plane_frame="base", margin=HAND_MARGIN),
+        collision=CollisionConfig(plane=tuple(bed_plane), plane_frame="base", margin=HAND_MARGIN),
         robot=RobotConfig(lift_height=LIFT_HEIGHT, entry_distance=ENTRY_DISTANCE, min_link_height=LINK_HEIGHT))
 
 
@@ -258,8 +264,8 @@ def run_demo(name: str = "bar_clamp", seed: int = 0, variant: str = "full", conf
     vertices = object_mesh(name).vertices @ T_obj[:3, :3].T + T_obj[:3, 3]
     centre = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
     executor = _Executor(cell)
-    bed_in_base = (0.0, 0.0, 1.0, -cell.printer.bed_top + float(T_world_base[2, 3]))
-    config = PipelineConfig.from_dict(overrides or {}, config or cell_config(generator, bed_in_base))
+    config = config or cell_config(generator, bed_in_base(cell, T_world_base))
+    config = PipelineConfig.from_dict(overrides or {}, config)
     fixtures = transform_points(invert_rigid(T_world_base), frame_points(cell))  # the printer's CAD, base frame
     planner = Planner(config, warm=False)  # a trial plans a view or two: warming up would cost more
     frames, rng, plan, observation = [], np.random.default_rng(seed), None, None

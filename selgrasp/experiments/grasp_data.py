@@ -56,7 +56,7 @@ from ..sim.procedural import ALL_KINDS, random_object
 from ..sim.trials import TrialConfig, TrialRunner
 from ..transforms import invert_rigid
 from ..types import Observation
-from .demo import cell_config, viewing_poses
+from .demo import bed_in_base, cell_config, viewing_poses
 
 POINTS = 1024
 # PRINTER_DATA (``GraspDataConfig.printer``): the object on the bed inside the printer's frame and enclosure, as in
@@ -272,8 +272,7 @@ class _ArmReach:
         self.gripper, self.mount, T_world_base = gripper, HandEyeMount(), default_robot_base()
         self.frame = frame_points(cell).astype(np.float32)
         self.T_base_world = invert_rigid(T_world_base)
-        bed_in_base = (0.0, 0.0, 1.0, -cell.printer.bed_top + float(T_world_base[2, 3]))
-        self.config = cell_config("antipodal", bed_in_base)
+        self.config = cell_config("antipodal", bed_in_base(cell, T_world_base))
         _, self.q_view = next(viewing_poses(np.array([0.0, 0.0, cell.printer.bed_top]), T_world_base, self.mount))
 
     def __call__(self, T_world_grasp: np.ndarray) -> np.ndarray:
